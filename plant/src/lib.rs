@@ -1,0 +1,1 @@
+//! The PUMA 560 plant.

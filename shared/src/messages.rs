@@ -1,0 +1,277 @@
+//! The fixed-size samples the three processes exchange over iceoryx2 (zero-copy, `#[repr(C)]`,
+//! self-contained: no pointers, no heap). Defined once, here, with a pinned `type_name`, so every
+//! binary agrees on the layout.
+//!
+//! One tick `k` (simulated time `k * dt`):
+//! 1. the supervisor publishes [`Tick`] `k` with the reference at `k * dt`;
+//! 2. the plant integrates one step with [`Voltage`] `k - 1` held (zero-order hold) and publishes
+//!    [`State`] `k`;
+//! 3. the controller computes [`Voltage`] `k` from state `k` and reference `k`.
+//!
+//! Timestamps are `CLOCK_MONOTONIC` nanoseconds (shared by every process on the machine); `0`
+//! means "not measured" (e.g. in the in-process runner). Modes and flags are integers, validated
+//! on receipt.
+
+use crate::trajectory::ReferenceSample;
+use crate::{Vec3, Vec6, N_JOINTS};
+use iceoryx2::prelude::*;
+
+/// `seq` value meaning "none" (e.g. no voltage applied yet).
+pub const NO_SEQ: u64 = u64::MAX;
+
+/// What a [`Tick`] asks of the plant and the controller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum TickMode {
+    /// Start-up handshake: answer with the initial state / a first voltage, do not integrate.
+    Hello = 0,
+    /// Normal tick: integrate, control.
+    Run = 1,
+    /// Safe stop: the plant sets V = 0 and engages the brakes; the controller sends nothing.
+    SafeStop = 2,
+    /// End of the run: exit cleanly.
+    Shutdown = 3,
+}
+
+impl TickMode {
+    /// Decode a wire value; `None` for anything unknown.
+    pub fn from_wire(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(TickMode::Hello),
+            1 => Some(TickMode::Run),
+            2 => Some(TickMode::SafeStop),
+            3 => Some(TickMode::Shutdown),
+            _ => None,
+        }
+    }
+}
+
+/// [`Tick::flags`] bit: the reference is Cartesian and `x_d` is valid.
+pub const TICK_FLAG_CARTESIAN: u32 = 1;
+
+/// Supervisor -> plant, controller: release of tick `seq` with the reference at `seq * dt`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("puma::Tick")]
+#[repr(C)]
+pub struct Tick {
+    /// Tick number `k` (0 is the first tick of the run).
+    pub seq: u64,
+    /// [`TickMode`] as `u32`.
+    pub mode: u32,
+    /// Bit set of `TICK_FLAG_*`.
+    pub flags: u32,
+    /// Scheduled release time of this tick, CLOCK_MONOTONIC ns (0 when there is no clock).
+    pub t_release_ns: u64,
+    /// When the supervisor published this sample, CLOCK_MONOTONIC ns.
+    pub t_sent_ns: u64,
+    /// Simulated time `k * dt`, ns.
+    pub sim_time_ns: u64,
+    /// Desired joint positions q_d, rad.
+    pub q_d: [f64; N_JOINTS],
+    /// Desired joint velocities qd_d, rad/s.
+    pub qd_d: [f64; N_JOINTS],
+    /// Desired joint accelerations qdd_d, rad/s^2.
+    pub qdd_d: [f64; N_JOINTS],
+    /// Desired wrist centre in the base frame, m (valid with `TICK_FLAG_CARTESIAN`).
+    pub x_d: [f64; 3],
+}
+
+impl Tick {
+    /// A tick carrying `reference`.
+    pub fn new(seq: u64, mode: TickMode, sim_time_ns: u64, reference: &ReferenceSample) -> Self {
+        let (flags, x_d) = match reference.cartesian {
+            Some(x) => (TICK_FLAG_CARTESIAN, [x.x, x.y, x.z]),
+            None => (0, [0.0; 3]),
+        };
+        Tick {
+            seq,
+            mode: mode as u32,
+            flags,
+            t_release_ns: 0,
+            t_sent_ns: 0,
+            sim_time_ns,
+            q_d: reference.q.into(),
+            qd_d: reference.qd.into(),
+            qdd_d: reference.qdd.into(),
+            x_d,
+        }
+    }
+
+    /// The reference this tick carries.
+    pub fn reference(&self) -> ReferenceSample {
+        ReferenceSample {
+            q: Vec6::from(self.q_d),
+            qd: Vec6::from(self.qd_d),
+            qdd: Vec6::from(self.qdd_d),
+            cartesian: (self.flags & TICK_FLAG_CARTESIAN != 0).then(|| Vec3::from(self.x_d)),
+        }
+    }
+
+    /// The decoded mode, `None` if the wire value is unknown.
+    pub fn mode(&self) -> Option<TickMode> {
+        TickMode::from_wire(self.mode)
+    }
+}
+
+/// [`State::flags`] bit: the brakes are engaged (safe stop).
+pub const STATE_FLAG_BRAKED: u32 = 1;
+/// [`State::flags`] bit: the voltage for this step was missing or rejected and the last one was
+/// held.
+pub const STATE_FLAG_VOLTAGE_HELD: u32 = 2;
+
+/// Plant -> controller, supervisor: the joint state at the end of tick `seq`'s step.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("puma::State")]
+#[repr(C)]
+pub struct State {
+    /// Tick number `k`: this is the state at simulated time `k * dt`.
+    pub seq: u64,
+    /// `seq` of the voltage applied over the step that produced this state, [`NO_SEQ`] if none
+    /// (tick 0, or nothing received yet).
+    pub applied_voltage_seq: u64,
+    /// When the plant received that voltage, CLOCK_MONOTONIC ns (for the loop latency).
+    pub t_voltage_received_ns: u64,
+    /// When the plant received tick `seq`, CLOCK_MONOTONIC ns.
+    pub t_tick_received_ns: u64,
+    /// When this sample was published, CLOCK_MONOTONIC ns.
+    pub t_sent_ns: u64,
+    /// Time the plant spent integrating the step, ns.
+    pub compute_ns: u64,
+    /// Voltages rejected so far because they were not finite.
+    pub rejected_voltages: u64,
+    /// Voltages ignored so far because they were stale or out of order.
+    pub stale_voltages: u64,
+    /// Bit set of `STATE_FLAG_*`.
+    pub flags: u32,
+    /// Bit `i` set: joint `i`'s applied voltage was clipped at the limit.
+    pub saturated_mask: u32,
+    /// Joint positions q, rad.
+    pub q: [f64; N_JOINTS],
+    /// Joint velocities qd, rad/s.
+    pub qd: [f64; N_JOINTS],
+    /// Voltage applied over the step (after saturation), V.
+    pub v_applied: [f64; N_JOINTS],
+    /// Motor torque `K V` applied over the step (joint side), N m.
+    pub tau_motor: [f64; N_JOINTS],
+    /// Disturbance torque `d` at the start of the step, N m.
+    pub disturbance: [f64; N_JOINTS],
+}
+
+/// Which control law produced a [`Voltage`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum ControllerKind {
+    /// Adaptive neuro-sliding-mode control (eq. 5-14).
+    Ansmc = 0,
+    /// Classical sliding-mode control (eq. 30).
+    Smc = 1,
+}
+
+impl ControllerKind {
+    /// Decode a wire value.
+    pub fn from_wire(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(ControllerKind::Ansmc),
+            1 => Some(ControllerKind::Smc),
+            _ => None,
+        }
+    }
+
+    /// The name used on the command line and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::Ansmc => "ansmc",
+            ControllerKind::Smc => "smc",
+        }
+    }
+}
+
+/// Controller -> plant, supervisor: the voltage command of tick `seq`, with the controller's
+/// internals for logging.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("puma::Voltage")]
+#[repr(C)]
+pub struct Voltage {
+    /// Tick number `k` this command answers (computed from state `k` and reference `k`).
+    pub seq: u64,
+    /// When the controller received state `seq`, CLOCK_MONOTONIC ns.
+    pub t_state_received_ns: u64,
+    /// When this sample was published, CLOCK_MONOTONIC ns.
+    pub t_sent_ns: u64,
+    /// Time the control law took, ns.
+    pub compute_ns: u64,
+    /// [`ControllerKind`] as `u32`.
+    pub controller: u32,
+    /// Reserved, 0.
+    pub reserved: u32,
+    /// Commanded voltage, V (before the plant's saturation).
+    pub v: [f64; N_JOINTS],
+    /// Sliding surface sigma = ed + Lambda e, rad/s.
+    pub sigma: [f64; N_JOINTS],
+    /// Equivalent-control part of the command, V (ANSMC: the ADALINE estimate; SMC: the
+    /// model-based u_eq).
+    pub u_eq: [f64; N_JOINTS],
+    /// Corrective part of the command, V (ANSMC: (GB)^-1 D sigma; SMC: K' sign(sigma)).
+    pub corrective: [f64; N_JOINTS],
+    /// Frobenius norm of the ADALINE weights [W w0] (0 for the SMC).
+    pub weight_norm: f64,
+}
+
+impl Voltage {
+    /// A command of zeros for tick `seq`.
+    pub fn zeroed(seq: u64, controller: ControllerKind) -> Self {
+        Voltage {
+            seq,
+            t_state_received_ns: 0,
+            t_sent_ns: 0,
+            compute_ns: 0,
+            controller: controller as u32,
+            reserved: 0,
+            v: [0.0; N_JOINTS],
+            sigma: [0.0; N_JOINTS],
+            u_eq: [0.0; N_JOINTS],
+            corrective: [0.0; N_JOINTS],
+            weight_norm: 0.0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn type_names_are_pinned() {
+        // The names are a contract between binaries built separately.
+        unsafe {
+            assert_eq!(<Tick as ZeroCopySend>::type_name(), "puma::Tick");
+            assert_eq!(<State as ZeroCopySend>::type_name(), "puma::State");
+            assert_eq!(<Voltage as ZeroCopySend>::type_name(), "puma::Voltage");
+        }
+    }
+
+    #[test]
+    fn layouts_have_no_implicit_padding() {
+        // repr(C) with 8-byte fields first and u32 pairs: the sizes are the sums of the fields.
+        assert_eq!(
+            core::mem::size_of::<Tick>(),
+            8 + 4 + 4 + 3 * 8 + 3 * 48 + 24
+        );
+        assert_eq!(core::mem::size_of::<State>(), 8 * 8 + 4 + 4 + 5 * 48);
+        assert_eq!(core::mem::size_of::<Voltage>(), 4 * 8 + 4 + 4 + 4 * 48 + 8);
+    }
+
+    #[test]
+    fn tick_round_trips_the_reference() {
+        let r = ReferenceSample {
+            q: Vec6::repeat(1.0),
+            qd: Vec6::repeat(2.0),
+            qdd: Vec6::repeat(3.0),
+            cartesian: Some(Vec3::new(0.1, 0.2, 0.3)),
+        };
+        let t = Tick::new(7, TickMode::Run, 7_000_000, &r);
+        assert_eq!(t.reference(), r);
+        assert_eq!(t.mode(), Some(TickMode::Run));
+        assert_eq!(TickMode::from_wire(17), None);
+    }
+}
