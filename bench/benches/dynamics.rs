@@ -21,6 +21,9 @@ fn bench_model(c: &mut Criterion) {
     let plant = Puma560::plant();
     let (q, qd, qdd) = state();
     let tau = inverse_dynamics(&full, &q, &qd, &qdd);
+    c.bench_function("trig", |b| {
+        b.iter(|| puma_shared::kinematics::JointTrig::new(black_box(&full), black_box(&q)))
+    });
     c.bench_function("fkine", |b| {
         b.iter(|| fkine(black_box(&full), black_box(&q)))
     });

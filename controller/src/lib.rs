@@ -1,1 +1,16 @@
-//! Controllers.
+//! # puma-controller
+//!
+//! The paper's adaptive neuro-sliding-mode controller ([`ansmc`], eq. 5-14) and the classical
+//! sliding-mode controller it is compared with ([`smc`], eq. 30), behind one small interface
+//! ([`law::ControlLaw`]: state + reference in, voltage out), and the per-tick message handling
+//! ([`node`]) that the in-process runner and the `puma-controller` process share. Both laws use
+//! only the nominal model (`M_hat`, `h_hat`, `K`), never the plant's.
+
+pub mod ansmc;
+pub mod law;
+pub mod node;
+pub mod process;
+pub mod smc;
+
+pub use law::{ControlLaw, ControlOutput, Controller};
+pub use node::{ControllerNode, Decision};

@@ -1,1 +1,16 @@
-fn main() {}
+//! `puma-plant`: the plant process of a puma-rt run. Normally started by `puma-supervisor`;
+//! `puma-plant --help` shows how to start it by hand.
+
+use clap::Parser;
+use puma_shared::child::ChildArgs;
+
+fn main() -> std::process::ExitCode {
+    let args = ChildArgs::parse();
+    match puma_plant::process::run(&args) {
+        Ok(code) => std::process::ExitCode::from(code as u8),
+        Err(e) => {
+            eprintln!("puma-plant: error: {e}");
+            std::process::ExitCode::from(1)
+        }
+    }
+}

@@ -106,6 +106,86 @@ fn bias_with_trig(model: &Puma560, trig: &JointTrig, qd: &Vec6) -> Vec6 {
     rne_rigid(model, trig, qd, &Vec6::zeros(), &model.gravity) + model.actuators.velocity_torque(qd)
 }
 
+/// A symmetric 3x3 matrix (an inertia tensor), six numbers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Sym3 {
+    xx: f64,
+    yy: f64,
+    zz: f64,
+    xy: f64,
+    xz: f64,
+    yz: f64,
+}
+
+impl Sym3 {
+    #[inline(always)]
+    fn of(m: &Mat3) -> Self {
+        Sym3 {
+            xx: m[(0, 0)],
+            yy: m[(1, 1)],
+            zz: m[(2, 2)],
+            xy: m[(0, 1)],
+            xz: m[(0, 2)],
+            yz: m[(1, 2)],
+        }
+    }
+
+    #[inline(always)]
+    fn add(&self, o: &Sym3) -> Sym3 {
+        Sym3 {
+            xx: self.xx + o.xx,
+            yy: self.yy + o.yy,
+            zz: self.zz + o.zz,
+            xy: self.xy + o.xy,
+            xz: self.xz + o.xz,
+            yz: self.yz + o.yz,
+        }
+    }
+
+    /// `Rx I Rx^T` for a rotation about x with cosine `c`, sine `s`.
+    #[inline(always)]
+    fn rotate_x(&self, c: f64, s: f64) -> Sym3 {
+        let (cc, ss, cs) = (c * c, s * s, c * s);
+        Sym3 {
+            xx: self.xx,
+            xy: c * self.xy - s * self.xz,
+            xz: s * self.xy + c * self.xz,
+            yy: cc * self.yy - 2.0 * cs * self.yz + ss * self.zz,
+            zz: ss * self.yy + 2.0 * cs * self.yz + cc * self.zz,
+            yz: cs * (self.yy - self.zz) + (cc - ss) * self.yz,
+        }
+    }
+
+    /// `Rz I Rz^T` for a rotation about z with cosine `c`, sine `s`.
+    #[inline(always)]
+    fn rotate_z(&self, c: f64, s: f64) -> Sym3 {
+        let (cc, ss, cs) = (c * c, s * s, c * s);
+        Sym3 {
+            zz: self.zz,
+            xz: c * self.xz - s * self.yz,
+            yz: s * self.xz + c * self.yz,
+            xx: cc * self.xx - 2.0 * cs * self.xy + ss * self.yy,
+            yy: ss * self.xx + 2.0 * cs * self.xy + cc * self.yy,
+            xy: cs * (self.xx - self.yy) + (cc - ss) * self.xy,
+        }
+    }
+
+    /// The inertia about a point `-p` from the current one, for a body of mass `m` whose first
+    /// moment about the current point is `h`: `I + (2 p.h + m |p|^2) E - (p h^T + h p^T + m p p^T)`.
+    #[inline(always)]
+    fn shift(&self, p: &Vec3, h: &Vec3, m: f64) -> Sym3 {
+        let diag = 2.0 * p.dot(h) + m * p.norm_squared();
+        Sym3 {
+            xx: self.xx + diag - 2.0 * p.x * h.x - m * p.x * p.x,
+            yy: self.yy + diag - 2.0 * p.y * h.y - m * p.y * p.y,
+            zz: self.zz + diag - 2.0 * p.z * h.z - m * p.z * p.z,
+            xy: self.xy - (p.x * h.y + h.x * p.y + m * p.x * p.y),
+            xz: self.xz - (p.x * h.z + h.x * p.z + m * p.x * p.z),
+            yz: self.yz - (p.y * h.z + h.y * p.z + m * p.y * p.z),
+        }
+    }
+}
+
 /// Composite rigid body algorithm in the DH link frames.
 #[inline]
 fn crba(model: &Puma560, trig: &JointTrig) -> Mat6 {
@@ -115,7 +195,7 @@ fn crba(model: &Puma560, trig: &JointTrig) -> Mat6 {
     // in {i-1} coordinates, i.e. where joint i's axis (z through the origin) lives.
     let mut mass = 0.0;
     let mut h = Vec3::zeros();
-    let mut inertia = Mat3::zeros();
+    let mut inertia = Sym3::of(&Mat3::zeros());
     // Saved per joint for the off-diagonal pass: n = I z and f = z x h in {i-1}.
     let mut n_axis = [Vec3::zeros(); N_JOINTS];
     let mut f_axis = [Vec3::zeros(); N_JOINTS];
@@ -125,18 +205,18 @@ fn crba(model: &Puma560, trig: &JointTrig) -> Mat6 {
         // Add link i (in {i}, about its origin) to the composite of links i+1.. (already in {i}).
         mass += l.m;
         h += l.first_moment;
-        inertia += l.inertia_origin;
-        // Move the composite from {i} about o_i to {i-1} about o_{i-1}.
-        let r = crate::kinematics::link_rotation(l, c, s);
+        inertia = inertia.add(&Sym3::of(&l.inertia_origin));
+        // Rotate the composite into {i-1} axes (R_i = Rz(q) Rx(alpha)), then move it from o_i
+        // to o_{i-1}.
+        let h_rot = rot(l, c, s, &h);
         let p = link_translation(l, c, s);
-        let h_rot = r * h;
-        let i_rot = r * inertia * r.transpose();
-        let shift = Mat3::identity() * (2.0 * p.dot(&h_rot) + mass * p.norm_squared())
-            - (p * h_rot.transpose() + h_rot * p.transpose() + p * p.transpose() * mass);
-        inertia = i_rot + shift;
+        inertia = inertia
+            .rotate_x(l.cos_alpha, l.sin_alpha)
+            .rotate_z(c, s)
+            .shift(&p, &h_rot, mass);
         h = h_rot + p * mass;
-        m[(i, i)] = inertia[(2, 2)];
-        n_axis[i] = inertia.column(2).into_owned();
+        m[(i, i)] = inertia.zz;
+        n_axis[i] = Vec3::new(inertia.xz, inertia.yz, inertia.zz);
         f_axis[i] = Vec3::new(-h.y, h.x, 0.0);
     }
     // Off-diagonal: carry the spatial force of joint i's unit motion down the chain.
@@ -144,7 +224,7 @@ fn crba(model: &Puma560, trig: &JointTrig) -> Mat6 {
         let mut n = n_axis[i];
         let mut f = f_axis[i];
         for k in (0..i).rev() {
-            // From {k+1}... coordinates of frame k (joint k+1's axis frame) to frame k-1.
+            // From the axes of frame {k+1} to those of {k} (the frame of joint k's axis).
             let l = &links[k];
             let (c, s) = (trig.c[k], trig.s[k]);
             f = rot(l, c, s, &f);

@@ -9,12 +9,18 @@
 //! Every physics function is pure and allocation-free, on fixed-size nalgebra types.
 
 pub mod alloc_counter;
+pub mod child;
+pub mod clock;
+pub mod disturbance;
 pub mod dynamics;
 pub mod integrator;
 pub mod kinematics;
 pub mod messages;
 pub mod model;
 pub mod params;
+pub mod rt;
+pub mod scenario;
+pub mod topology;
 pub mod trajectory;
 
 /// A 3-vector.

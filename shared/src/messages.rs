@@ -48,6 +48,8 @@ impl TickMode {
 
 /// [`Tick::flags`] bit: the reference is Cartesian and `x_d` is valid.
 pub const TICK_FLAG_CARTESIAN: u32 = 1;
+/// [`Tick::flags`] bit: lock-step mode; the controller and the plant also wake the supervisor.
+pub const TICK_FLAG_LOCKSTEP: u32 = 2;
 
 /// Supervisor -> plant, controller: release of tick `seq` with the reference at `seq * dt`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -118,6 +120,9 @@ pub const STATE_FLAG_BRAKED: u32 = 1;
 /// [`State::flags`] bit: the voltage for this step was missing or rejected and the last one was
 /// held.
 pub const STATE_FLAG_VOLTAGE_HELD: u32 = 2;
+/// [`State::flags`] bit: the integration failed (non-finite result); the state is the last good
+/// one and the brakes are engaged.
+pub const STATE_FLAG_FAULT: u32 = 4;
 
 /// Plant -> controller, supervisor: the joint state at the end of tick `seq`'s step.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -145,6 +150,10 @@ pub struct State {
     pub flags: u32,
     /// Bit `i` set: joint `i`'s applied voltage was clipped at the limit.
     pub saturated_mask: u32,
+    /// The plant's real-time knobs, [`crate::rt::RtGranted::to_bits`].
+    pub rt_granted: u32,
+    /// Reserved, 0.
+    pub reserved: u32,
     /// Joint positions q, rad.
     pub q: [f64; N_JOINTS],
     /// Joint velocities qd, rad/s.
@@ -202,8 +211,8 @@ pub struct Voltage {
     pub compute_ns: u64,
     /// [`ControllerKind`] as `u32`.
     pub controller: u32,
-    /// Reserved, 0.
-    pub reserved: u32,
+    /// The controller's real-time knobs, [`crate::rt::RtGranted::to_bits`].
+    pub rt_granted: u32,
     /// Commanded voltage, V (before the plant's saturation).
     pub v: [f64; N_JOINTS],
     /// Sliding surface sigma = ed + Lambda e, rad/s.
@@ -226,7 +235,7 @@ impl Voltage {
             t_sent_ns: 0,
             compute_ns: 0,
             controller: controller as u32,
-            reserved: 0,
+            rt_granted: 0,
             v: [0.0; N_JOINTS],
             sigma: [0.0; N_JOINTS],
             u_eq: [0.0; N_JOINTS],
@@ -234,6 +243,82 @@ impl Voltage {
             weight_norm: 0.0,
         }
     }
+}
+
+/// What a [`DisturbanceCommand`] does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum DisturbanceOp {
+    /// Add `entry` to the profiles acting on the plant.
+    Add = 0,
+    /// Remove every profile.
+    Clear = 1,
+}
+
+/// Supervisor -> plant: change the disturbance torques acting on the plant, at run time.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("puma::DisturbanceCommand")]
+#[repr(C)]
+pub struct DisturbanceCommand {
+    /// Command number (1, 2, ...): the plant applies each once, in order.
+    pub seq: u64,
+    /// [`DisturbanceOp`] as `u32`.
+    pub op: u32,
+    /// Reserved, 0.
+    pub reserved: u32,
+    /// When the supervisor published it, CLOCK_MONOTONIC ns.
+    pub t_sent_ns: u64,
+    /// The profile (for `Add`).
+    pub entry: crate::disturbance::DisturbanceEntry,
+}
+
+/// What a [`ControllerFault`] makes the controller do (stack faults driven by the supervisor).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum ControllerFaultKind {
+    /// Stall (busy, not answering) for `value` ms when tick `start_tick` arrives.
+    Stall = 0,
+    /// Send each voltage `value` ticks late (as a command for its own tick) in
+    /// `[start_tick, end_tick)`.
+    Delay = 1,
+    /// Drop a share `value` (0..1) of the voltages in `[start_tick, end_tick)`, seeded.
+    Drop = 2,
+    /// Replace the voltage of tick `start_tick` by `value` V on every joint (NaN, inf, ...).
+    Corrupt = 3,
+}
+
+impl ControllerFaultKind {
+    /// Decode a wire value.
+    pub fn from_wire(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(Self::Stall),
+            1 => Some(Self::Delay),
+            2 => Some(Self::Drop),
+            3 => Some(Self::Corrupt),
+            _ => None,
+        }
+    }
+}
+
+/// Supervisor -> controller: a stack fault to apply to the controller's output path.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("puma::ControllerFault")]
+#[repr(C)]
+pub struct ControllerFault {
+    /// Command number (1, 2, ...).
+    pub seq: u64,
+    /// [`ControllerFaultKind`] as `u32`.
+    pub kind: u32,
+    /// Reserved, 0.
+    pub reserved: u32,
+    /// First tick affected.
+    pub start_tick: u64,
+    /// First tick no longer affected.
+    pub end_tick: u64,
+    /// The fault's parameter (ms, ticks, share or volts, see the kind).
+    pub value: f64,
+    /// Seed (drop).
+    pub seed: u64,
 }
 
 #[cfg(test)]
@@ -257,7 +342,7 @@ mod tests {
             core::mem::size_of::<Tick>(),
             8 + 4 + 4 + 3 * 8 + 3 * 48 + 24
         );
-        assert_eq!(core::mem::size_of::<State>(), 8 * 8 + 4 + 4 + 5 * 48);
+        assert_eq!(core::mem::size_of::<State>(), 8 * 8 + 4 * 4 + 5 * 48);
         assert_eq!(core::mem::size_of::<Voltage>(), 4 * 8 + 4 + 4 + 4 * 48 + 8);
     }
 

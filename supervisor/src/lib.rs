@@ -1,1 +1,20 @@
-//! Supervisor.
+//! # puma-supervisor
+//!
+//! The command users run: it generates the reference, owns the tick, runs plant and controller
+//! (in-process or as processes), computes the metrics, writes the summary and the plots.
+
+pub mod accounting;
+pub mod cli;
+pub mod commands;
+pub mod inprocess;
+pub mod metrics;
+pub mod output;
+pub mod plots;
+pub mod record;
+pub mod scenarios;
+
+/// Unit tests count allocations (the per-tick paths must not allocate).
+#[cfg(test)]
+#[global_allocator]
+static ALLOCATOR: puma_shared::alloc_counter::CountingAllocator =
+    puma_shared::alloc_counter::CountingAllocator;

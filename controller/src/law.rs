@@ -1,0 +1,83 @@
+//! The one small interface both control laws implement: state + reference in, voltage out.
+
+use crate::ansmc::Ansmc;
+use crate::smc::Smc;
+use puma_shared::integrator::JointState;
+use puma_shared::messages::ControllerKind;
+use puma_shared::trajectory::ReferenceSample;
+use puma_shared::Vec6;
+
+/// What a control law computed on one tick, with its internals for logging.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControlOutput {
+    /// Commanded voltage, V.
+    pub voltage: Vec6,
+    /// Sliding surface `sigma = ed + Lambda e`, rad/s.
+    pub sigma: Vec6,
+    /// Equivalent-control part of the command, V.
+    pub u_eq: Vec6,
+    /// Corrective part of the command, V.
+    pub corrective: Vec6,
+    /// Frobenius norm of the adaptive weights (0 for laws without any).
+    pub weight_norm: f64,
+}
+
+/// A control law: state + reference in, voltage out. Allocation-free.
+pub trait ControlLaw {
+    /// Compute the command of one tick from the measured state and the reference at the same
+    /// time. Called once per tick, in tick order.
+    fn compute(&mut self, state: &JointState, reference: &ReferenceSample) -> ControlOutput;
+    /// Forget everything learnt (weights, the previous sigma).
+    fn reset(&mut self);
+    /// Which law this is.
+    fn kind(&self) -> ControllerKind;
+}
+
+/// Either control law, dispatched statically. (One exists per process: its size does not
+/// matter, and no box keeps it a plain value.)
+#[derive(Debug, Clone, PartialEq)]
+#[allow(clippy::large_enum_variant)]
+pub enum Controller {
+    /// Adaptive neuro-sliding-mode control.
+    Ansmc(Ansmc),
+    /// Classical sliding-mode control.
+    Smc(Smc),
+}
+
+impl ControlLaw for Controller {
+    #[inline]
+    fn compute(&mut self, state: &JointState, reference: &ReferenceSample) -> ControlOutput {
+        match self {
+            Controller::Ansmc(c) => c.compute(state, reference),
+            Controller::Smc(c) => c.compute(state, reference),
+        }
+    }
+
+    fn reset(&mut self) {
+        match self {
+            Controller::Ansmc(c) => c.reset(),
+            Controller::Smc(c) => c.reset(),
+        }
+    }
+
+    fn kind(&self) -> ControllerKind {
+        match self {
+            Controller::Ansmc(c) => c.kind(),
+            Controller::Smc(c) => c.kind(),
+        }
+    }
+}
+
+/// Tracking error `e = q_d - q`, its rate `ed = qd_d - qd` and the sliding surface
+/// `sigma = ed + Lambda e` (eq. 5 for relative degree 2; eq. 30).
+#[inline]
+pub fn sliding_surface(
+    state: &JointState,
+    reference: &ReferenceSample,
+    lambda: &Vec6,
+) -> (Vec6, Vec6, Vec6) {
+    let e = reference.q - state.q;
+    let ed = reference.qd - state.qd;
+    let sigma = ed + lambda.component_mul(&e);
+    (e, ed, sigma)
+}

@@ -1,0 +1,348 @@
+//! The simulated arm and its per-tick protocol, shared by the in-process runner and the
+//! `puma-plant` process.
+//!
+//! Tick `k` (simulated time `k * dt`): integrate from the previous tick `p` to `k` with voltage
+//! `p` held (zero-order hold; normally `p = k - 1`, one RK4 step) and produce state `k`. When the
+//! supervisor skipped ticks (`k - p > 1`) the plant integrates `k - p` steps with the same held
+//! voltage, so simulated time stays `seq * dt`. Voltages are never trusted: a non-finite one is
+//! rejected (the last voltage is held), an out-of-range one saturates, a stale or out-of-order
+//! one is ignored. No NaN or inf reaches the state.
+
+use puma_shared::disturbance::{DisturbanceEntry, DisturbanceError, DisturbanceSet};
+use puma_shared::integrator::{Disturbance, JointState, PlantDynamics};
+use puma_shared::messages::{
+    State, Tick, TickMode, Voltage, NO_SEQ, STATE_FLAG_BRAKED, STATE_FLAG_FAULT,
+    STATE_FLAG_VOLTAGE_HELD,
+};
+use puma_shared::scenario::{DisturbanceChoice, Scenario};
+use puma_shared::{Vec6, N_JOINTS};
+
+/// What the plant made of a received voltage sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VoltageVerdict {
+    /// Kept; it will be applied on the next tick if it answers the previous one.
+    Accepted,
+    /// Not finite: rejected, the last voltage stays.
+    Rejected,
+    /// The same seq as the newest accepted one (a repeat): ignored, not counted.
+    Duplicate,
+    /// Older than one already accepted (stale or out of order): ignored and counted.
+    Stale,
+}
+
+/// A voltage received and not applied yet.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Pending {
+    seq: u64,
+    v: Vec6,
+    received_ns: u64,
+    sent_ns: u64,
+}
+
+/// Why a tick could not be integrated.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum PlantError {
+    /// The integration produced a non-finite state (the state was kept and the brakes engaged).
+    #[error("the integration at tick {seq} produced a non-finite state; brakes engaged")]
+    NonFinite {
+        /// The tick.
+        seq: u64,
+    },
+}
+
+/// Parameter changes applied to the plant only, from a given tick (faults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotorGainFault {
+    /// Joint index 0..6.
+    pub joint: usize,
+    /// Remaining share of the gain (e.g. 0.5 = half the torque per volt).
+    pub factor: f64,
+}
+
+/// The simulated PUMA 560.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plant {
+    dynamics: PlantDynamics,
+    dt: f64,
+    state: JointState,
+    /// Seq of the state held (`None` before tick 0).
+    seq: Option<u64>,
+    /// Voltage held over the next step (after saturation), V.
+    v_held: Vec6,
+    /// Saturated joints of `v_held`.
+    saturated: [bool; N_JOINTS],
+    /// The newest accepted voltage not applied yet.
+    pending: Option<Pending>,
+    /// Seq of the newest voltage accepted (applied or pending).
+    newest_accepted: Option<u64>,
+    disturbances: DisturbanceSet,
+    /// Gain multiplier per joint (motor faults), 1 when healthy.
+    gain_factor: Vec6,
+    braked: bool,
+    rejected: u64,
+    stale: u64,
+    rt_granted: u32,
+    fault: Option<PlantError>,
+}
+
+impl Plant {
+    /// A plant with `dynamics`, step `dt`, starting at `initial`.
+    pub fn new(dynamics: PlantDynamics, dt: f64, initial: JointState) -> Self {
+        Plant {
+            dynamics,
+            dt,
+            state: initial,
+            seq: None,
+            v_held: Vec6::zeros(),
+            saturated: [false; N_JOINTS],
+            pending: None,
+            newest_accepted: None,
+            disturbances: DisturbanceSet::new(),
+            gain_factor: Vec6::repeat(1.0),
+            braked: false,
+            rejected: 0,
+            stale: 0,
+            rt_granted: 0,
+            fault: None,
+        }
+    }
+
+    /// The plant a scenario describes, with the disturbance it names applied for the whole run.
+    pub fn from_scenario(scenario: &Scenario) -> Self {
+        let mut plant = Self::new(
+            scenario.plant_dynamics(),
+            scenario.dt_s,
+            scenario.initial_state(),
+        );
+        if let Some(entry) = scenario_disturbance(scenario) {
+            // A fresh set has room: this cannot fail.
+            let _ = plant.add_disturbance(entry);
+        }
+        plant
+    }
+
+    /// Current state.
+    pub fn state(&self) -> &JointState {
+        &self.state
+    }
+
+    /// Whether the brakes are engaged.
+    pub fn braked(&self) -> bool {
+        self.braked
+    }
+
+    /// Voltages rejected as non-finite so far.
+    pub fn rejected_voltages(&self) -> u64 {
+        self.rejected
+    }
+
+    /// Voltages ignored as stale or out of order so far.
+    pub fn stale_voltages(&self) -> u64 {
+        self.stale
+    }
+
+    /// Add a disturbance profile.
+    pub fn add_disturbance(&mut self, entry: DisturbanceEntry) -> Result<(), DisturbanceError> {
+        self.disturbances.push(entry)
+    }
+
+    /// Replace every disturbance profile.
+    pub fn set_disturbances(&mut self, set: DisturbanceSet) {
+        self.disturbances = set;
+    }
+
+    /// The disturbance profiles acting.
+    pub fn disturbances(&self) -> &DisturbanceSet {
+        &self.disturbances
+    }
+
+    /// Scale joint `joint`'s motor gain by `factor` from now on (a motor losing torque).
+    pub fn set_motor_gain_factor(&mut self, joint: usize, factor: f64) {
+        if joint < N_JOINTS && factor.is_finite() {
+            self.gain_factor[joint] = factor;
+        }
+    }
+
+    /// The plant's dynamics (e.g. to add a payload).
+    pub fn dynamics_mut(&mut self) -> &mut PlantDynamics {
+        &mut self.dynamics
+    }
+
+    /// Report the plant process's real-time knobs in every state.
+    pub fn set_rt_granted(&mut self, bits: u32) {
+        self.rt_granted = bits;
+    }
+
+    /// Take a voltage sample from the controller.
+    pub fn receive_voltage(&mut self, v: &Voltage, received_ns: u64) -> VoltageVerdict {
+        match self.newest_accepted {
+            Some(s) if v.seq == s => return VoltageVerdict::Duplicate,
+            Some(s) if v.seq < s => {
+                self.stale += 1;
+                return VoltageVerdict::Stale;
+            }
+            _ => {}
+        }
+        if !v.v.iter().all(|x| x.is_finite()) {
+            self.rejected += 1;
+            return VoltageVerdict::Rejected;
+        }
+        self.newest_accepted = Some(v.seq);
+        self.pending = Some(Pending {
+            seq: v.seq,
+            v: Vec6::from(v.v),
+            received_ns,
+            sent_ns: v.t_sent_ns,
+        });
+        VoltageVerdict::Accepted
+    }
+
+    /// Engage the brakes: V = 0 and every joint held where it is.
+    pub fn engage_brakes(&mut self) {
+        self.braked = true;
+        self.v_held = Vec6::zeros();
+        self.saturated = [false; N_JOINTS];
+        self.state.qd = Vec6::zeros();
+    }
+
+    /// The integration failure that engaged the brakes, if any (latched).
+    pub fn fault(&self) -> Option<PlantError> {
+        self.fault
+    }
+
+    /// Handle tick `tick`: integrate up to it and return state `tick.seq`. `now_ns` stamps the
+    /// sample (pass `|| 0` where time is not measured). If the integration fails the brakes are
+    /// engaged, [`Plant::fault`] says why, and the state reports the last good one with
+    /// `STATE_FLAG_FAULT`.
+    pub fn on_tick(
+        &mut self,
+        tick: &Tick,
+        t_tick_received_ns: u64,
+        now_ns: impl Fn() -> u64,
+    ) -> State {
+        let start = now_ns();
+        let k = tick.seq;
+        let mode = tick.mode();
+        if mode == Some(TickMode::SafeStop) && !self.braked {
+            self.engage_brakes();
+        }
+        let mut flags = 0;
+        let mut applied_seq = NO_SEQ;
+        let mut t_voltage_received_ns = 0;
+        match self.seq {
+            // The first tick (normally the start-up hello): the initial state, no integration.
+            None => {}
+            Some(p) if k > p => {
+                // The voltage computed from state p is the one to hold from p on, if it was
+                // sent before this tick's release (the deadline; no clock: no deadline).
+                let on_time =
+                    |v: &Pending| tick.t_release_ns == 0 || v.sent_ns <= tick.t_release_ns;
+                match self.pending {
+                    Some(v) if v.seq == p && on_time(&v) => {
+                        let (applied, saturated) = self.dynamics.saturate(&v.v);
+                        self.v_held = applied;
+                        self.saturated = saturated;
+                        applied_seq = v.seq;
+                        t_voltage_received_ns = v.received_ns;
+                        self.pending = None;
+                    }
+                    Some(v) if v.seq <= p => {
+                        // Late for its step: drop it, hold the last voltage.
+                        self.pending = None;
+                        flags |= STATE_FLAG_VOLTAGE_HELD;
+                    }
+                    _ => flags |= STATE_FLAG_VOLTAGE_HELD,
+                }
+                if self.braked {
+                    self.v_held = Vec6::zeros();
+                    self.saturated = [false; N_JOINTS];
+                } else if let Err(e) = self.integrate(p, k) {
+                    self.fault = Some(e);
+                }
+            }
+            // A repeated or older tick: report the state held, do not integrate.
+            Some(_) => {}
+        }
+        if self.seq.is_none_or(|p| k > p) {
+            self.seq = Some(k);
+        }
+        if self.braked {
+            flags |= STATE_FLAG_BRAKED;
+        }
+        if self.fault.is_some() {
+            flags |= STATE_FLAG_FAULT;
+        }
+        let held_seq = self.seq.unwrap_or(k);
+        let t = held_seq as f64 * self.dt;
+        let tau_motor = self
+            .dynamics
+            .model
+            .actuators
+            .gain
+            .component_mul(&self.gain_factor)
+            .component_mul(&self.v_held);
+        let saturated_mask =
+            self.saturated
+                .iter()
+                .enumerate()
+                .fold(0u32, |m, (i, s)| if *s { m | (1 << i) } else { m });
+        State {
+            seq: held_seq,
+            applied_voltage_seq: applied_seq,
+            t_voltage_received_ns,
+            t_tick_received_ns,
+            t_sent_ns: 0,
+            compute_ns: now_ns().saturating_sub(start),
+            rejected_voltages: self.rejected,
+            stale_voltages: self.stale,
+            flags,
+            saturated_mask,
+            rt_granted: self.rt_granted,
+            reserved: 0,
+            q: self.state.q.into(),
+            qd: self.state.qd.into(),
+            v_applied: self.v_held.into(),
+            tau_motor: tau_motor.into(),
+            disturbance: self.disturbances.torque(t).into(),
+        }
+    }
+
+    /// Integrate from tick `from` to tick `to` with the held voltage.
+    fn integrate(&mut self, from: u64, to: u64) -> Result<(), PlantError> {
+        let tau = self
+            .dynamics
+            .model
+            .actuators
+            .gain
+            .component_mul(&self.gain_factor)
+            .component_mul(&self.v_held);
+        for j in from..to {
+            let t = j as f64 * self.dt;
+            let next =
+                self.dynamics
+                    .rk4_step_torque(&self.state, &tau, &self.disturbances, t, self.dt);
+            match next {
+                Ok(s) if s.is_finite() => self.state = s,
+                _ => {
+                    self.engage_brakes();
+                    return Err(PlantError::NonFinite { seq: to });
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The disturbance a scenario's `[plant] disturbance` names, as a profile for the whole run.
+pub fn scenario_disturbance(scenario: &Scenario) -> Option<DisturbanceEntry> {
+    use puma_shared::disturbance::ProfileKind;
+    let kind = match scenario.plant.disturbance {
+        DisturbanceChoice::None => return None,
+        DisturbanceChoice::Paper => ProfileKind::Paper,
+        DisturbanceChoice::PaperLiteral => ProfileKind::PaperLiteral,
+    };
+    Some(DisturbanceEntry {
+        profile: kind as u32,
+        ..DisturbanceEntry::paper_all_joints()
+    })
+}

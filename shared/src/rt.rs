@@ -1,0 +1,182 @@
+//! The real-time knobs of one process: SCHED_FIFO priority, core pinning, mlockall, timer slack
+//! and holding `/dev/cpu_dma_latency` at 0 (PM QoS). Each is optional; a refused knob gives one
+//! warning naming it and how to grant it, and the run goes on. What was granted is reported.
+
+use serde::{Deserialize, Serialize};
+use std::fs::File;
+use std::io::Write;
+
+/// What a process asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct RtRequest {
+    /// SCHED_FIFO with this priority (1..99).
+    pub fifo_priority: Option<i32>,
+    /// Pin the process to this core.
+    pub core: Option<usize>,
+    /// Lock all current and future memory (call [`lock_memory`] after every port exists).
+    pub mlockall: bool,
+    /// Set the timer slack to 1 ns.
+    pub timer_slack: bool,
+    /// Hold `/dev/cpu_dma_latency` at 0 while the returned guard lives.
+    pub pm_qos: bool,
+}
+
+/// What the system granted; `None` where nothing was asked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct RtGranted {
+    /// SCHED_FIFO.
+    pub sched_fifo: Option<bool>,
+    /// Core pinning.
+    pub affinity: Option<bool>,
+    /// mlockall.
+    pub mlockall: Option<bool>,
+    /// Timer slack 1 ns.
+    pub timer_slack: Option<bool>,
+    /// /dev/cpu_dma_latency held at 0.
+    pub pm_qos: Option<bool>,
+}
+
+impl RtGranted {
+    /// Pack into a `u32` for a message: bit `i` = asked, bit `8 + i` = granted.
+    pub fn to_bits(&self) -> u32 {
+        let v = [
+            self.sched_fifo,
+            self.affinity,
+            self.mlockall,
+            self.timer_slack,
+            self.pm_qos,
+        ];
+        v.iter().enumerate().fold(0, |acc, (i, k)| match k {
+            Some(true) => acc | (1 << i) | (1 << (8 + i)),
+            Some(false) => acc | (1 << i),
+            None => acc,
+        })
+    }
+
+    /// Unpack [`RtGranted::to_bits`].
+    pub fn from_bits(b: u32) -> Self {
+        let k = |i: usize| (b & (1 << i) != 0).then_some(b & (1 << (8 + i)) != 0);
+        RtGranted {
+            sched_fifo: k(0),
+            affinity: k(1),
+            mlockall: k(2),
+            timer_slack: k(3),
+            pm_qos: k(4),
+        }
+    }
+}
+
+/// Keeps `/dev/cpu_dma_latency` at 0 while it lives (closing the file restores the default).
+#[derive(Debug)]
+pub struct PmQosGuard(#[allow(dead_code)] File);
+
+fn os_error() -> String {
+    std::io::Error::last_os_error().to_string()
+}
+
+/// Apply the knobs of `req` (all but mlockall) to the calling process/thread. Returns what was
+/// granted, the PM QoS guard to keep, and one warning per refused knob.
+pub fn apply(req: &RtRequest, who: &str) -> (RtGranted, Option<PmQosGuard>, Vec<String>) {
+    let mut granted = RtGranted::default();
+    let mut warnings = Vec::new();
+    if req.timer_slack {
+        // SAFETY: PR_SET_TIMERSLACK takes an unsigned long; no pointers.
+        let ok = unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) } == 0;
+        if !ok {
+            warnings.push(format!(
+                "{who}: timer slack 1 ns refused ({}); continuing with the default 50 us",
+                os_error()
+            ));
+        }
+        granted.timer_slack = Some(ok);
+    }
+    if let Some(core) = req.core {
+        let available = core_affinity::get_core_ids().unwrap_or_default();
+        let ok = available.iter().any(|c| c.id == core)
+            && core_affinity::set_for_current(core_affinity::CoreId { id: core });
+        if !ok {
+            warnings.push(format!(
+                "{who}: pinning to core {core} refused (cores available: {}); continuing unpinned",
+                available
+                    .iter()
+                    .map(|c| c.id.to_string())
+                    .collect::<Vec<_>>()
+                    .join(",")
+            ));
+        }
+        granted.affinity = Some(ok);
+    }
+    if let Some(priority) = req.fifo_priority {
+        let param = libc::sched_param {
+            sched_priority: priority,
+        };
+        // SAFETY: valid sched_param; pid 0 is the calling thread.
+        let ok = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0;
+        if !ok {
+            warnings.push(format!(
+                "{who}: SCHED_FIFO priority {priority} refused ({}); grant CAP_SYS_NICE or an rtprio limit (ulimit -r) to use it; continuing with SCHED_OTHER",
+                os_error()
+            ));
+        }
+        granted.sched_fifo = Some(ok);
+    }
+    let mut guard = None;
+    if req.pm_qos {
+        let r = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/cpu_dma_latency")
+            .and_then(|mut f| f.write_all(&0i32.to_ne_bytes()).map(|_| f));
+        match r {
+            Ok(f) => {
+                guard = Some(PmQosGuard(f));
+                granted.pm_qos = Some(true);
+            }
+            Err(e) => {
+                warnings.push(format!(
+                    "{who}: holding /dev/cpu_dma_latency at 0 refused ({e}); needs write access to it (root); continuing with the default idle states"
+                ));
+                granted.pm_qos = Some(false);
+            }
+        }
+    }
+    (granted, guard, warnings)
+}
+
+/// mlockall(MCL_CURRENT | MCL_FUTURE): call after every port exists. Returns whether it was
+/// granted and a warning if not.
+pub fn lock_memory(who: &str) -> (bool, Option<String>) {
+    // SAFETY: no pointers.
+    let ok = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0;
+    let warning = (!ok).then(|| {
+        format!(
+            "{who}: mlockall refused ({}); raise RLIMIT_MEMLOCK (ulimit -l) or grant CAP_IPC_LOCK; continuing with pageable memory",
+            os_error()
+        )
+    });
+    (ok, warning)
+}
+
+/// Set the calling thread back to SCHED_OTHER (e.g. a helper thread of an RT process).
+pub fn reset_to_normal_scheduling() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: valid sched_param.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn granted_bits_round_trip() {
+        let g = RtGranted {
+            sched_fifo: Some(true),
+            affinity: Some(false),
+            mlockall: None,
+            timer_slack: Some(true),
+            pm_qos: None,
+        };
+        assert_eq!(RtGranted::from_bits(g.to_bits()), g);
+        assert_eq!(RtGranted::from_bits(0), RtGranted::default());
+    }
+}

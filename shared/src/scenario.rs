@@ -1,0 +1,949 @@
+//! Scenario files (TOML): the reference, duration and step, plant options, controller and gains
+//! of one run. Every process of a run reads the same file.
+//!
+//! Unknown keys, wrong types and out-of-range values are errors that name the file and the key
+//! ([`ScenarioError`]); nothing falls back silently to a default.
+
+use crate::dynamics::mass_matrix;
+use crate::integrator::{JointState, PlantDynamics};
+use crate::kinematics::{IkBranch, Sign};
+use crate::messages::ControllerKind;
+use crate::model::Puma560;
+use crate::params::{MotorParams, PUMA560_MOTORS, V_MAX};
+use crate::trajectory::{Butterfly, JointElliptic, Reference};
+use crate::{Vec6, N_JOINTS};
+use serde::de::{self, Deserializer, SeqAccess, Visitor};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// A scenario file could not be used. Names the file, the key and what is accepted.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("scenario {}: {key}: {message}", file.display())]
+pub struct ScenarioError {
+    /// The file.
+    pub file: PathBuf,
+    /// The key (dotted path), or `-` for the file as a whole.
+    pub key: String,
+    /// What is wrong and what is accepted.
+    pub message: String,
+}
+
+/// A per-joint gain: one number for every joint, or an array of six.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(transparent)]
+pub struct JointGains(pub [f64; N_JOINTS]);
+
+impl JointGains {
+    /// The same value on every joint.
+    pub const fn uniform(v: f64) -> Self {
+        JointGains([v; N_JOINTS])
+    }
+
+    /// As a vector.
+    pub fn vector(&self) -> Vec6 {
+        Vec6::from(self.0)
+    }
+}
+
+impl<'de> Deserialize<'de> for JointGains {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = JointGains;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a number or an array of 6 numbers")
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<JointGains, E> {
+                Ok(JointGains::uniform(v))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<JointGains, E> {
+                Ok(JointGains::uniform(v as f64))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<JointGains, E> {
+                Ok(JointGains::uniform(v as f64))
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<JointGains, A::Error> {
+                let mut out = [0.0; N_JOINTS];
+                for (i, slot) in out.iter_mut().enumerate() {
+                    *slot = seq
+                        .next_element::<f64>()?
+                        .ok_or_else(|| de::Error::invalid_length(i, &self))?;
+                }
+                if seq.next_element::<de::IgnoredAny>()?.is_some() {
+                    return Err(de::Error::invalid_length(N_JOINTS + 1, &self));
+                }
+                Ok(JointGains(out))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// The reference trajectory of a scenario.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum ReferenceSpec {
+    /// Joint-space elliptic point-to-point motion (eq. 31).
+    JointElliptic(#[serde(with = "elliptic_spec")] JointElliptic),
+    /// Cartesian butterfly (eq. 32).
+    Butterfly(#[serde(with = "butterfly_spec")] Butterfly),
+}
+
+/// Field-by-field defaults for the joint-elliptic reference (NOTES.md values).
+mod elliptic_spec {
+    use super::*;
+    #[derive(Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Spec {
+        #[serde(default = "d_q0")]
+        q0: [f64; N_JOINTS],
+        #[serde(default = "d_qf")]
+        qf: [f64; N_JOINTS],
+        #[serde(default = "d_alpha")]
+        alpha: f64,
+        #[serde(default = "d_t0")]
+        t0_s: f64,
+        #[serde(default = "d_period")]
+        period_s: f64,
+    }
+    fn d_q0() -> [f64; N_JOINTS] {
+        JointElliptic::default().q0
+    }
+    fn d_qf() -> [f64; N_JOINTS] {
+        JointElliptic::default().qf
+    }
+    fn d_alpha() -> f64 {
+        JointElliptic::default().alpha
+    }
+    fn d_t0() -> f64 {
+        JointElliptic::default().t0_s
+    }
+    fn d_period() -> f64 {
+        JointElliptic::default().period_s
+    }
+    pub fn serialize<S: serde::Serializer>(v: &JointElliptic, s: S) -> Result<S::Ok, S::Error> {
+        Spec {
+            q0: v.q0,
+            qf: v.qf,
+            alpha: v.alpha,
+            t0_s: v.t0_s,
+            period_s: v.period_s,
+        }
+        .serialize(s)
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<JointElliptic, D::Error> {
+        let s = Spec::deserialize(d)?;
+        Ok(JointElliptic {
+            q0: s.q0,
+            qf: s.qf,
+            alpha: s.alpha,
+            t0_s: s.t0_s,
+            period_s: s.period_s,
+        })
+    }
+}
+
+/// Field-by-field defaults for the butterfly reference (eq. 32 and NOTES.md values).
+mod butterfly_spec {
+    use super::*;
+    #[derive(Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Spec {
+        #[serde(default = "d_scale")]
+        scale_m: f64,
+        #[serde(default = "d_cx")]
+        centre_x_m: f64,
+        #[serde(default = "d_cy")]
+        centre_y_m: f64,
+        #[serde(default = "d_z")]
+        z_above_shoulder_m: f64,
+        #[serde(default = "d_rate")]
+        rate_rad_per_s: f64,
+        #[serde(default = "d_sign")]
+        reach: Sign,
+        #[serde(default = "d_sign")]
+        elbow: Sign,
+    }
+    fn d_scale() -> f64 {
+        Butterfly::default().scale_m
+    }
+    fn d_cx() -> f64 {
+        Butterfly::default().centre_x_m
+    }
+    fn d_cy() -> f64 {
+        Butterfly::default().centre_y_m
+    }
+    fn d_z() -> f64 {
+        Butterfly::default().z_above_shoulder_m
+    }
+    fn d_rate() -> f64 {
+        Butterfly::default().rate_rad_per_s
+    }
+    fn d_sign() -> Sign {
+        Sign::Plus
+    }
+    pub fn serialize<S: serde::Serializer>(v: &Butterfly, s: S) -> Result<S::Ok, S::Error> {
+        Spec {
+            scale_m: v.scale_m,
+            centre_x_m: v.centre_x_m,
+            centre_y_m: v.centre_y_m,
+            z_above_shoulder_m: v.z_above_shoulder_m,
+            rate_rad_per_s: v.rate_rad_per_s,
+            reach: v.branch.reach,
+            elbow: v.branch.elbow,
+        }
+        .serialize(s)
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Butterfly, D::Error> {
+        let s = Spec::deserialize(d)?;
+        Ok(Butterfly {
+            scale_m: s.scale_m,
+            centre_x_m: s.centre_x_m,
+            centre_y_m: s.centre_y_m,
+            z_above_shoulder_m: s.z_above_shoulder_m,
+            rate_rad_per_s: s.rate_rad_per_s,
+            branch: IkBranch {
+                reach: s.reach,
+                elbow: s.elbow,
+            },
+        })
+    }
+}
+
+impl ReferenceSpec {
+    /// The trajectory.
+    pub fn reference(&self) -> Reference {
+        match self {
+            ReferenceSpec::JointElliptic(j) => Reference::JointElliptic(*j),
+            ReferenceSpec::Butterfly(b) => Reference::Butterfly(*b),
+        }
+    }
+}
+
+/// The disturbance the plant applies for the whole run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DisturbanceChoice {
+    /// None.
+    #[default]
+    None,
+    /// Eq. 29 on every joint, as NOTES.md reads it.
+    Paper,
+    /// Eq. 29 on every joint, as printed (constant second and third terms).
+    PaperLiteral,
+}
+
+/// Plant options.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSpec {
+    /// Relative error of M: the plant uses `(1 + delta_m) M_hat`.
+    #[serde(default)]
+    pub delta_m: f64,
+    /// Relative error of h: the plant uses `(1 + delta_h) h_hat`.
+    #[serde(default)]
+    pub delta_h: f64,
+    /// Amplifier limit, V.
+    #[serde(default = "default_v_max")]
+    pub v_max: f64,
+    /// Disturbance torque.
+    #[serde(default)]
+    pub disturbance: DisturbanceChoice,
+    /// Initial joint positions, rad (default: the reference at t = 0, at rest).
+    #[serde(default)]
+    pub initial_q: Option<[f64; N_JOINTS]>,
+}
+
+fn default_v_max() -> f64 {
+    V_MAX
+}
+
+impl Default for PlantSpec {
+    fn default() -> Self {
+        PlantSpec {
+            delta_m: 0.0,
+            delta_h: 0.0,
+            v_max: V_MAX,
+            disturbance: DisturbanceChoice::None,
+            initial_q: None,
+        }
+    }
+}
+
+/// Motor constants (low-confidence values, see `params`): they change the model both the plant
+/// and the controller use.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSpec {
+    /// Torque constants, N m/A.
+    #[serde(default)]
+    pub km: Option<[f64; N_JOINTS]>,
+    /// Back-EMF constants, V s/rad.
+    #[serde(default)]
+    pub ke: Option<[f64; N_JOINTS]>,
+    /// Armature resistances, ohm.
+    #[serde(default)]
+    pub ra: Option<[f64; N_JOINTS]>,
+}
+
+impl ModelSpec {
+    /// The motor constants, defaults where not given.
+    pub fn motors(&self) -> MotorParams {
+        MotorParams {
+            km: self.km.unwrap_or(PUMA560_MOTORS.km),
+            ke: self.ke.unwrap_or(PUMA560_MOTORS.ke),
+            ra: self.ra.unwrap_or(PUMA560_MOTORS.ra),
+        }
+    }
+}
+
+/// ANSMC gains (eq. 5-14).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnsmcGains {
+    /// Sliding-surface slope `alpha_i` (Lambda), 1/s.
+    #[serde(default = "ansmc_lambda")]
+    pub lambda: JointGains,
+    /// Diagonal of D in `V_dot = -sigma^T D sigma`, 1/s.
+    #[serde(default = "ansmc_d")]
+    pub d: JointGains,
+    /// Learning rate eta of the ADALINE weights.
+    #[serde(default = "ansmc_eta")]
+    pub eta: JointGains,
+}
+
+fn ansmc_lambda() -> JointGains {
+    JointGains::uniform(40.0)
+}
+fn ansmc_d() -> JointGains {
+    JointGains::uniform(200.0)
+}
+fn ansmc_eta() -> JointGains {
+    JointGains::uniform(20.0)
+}
+
+impl Default for AnsmcGains {
+    /// The gains of NOTES.md: alpha = 40, D = 200, eta = 20.
+    fn default() -> Self {
+        AnsmcGains {
+            lambda: ansmc_lambda(),
+            d: ansmc_d(),
+            eta: ansmc_eta(),
+        }
+    }
+}
+
+/// Classical SMC gains (eq. 30).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SmcGains {
+    /// Sliding-surface slope Lambda, 1/s.
+    #[serde(default = "smc_lambda")]
+    pub lambda: JointGains,
+    /// Switching gain K', V.
+    #[serde(default = "smc_k")]
+    pub k: JointGains,
+}
+
+fn smc_lambda() -> JointGains {
+    JointGains::uniform(40.0)
+}
+fn smc_k() -> JointGains {
+    JointGains([5.0, 5.0, 5.0, 30.0, 30.0, 30.0])
+}
+
+impl Default for SmcGains {
+    /// The gains of NOTES.md: Lambda = 40, K' = [5, 5, 5, 30, 30, 30] V.
+    fn default() -> Self {
+        SmcGains {
+            lambda: smc_lambda(),
+            k: smc_k(),
+        }
+    }
+}
+
+/// The controller section.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// The control law run unless the command line names another.
+    #[serde(default)]
+    pub kind: ControllerChoice,
+    /// ANSMC gains.
+    #[serde(default)]
+    pub ansmc: AnsmcGains,
+    /// SMC gains.
+    #[serde(default)]
+    pub smc: SmcGains,
+}
+
+/// A control law, as named in files and on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ControllerChoice {
+    /// Adaptive neuro-sliding-mode control.
+    #[default]
+    Ansmc,
+    /// Classical sliding-mode control.
+    Smc,
+}
+
+impl ControllerChoice {
+    /// The wire kind.
+    pub fn kind(self) -> ControllerKind {
+        match self {
+            ControllerChoice::Ansmc => ControllerKind::Ansmc,
+            ControllerChoice::Smc => ControllerKind::Smc,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    #[serde(default)]
+    name: Option<String>,
+    #[serde(default)]
+    description: Option<String>,
+    duration_s: f64,
+    #[serde(default = "default_dt")]
+    dt_s: f64,
+    #[serde(default)]
+    seed: u64,
+    reference: ReferenceSpec,
+    #[serde(default)]
+    plant: PlantSpec,
+    #[serde(default)]
+    model: ModelSpec,
+    #[serde(default)]
+    controller: ControllerSpec,
+}
+
+fn default_dt() -> f64 {
+    1e-3
+}
+
+/// A validated scenario.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Scenario {
+    /// Name (the file stem unless the file gives one).
+    pub name: String,
+    /// Free text.
+    pub description: String,
+    /// The file it came from.
+    pub path: PathBuf,
+    /// The file's text, verbatim.
+    #[serde(skip)]
+    pub source: String,
+    /// Length of the run, s of simulated time.
+    pub duration_s: f64,
+    /// Step, s.
+    pub dt_s: f64,
+    /// Seed of every random choice of the run.
+    pub seed: u64,
+    /// Reference trajectory.
+    pub reference: ReferenceSpec,
+    /// Plant options.
+    pub plant: PlantSpec,
+    /// Motor constants.
+    pub model: ModelSpec,
+    /// Controller and gains.
+    pub controller: ControllerSpec,
+}
+
+/// Largest step accepted, s.
+pub const MAX_DT_S: f64 = 0.01;
+/// Longest run accepted, s.
+pub const MAX_DURATION_S: f64 = 24.0 * 3600.0;
+
+impl Scenario {
+    /// Read and validate a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError {
+            file: path.to_path_buf(),
+            key: "-".into(),
+            message: format!("cannot read the file: {e}"),
+        })?;
+        Self::from_toml(&text, path)
+    }
+
+    /// Parse and validate scenario text; `path` names it in errors.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let err = |key: String, message: String| ScenarioError {
+            file: path.to_path_buf(),
+            key,
+            message,
+        };
+        let de = toml::Deserializer::parse(text).map_err(|e| {
+            err(
+                "-".into(),
+                format!("TOML syntax error{}", toml_detail(text, &e)),
+            )
+        })?;
+        let raw: ScenarioFile = serde_path_to_error::deserialize(de).map_err(|e| {
+            let key = e.path().to_string();
+            let inner = e.into_inner();
+            let key = if key == "." { "-".to_string() } else { key };
+            err(
+                key,
+                format!("{}{}", inner.message(), line_of(text, inner.span())),
+            )
+        })?;
+        let name = raw.name.clone().unwrap_or_else(|| {
+            path.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "scenario".into())
+        });
+        let scenario = Scenario {
+            name,
+            description: raw.description.unwrap_or_default(),
+            path: path.to_path_buf(),
+            source: text.to_string(),
+            duration_s: raw.duration_s,
+            dt_s: raw.dt_s,
+            seed: raw.seed,
+            reference: raw.reference,
+            plant: raw.plant,
+            model: raw.model,
+            controller: raw.controller,
+        };
+        scenario.validate()?;
+        Ok(scenario)
+    }
+
+    fn error(&self, key: &str, message: String) -> ScenarioError {
+        ScenarioError {
+            file: self.path.clone(),
+            key: key.to_string(),
+            message,
+        }
+    }
+
+    /// Check every value against its accepted range.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let positive = |key: &str, v: f64, max: f64, unit: &str| {
+            if v.is_finite() && v > 0.0 && v <= max {
+                Ok(())
+            } else {
+                Err(self.error(
+                    key,
+                    format!("{v} is out of range: accepted > 0 and <= {max} {unit}"),
+                ))
+            }
+        };
+        positive("duration_s", self.duration_s, MAX_DURATION_S, "s")?;
+        positive("dt_s", self.dt_s, MAX_DT_S, "s")?;
+        if self.duration_s < self.dt_s {
+            return Err(self.error(
+                "duration_s",
+                format!(
+                    "{} s is shorter than one step (dt_s = {} s)",
+                    self.duration_s, self.dt_s
+                ),
+            ));
+        }
+        let model = self.nominal_model();
+        self.validate_reference(&model)?;
+        self.validate_plant()?;
+        self.validate_model()?;
+        self.validate_gains(&model)?;
+        Ok(())
+    }
+
+    fn validate_reference(&self, model: &Puma560) -> Result<(), ScenarioError> {
+        let (lo, hi) = model.joint_limits();
+        match &self.reference {
+            ReferenceSpec::JointElliptic(j) => {
+                if !(j.alpha > 0.0 && j.alpha < 1.0) {
+                    return Err(self.error(
+                        "reference.alpha",
+                        format!("{} is out of range: accepted 0 < alpha < 1", j.alpha),
+                    ));
+                }
+                if !(j.period_s.is_finite() && j.period_s > 0.0) {
+                    return Err(self.error(
+                        "reference.period_s",
+                        format!("{} is out of range: accepted > 0 s", j.period_s),
+                    ));
+                }
+                if !(j.t0_s.is_finite() && j.t0_s >= 0.0) {
+                    return Err(self.error(
+                        "reference.t0_s",
+                        format!("{} is out of range: accepted >= 0 s", j.t0_s),
+                    ));
+                }
+                for (key, q) in [("reference.q0", &j.q0), ("reference.qf", &j.qf)] {
+                    for i in 0..N_JOINTS {
+                        if !(q[i].is_finite() && q[i] >= lo[i] && q[i] <= hi[i]) {
+                            return Err(self.error(
+                                key,
+                                format!(
+                                    "joint {} = {} rad is outside the joint limits [{:.4}, {:.4}] rad",
+                                    i + 1,
+                                    q[i],
+                                    lo[i],
+                                    hi[i]
+                                ),
+                            ));
+                        }
+                    }
+                }
+            }
+            ReferenceSpec::Butterfly(b) => {
+                for (key, v) in [
+                    ("reference.scale_m", b.scale_m),
+                    ("reference.rate_rad_per_s", b.rate_rad_per_s),
+                ] {
+                    if !(v.is_finite() && v > 0.0) {
+                        return Err(self.error(key, format!("{v} is out of range: accepted > 0")));
+                    }
+                }
+                for (key, v) in [
+                    ("reference.centre_x_m", b.centre_x_m),
+                    ("reference.centre_y_m", b.centre_y_m),
+                    ("reference.z_above_shoulder_m", b.z_above_shoulder_m),
+                ] {
+                    if !v.is_finite() {
+                        return Err(self.error(key, format!("{v} is not a finite number")));
+                    }
+                }
+                // Every point of the run must be reachable: check the whole path once.
+                let reference = self.reference.reference();
+                let ticks = self.ticks();
+                let stride = (ticks / 2000).max(1);
+                for k in (0..ticks)
+                    .step_by(stride as usize)
+                    .chain(std::iter::once(ticks - 1))
+                {
+                    let t = k as f64 * self.dt_s;
+                    if let Err(e) = reference.sample(model, t) {
+                        return Err(self.error("reference", e.to_string()));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_plant(&self) -> Result<(), ScenarioError> {
+        let p = &self.plant;
+        if !(p.delta_m.is_finite() && p.delta_m > -0.9 && p.delta_m <= 10.0) {
+            return Err(self.error(
+                "plant.delta_m",
+                format!(
+                    "{} is out of range: accepted -0.9 < delta_m <= 10",
+                    p.delta_m
+                ),
+            ));
+        }
+        if !(p.delta_h.is_finite() && p.delta_h >= -1.0 && p.delta_h <= 10.0) {
+            return Err(self.error(
+                "plant.delta_h",
+                format!(
+                    "{} is out of range: accepted -1 <= delta_h <= 10",
+                    p.delta_h
+                ),
+            ));
+        }
+        if !(p.v_max.is_finite() && p.v_max > 0.0 && p.v_max <= 1000.0) {
+            return Err(self.error(
+                "plant.v_max",
+                format!("{} is out of range: accepted 0 < v_max <= 1000 V", p.v_max),
+            ));
+        }
+        if let Some(q) = p.initial_q {
+            let (lo, hi) = Puma560::plant().joint_limits();
+            for i in 0..N_JOINTS {
+                if !(q[i].is_finite() && q[i] >= lo[i] && q[i] <= hi[i]) {
+                    return Err(self.error(
+                        "plant.initial_q",
+                        format!(
+                            "joint {} = {} rad is outside the joint limits [{:.4}, {:.4}] rad",
+                            i + 1,
+                            q[i],
+                            lo[i],
+                            hi[i]
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_model(&self) -> Result<(), ScenarioError> {
+        for (key, v) in [
+            ("model.km", self.model.km),
+            ("model.ke", self.model.ke),
+            ("model.ra", self.model.ra),
+        ] {
+            if let Some(v) = v {
+                if let Some(i) = v.iter().position(|x| !(x.is_finite() && *x > 0.0)) {
+                    return Err(self.error(
+                        key,
+                        format!("joint {} = {} is out of range: accepted > 0", i + 1, v[i]),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_gains(&self, model: &Puma560) -> Result<(), ScenarioError> {
+        let a = &self.controller.ansmc;
+        let s = &self.controller.smc;
+        for (key, g) in [
+            ("controller.ansmc.lambda", a.lambda),
+            ("controller.ansmc.d", a.d),
+            ("controller.ansmc.eta", a.eta),
+            ("controller.smc.lambda", s.lambda),
+            ("controller.smc.k", s.k),
+        ] {
+            if let Some(i) = g.0.iter().position(|x| !(x.is_finite() && *x > 0.0)) {
+                return Err(self.error(
+                    key,
+                    format!(
+                        "joint {} = {} is out of range: accepted a finite number > 0",
+                        i + 1,
+                        g.0[i]
+                    ),
+                ));
+            }
+        }
+        let limit = self.learning_rate_limit(model);
+        for i in 0..N_JOINTS {
+            if a.eta.0[i] >= limit.eta_max[i] {
+                return Err(self.error(
+                    "controller.ansmc.eta",
+                    format!(
+                        "joint {} = {} is beyond the discrete-time stability limit Ts*eta*h^2 < 2 \
+                         (h = (M_hat^-1 K)_{}{} up to {:.3} along the reference, Ts = {} s): accepted eta < {:.1} \
+                         (and below {:.1} to stay stable with this D)",
+                        i + 1,
+                        a.eta.0[i],
+                        i + 1,
+                        i + 1,
+                        limit.h_max[i],
+                        self.dt_s,
+                        limit.eta_max[i],
+                        limit.eta_practical[i]
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The ADALINE learning-rate stability limits.
+    ///
+    /// NOTES.md gives the hard discrete-time limit `Ts eta h^2 < 2` with `h = (M_hat^-1 K)_ii`
+    /// (the largest `h` along the reference is taken). Because `sigma_dot` is a backward
+    /// difference, a change of the command moves `sigma_dot + D sigma` by `(1 + Ts D) GB` times
+    /// it, which lowers the limit to `Ts eta h^2 (1 + Ts D) < 2`: on `joint-uncertain` this
+    /// predicts 32.8 for joint 3 and the loop diverges between eta = 32 and 33.
+    pub fn learning_rate_limit(&self, model: &Puma560) -> LearningRateLimit {
+        let reference = self.reference.reference();
+        let mut h_max = [0.0f64; N_JOINTS];
+        let ticks = self.ticks();
+        let stride = (ticks / 200).max(1);
+        for k in (0..ticks).step_by(stride as usize) {
+            let Ok(r) = reference.sample(model, k as f64 * self.dt_s) else {
+                continue;
+            };
+            let m = mass_matrix(model, &r.q);
+            if let Some(inv) = m.try_inverse() {
+                for i in 0..N_JOINTS {
+                    h_max[i] = h_max[i].max(inv[(i, i)] * model.actuators.gain[i]);
+                }
+            }
+        }
+        let eta_max = h_max.map(|h| 2.0 / (self.dt_s * h * h));
+        let d = self.controller.ansmc.d.0;
+        let eta_practical = core::array::from_fn(|i| eta_max[i] / (1.0 + self.dt_s * d[i]));
+        LearningRateLimit {
+            h_max,
+            eta_max,
+            eta_practical,
+        }
+    }
+
+    /// Values that are accepted but deserve a warning (printed by the supervisor).
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let limit = self.learning_rate_limit(&self.nominal_model());
+        let eta = self.controller.ansmc.eta.0;
+        for i in 0..N_JOINTS {
+            if eta[i] >= limit.eta_practical[i] {
+                out.push(format!(
+                    "scenario {}: controller.ansmc.eta: joint {} = {} is above the practical stability \
+                     limit Ts*eta*h^2*(1 + Ts*D) < 2 (eta < {:.1}); the ANSMC is expected to diverge",
+                    self.path.display(),
+                    i + 1,
+                    eta[i],
+                    limit.eta_practical[i]
+                ));
+            }
+        }
+        out
+    }
+
+    /// Number of ticks of the run: `round(duration / dt)`.
+    pub fn ticks(&self) -> u64 {
+        (self.duration_s / self.dt_s).round().max(1.0) as u64
+    }
+
+    /// The model the controller knows (nominal, with the scenario's motor constants).
+    pub fn nominal_model(&self) -> Puma560 {
+        Puma560::plant_with_motors(&self.model.motors())
+    }
+
+    /// The plant's dynamics: the nominal model with the scenario's parameter error and limit.
+    pub fn plant_dynamics(&self) -> PlantDynamics {
+        PlantDynamics {
+            model: self.nominal_model(),
+            delta_m: self.plant.delta_m,
+            delta_h: self.plant.delta_h,
+            v_max: self.plant.v_max,
+        }
+    }
+
+    /// The reference trajectory.
+    pub fn reference(&self) -> Reference {
+        self.reference.reference()
+    }
+
+    /// The initial state of the plant: at rest on `plant.initial_q`, or on the reference at t = 0.
+    pub fn initial_state(&self) -> JointState {
+        let q = match self.plant.initial_q {
+            Some(q) => Vec6::from(q),
+            None => self
+                .reference()
+                .sample(&self.nominal_model(), 0.0)
+                .map(|r| r.q)
+                .unwrap_or_else(|_| Vec6::zeros()),
+        };
+        JointState::at_rest(q)
+    }
+
+    /// Override the duration (e.g. `--duration`), re-validating it.
+    pub fn with_duration(mut self, duration_s: f64, origin: &str) -> Result<Self, ScenarioError> {
+        self.duration_s = duration_s;
+        self.validate().map_err(|mut e| {
+            if e.key == "duration_s" {
+                e.key = origin.to_string();
+            }
+            e
+        })?;
+        Ok(self)
+    }
+
+    /// The effective configuration as TOML (defaults filled in).
+    pub fn effective_toml(&self) -> String {
+        let file = ScenarioFile {
+            name: Some(self.name.clone()),
+            description: Some(self.description.clone()),
+            duration_s: self.duration_s,
+            dt_s: self.dt_s,
+            seed: self.seed,
+            reference: self.reference,
+            plant: self.plant,
+            model: self.model,
+            controller: self.controller,
+        };
+        toml::to_string(&file).unwrap_or_default()
+    }
+}
+
+/// The learning-rate limit per joint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LearningRateLimit {
+    /// Largest `(M_hat^-1 K)_ii` along the reference.
+    pub h_max: [f64; N_JOINTS],
+    /// The hard limit of NOTES.md, `2 / (Ts h_max^2)`: larger values are rejected.
+    pub eta_max: [f64; N_JOINTS],
+    /// The refined limit `2 / (Ts h_max^2 (1 + Ts D))`: larger values are accepted with a
+    /// warning (the loop is expected to diverge).
+    pub eta_practical: [f64; N_JOINTS],
+}
+
+fn line_of(text: &str, span: Option<std::ops::Range<usize>>) -> String {
+    match span {
+        Some(s) => {
+            let line = text[..s.start.min(text.len())].matches('\n').count() + 1;
+            format!(" (line {line})")
+        }
+        None => String::new(),
+    }
+}
+
+fn toml_detail(text: &str, e: &toml::de::Error) -> String {
+    format!("{}: {}", line_of(text, e.span()), e.message().trim())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MINIMAL: &str = r#"
+duration_s = 2.0
+[reference]
+kind = "joint-elliptic"
+"#;
+
+    fn parse(text: &str) -> Result<Scenario, ScenarioError> {
+        Scenario::from_toml(text, Path::new("test.toml"))
+    }
+
+    #[test]
+    fn defaults_are_the_notes_values() {
+        let s = parse(MINIMAL).unwrap();
+        assert_eq!(s.dt_s, 1e-3);
+        assert_eq!(s.controller.ansmc, AnsmcGains::default());
+        assert_eq!(s.controller.smc.k.0, [5.0, 5.0, 5.0, 30.0, 30.0, 30.0]);
+        assert_eq!(s.plant.v_max, 40.0);
+        assert_eq!(s.ticks(), 2000);
+        assert_eq!(s.name, "test");
+        // The effective configuration parses back to the same scenario.
+        let again = parse(&s.effective_toml()).unwrap();
+        assert_eq!(again.reference, s.reference);
+        assert_eq!(again.controller, s.controller);
+    }
+
+    #[test]
+    fn integers_are_accepted_for_numbers() {
+        let s = parse("duration_s = 2\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\neta = 10\n").unwrap();
+        assert_eq!(s.duration_s, 2.0);
+        assert_eq!(s.controller.ansmc.eta.0, [10.0; 6]);
+    }
+
+    #[test]
+    fn errors_name_the_file_and_key() {
+        let cases = [
+            ("duration_s = 2.0\nbogus = 1\n[reference]\nkind = \"joint-elliptic\"\n", "bogus", "unknown field `bogus`"),
+            ("duration_s = \"long\"\n[reference]\nkind = \"joint-elliptic\"\n", "duration_s", "invalid type"),
+            ("duration_s = -1.0\n[reference]\nkind = \"joint-elliptic\"\n", "duration_s", "accepted > 0"),
+            ("duration_s = 1.0\ndt_s = 0\n[reference]\nkind = \"joint-elliptic\"\n", "dt_s", "accepted > 0"),
+            ("duration_s = 1.0\n[reference]\nkind = \"spiral\"\n", "reference.kind", "unknown variant `spiral`"),
+            ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\nalpha = 1.5\n", "reference.alpha", "0 < alpha < 1"),
+            ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\neta = [1, 2]\n", "controller.ansmc.eta", "array of 6 numbers"),
+            ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\nd = -3\n", "controller.ansmc.d", "accepted a finite number > 0"),
+            ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\neta = 1000\n", "controller.ansmc.eta", "stability limit"),
+            ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller]\nkind = \"pid\"\n", "controller.kind", "unknown variant `pid`"),
+            ("duration_s = 1.0\n[reference]\nkind = \"butterfly\"\ncentre_x_m = 2.0\n", "reference", "out of the arm's reach"),
+            ("duration_s = 1.0\n[reference\n", "-", "TOML syntax error (line 2)"),
+            ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[plant]\ndisturbance = \"storm\"\n", "plant.disturbance", "unknown variant `storm`"),
+        ];
+        let mut failures = Vec::new();
+        for (text, key, needle) in cases {
+            let e = parse(text).expect_err(text);
+            let msg = e.to_string();
+            if e.key != key || !msg.contains("test.toml") || !msg.contains(needle) {
+                failures.push(format!(
+                    "{text:?}: expected key {key} and {needle:?}, got {msg}"
+                ));
+            }
+        }
+        assert!(failures.is_empty(), "{}", failures.join("\n"));
+    }
+}

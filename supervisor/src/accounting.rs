@@ -1,0 +1,372 @@
+//! The supervisor's per-tick bookkeeping of a process run: every sample stored by `seq`,
+//! deadline misses, skipped ticks, latency histograms and the events to log. Everything is
+//! allocated before the loop; the per-tick methods never allocate.
+
+use crate::record::{RunMeta, RunRecord, TickRecord};
+use hdrhistogram::Histogram;
+use puma_shared::messages::{State, Tick, Voltage, NO_SEQ};
+use serde::Serialize;
+
+/// Highest value a histogram holds, ns (100 s; larger values saturate).
+const HIST_MAX_NS: u64 = 100_000_000_000;
+
+/// Percentiles of one latency, microseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize, Default)]
+pub struct Percentiles {
+    /// Median.
+    pub p50: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// 99.9th percentile.
+    pub p999: f64,
+    /// Largest value.
+    pub max: f64,
+    /// Number of values.
+    pub count: u64,
+}
+
+/// A latency histogram in ns with µs percentiles.
+#[derive(Debug, Clone)]
+pub struct LatencyHistogram(Histogram<u64>);
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl LatencyHistogram {
+    /// An empty histogram (1 ns .. 100 s, 3 significant digits).
+    pub fn new() -> Self {
+        LatencyHistogram(Histogram::new_with_bounds(1, HIST_MAX_NS, 3).expect("valid bounds"))
+    }
+
+    /// Record a value in ns (saturating; never allocates).
+    #[inline]
+    pub fn record_ns(&mut self, ns: u64) {
+        self.0.saturating_record(ns.max(1));
+    }
+
+    /// The percentiles, µs.
+    pub fn percentiles(&self) -> Percentiles {
+        let h = &self.0;
+        let us = |v: u64| v as f64 / 1000.0;
+        if h.is_empty() {
+            return Percentiles::default();
+        }
+        Percentiles {
+            p50: us(h.value_at_quantile(0.5)),
+            p90: us(h.value_at_quantile(0.9)),
+            p99: us(h.value_at_quantile(0.99)),
+            p999: us(h.value_at_quantile(0.999)),
+            max: us(h.max()),
+            count: h.len(),
+        }
+    }
+}
+
+/// Something the log must say, recorded in the loop as a fixed-size value.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    /// Voltage `seq` did not reach the plant before the next release.
+    DeadlineMiss {
+        /// The tick whose voltage was missing.
+        seq: u64,
+        /// Consecutive misses so far.
+        run: u32,
+    },
+    /// The release came more than a period late; `count` ticks from `first` were skipped.
+    Skipped {
+        /// First skipped tick.
+        first: u64,
+        /// How many.
+        count: u64,
+    },
+    /// State `seq` did not arrive before the next release.
+    StateMissing {
+        /// The tick.
+        seq: u64,
+    },
+}
+
+/// Bookkeeping of one run.
+pub struct Accountant {
+    ticks: Vec<Option<Tick>>,
+    states: Vec<Option<State>>,
+    voltages: Vec<Option<Voltage>>,
+    /// Release time of each released tick, ns (0: not released).
+    releases: Vec<u64>,
+    /// Wake latency of the supervisor at each release.
+    pub wake: LatencyHistogram,
+    /// Release -> state published.
+    pub state: LatencyHistogram,
+    /// Release -> voltage received by the plant.
+    pub loop_latency: LatencyHistogram,
+    /// Plant compute time per tick.
+    pub plant_compute: LatencyHistogram,
+    /// Controller compute time per tick.
+    pub controller_compute: LatencyHistogram,
+    /// Ticks released (published).
+    pub released: u64,
+    /// Ticks skipped (their release came more than a period late).
+    pub skipped: u64,
+    /// Released ticks whose voltage the plant applied on time (from `State::applied_voltage_seq`).
+    pub voltages_applied: u64,
+    /// Released ticks whose voltage the plant did not get in time (authoritative count).
+    pub deadline_misses: u64,
+    /// Current run of consecutive misses (fast path: the supervisor's own view at each release).
+    pub consecutive_misses: u32,
+    /// Longest run of consecutive misses.
+    pub max_consecutive_misses: u32,
+    /// Seq of the newest state accounted.
+    last_state_seq: Option<u64>,
+    /// Seq of the previous released tick (the one whose voltage the next state reports).
+    released_seqs: Vec<u64>,
+    /// States whose seq went backwards or repeated (must stay 0).
+    pub reordered_states: u64,
+    events: Vec<Event>,
+    /// Events that did not fit the preallocated log.
+    pub events_dropped: u64,
+}
+
+/// Capacity of the event log.
+const MAX_EVENTS: usize = 8192;
+
+impl Accountant {
+    /// Room for `ticks` ticks (plus the final accounting tick).
+    pub fn new(ticks: u64) -> Self {
+        let n = ticks as usize + 2;
+        Accountant {
+            ticks: vec![None; n],
+            states: vec![None; n],
+            voltages: vec![None; n],
+            releases: vec![0; n],
+            wake: LatencyHistogram::new(),
+            state: LatencyHistogram::new(),
+            loop_latency: LatencyHistogram::new(),
+            plant_compute: LatencyHistogram::new(),
+            controller_compute: LatencyHistogram::new(),
+            released: 0,
+            skipped: 0,
+            voltages_applied: 0,
+            deadline_misses: 0,
+            consecutive_misses: 0,
+            max_consecutive_misses: 0,
+            last_state_seq: None,
+            released_seqs: Vec::with_capacity(n),
+            reordered_states: 0,
+            events: Vec::with_capacity(MAX_EVENTS),
+            events_dropped: 0,
+        }
+    }
+
+    #[inline]
+    fn event(&mut self, e: Event) {
+        if self.events.len() < self.events.capacity() {
+            self.events.push(e);
+        } else {
+            self.events_dropped += 1;
+        }
+    }
+
+    /// The events recorded.
+    pub fn events(&self) -> &[Event] {
+        &self.events
+    }
+
+    /// Tick `t` was published (released at `release_ns`, 0 without a clock). Repeats of the
+    /// start-up hello are not counted again.
+    #[inline]
+    pub fn released(&mut self, t: &Tick, release_ns: u64) {
+        let i = t.seq as usize;
+        if i < self.ticks.len() && self.ticks[i].is_none() {
+            self.ticks[i] = Some(*t);
+            self.releases[i] = release_ns;
+            self.released += 1;
+            self.released_seqs.push(t.seq);
+        }
+    }
+
+    /// `count` ticks from `first` were skipped.
+    #[inline]
+    pub fn skip(&mut self, first: u64, count: u64) {
+        self.skipped += count;
+        self.event(Event::Skipped { first, count });
+    }
+
+    /// A voltage sample arrived.
+    #[inline]
+    pub fn voltage(&mut self, v: &Voltage) {
+        let i = v.seq as usize;
+        if i < self.voltages.len() {
+            if self.voltages[i].is_none() {
+                self.controller_compute.record_ns(v.compute_ns);
+            }
+            self.voltages[i] = Some(*v);
+        }
+    }
+
+    /// Whether voltage `seq` was received in time for a release at `deadline_ns` (0: no clock).
+    #[inline]
+    pub fn has_voltage(&self, seq: u64, deadline_ns: u64) -> bool {
+        match self.voltages.get(seq as usize).copied().flatten() {
+            Some(v) => deadline_ns == 0 || v.t_sent_ns <= deadline_ns,
+            None => false,
+        }
+    }
+
+    /// Whether state `seq` was received.
+    #[inline]
+    pub fn has_state(&self, seq: u64) -> bool {
+        self.states.get(seq as usize).is_some_and(|s| s.is_some())
+    }
+
+    /// A state sample arrived: the authoritative account of the previous released tick's voltage.
+    #[inline]
+    pub fn state(&mut self, s: &State) {
+        if let Some(last) = self.last_state_seq {
+            if s.seq < last {
+                self.reordered_states += 1;
+                return;
+            }
+            if s.seq == last {
+                // A repeated hello answer.
+                return;
+            }
+        }
+        let i = s.seq as usize;
+        if i >= self.states.len() {
+            return;
+        }
+        self.states[i] = Some(*s);
+        let release = self.releases[i];
+        if release != 0 {
+            self.state.record_ns(s.t_sent_ns.saturating_sub(release));
+        }
+        self.plant_compute.record_ns(s.compute_ns);
+        if let Some(prev) = self.last_state_seq {
+            // The voltage of the previous released tick was due for this step.
+            if s.applied_voltage_seq == prev && s.applied_voltage_seq != NO_SEQ {
+                self.voltages_applied += 1;
+                let r = self.releases[prev as usize];
+                if r != 0 && s.t_voltage_received_ns != 0 {
+                    self.loop_latency
+                        .record_ns(s.t_voltage_received_ns.saturating_sub(r));
+                }
+            } else {
+                self.deadline_misses += 1;
+            }
+        }
+        self.last_state_seq = Some(s.seq);
+    }
+
+    /// The supervisor's fast view at a release: was voltage `seq` in time? Updates the run of
+    /// consecutive misses and returns it.
+    #[inline]
+    pub fn check_deadline(&mut self, seq: u64, deadline_ns: u64) -> u32 {
+        if self.has_voltage(seq, deadline_ns) {
+            self.consecutive_misses = 0;
+        } else {
+            self.consecutive_misses += 1;
+            self.max_consecutive_misses = self.max_consecutive_misses.max(self.consecutive_misses);
+            let run = self.consecutive_misses;
+            self.event(Event::DeadlineMiss { seq, run });
+            if !self.has_state(seq) {
+                self.event(Event::StateMissing { seq });
+            }
+        }
+        self.consecutive_misses
+    }
+
+    /// The seq of the state accounted last.
+    pub fn last_state_seq(&self) -> Option<u64> {
+        self.last_state_seq
+    }
+
+    /// The record of the run: every tick `< ticks` that was released, with its state and voltage.
+    pub fn into_record(self, meta: RunMeta, ticks: u64) -> RunRecord {
+        let mut record = RunRecord::with_capacity(meta, ticks as usize);
+        for i in 0..(ticks as usize).min(self.ticks.len()) {
+            if let (Some(tick), Some(state)) = (self.ticks[i], self.states[i]) {
+                record.ticks.push(TickRecord {
+                    tick,
+                    state,
+                    voltage: self.voltages[i],
+                });
+            }
+        }
+        record
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use puma_shared::alloc_counter::count_allocations;
+    use puma_shared::messages::{ControllerKind, TickMode};
+    use puma_shared::trajectory::ReferenceSample;
+    use puma_shared::Vec6;
+
+    fn tick(k: u64) -> Tick {
+        let r = ReferenceSample {
+            q: Vec6::zeros(),
+            qd: Vec6::zeros(),
+            qdd: Vec6::zeros(),
+            cartesian: None,
+        };
+        Tick::new(k, TickMode::Run, k * 1_000_000, &r)
+    }
+
+    fn state(k: u64, applied: u64) -> State {
+        State {
+            seq: k,
+            applied_voltage_seq: applied,
+            t_voltage_received_ns: 0,
+            t_tick_received_ns: 0,
+            t_sent_ns: 0,
+            compute_ns: 10,
+            rejected_voltages: 0,
+            stale_voltages: 0,
+            flags: 0,
+            saturated_mask: 0,
+            rt_granted: 0,
+            reserved: 0,
+            q: [0.0; 6],
+            qd: [0.0; 6],
+            v_applied: [0.0; 6],
+            tau_motor: [0.0; 6],
+            disturbance: [0.0; 6],
+        }
+    }
+
+    #[test]
+    fn every_released_tick_is_accounted_and_nothing_allocates() {
+        let mut a = Accountant::new(100);
+        let (_, n) = count_allocations(|| {
+            for k in 0..10u64 {
+                a.released(&tick(k), 0);
+                // Voltage 4 is missing.
+                if k != 4 {
+                    a.voltage(&Voltage::zeroed(k, ControllerKind::Ansmc));
+                }
+                let applied = if k == 0 || k == 5 { NO_SEQ } else { k - 1 };
+                a.state(&state(k, applied));
+                a.check_deadline(k, 0);
+            }
+            // Final accounting tick.
+            a.released(&tick(10), 0);
+            a.state(&state(10, 9));
+        });
+        assert_eq!(n, 0);
+        assert_eq!(a.released, 11);
+        assert_eq!(a.voltages_applied + a.deadline_misses, a.released - 1);
+        assert_eq!(a.deadline_misses, 1);
+        assert_eq!(a.max_consecutive_misses, 1);
+        assert_eq!(a.events(), &[Event::DeadlineMiss { seq: 4, run: 1 }]);
+        // The counter really counts in this test binary.
+        let (_, n) = count_allocations(|| std::hint::black_box(vec![0u8; 8]));
+        assert_eq!(n, 1);
+    }
+}

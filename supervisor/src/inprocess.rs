@@ -1,0 +1,81 @@
+//! The in-process runner: reference -> controller -> plant, tick by tick, with exactly the code
+//! the separate processes run (`Plant::on_tick`, `ControllerNode::on_state`), deterministic.
+
+use crate::record::{RunMeta, RunRecord, TickRecord};
+use puma_controller::ControllerNode;
+use puma_plant::{Plant, PlantError};
+use puma_shared::messages::{Tick, TickMode};
+use puma_shared::scenario::{ControllerChoice, Scenario};
+use puma_shared::trajectory::TrajectoryError;
+
+/// Why an in-process run stopped early.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InprocessError {
+    /// The reference could not be evaluated.
+    #[error("reference: {0}")]
+    Reference(#[from] TrajectoryError),
+    /// The plant failed.
+    #[error("plant: {0}")]
+    Plant(#[from] PlantError),
+}
+
+/// Simulated time of tick `k`, ns.
+pub fn sim_time_ns(k: u64, dt_s: f64) -> u64 {
+    k * dt_ns(dt_s)
+}
+
+/// The step in whole nanoseconds.
+pub fn dt_ns(dt_s: f64) -> u64 {
+    (dt_s * 1e9).round() as u64
+}
+
+/// The tick `k` of a scenario: the reference at `k * dt`, mode `Hello` for the first tick.
+pub fn make_tick(
+    scenario: &Scenario,
+    model: &puma_shared::Puma560,
+    reference: &puma_shared::trajectory::Reference,
+    k: u64,
+) -> Result<Tick, TrajectoryError> {
+    let r = reference.sample(model, k as f64 * scenario.dt_s)?;
+    let mode = if k == 0 {
+        TickMode::Hello
+    } else {
+        TickMode::Run
+    };
+    Ok(Tick::new(k, mode, sim_time_ns(k, scenario.dt_s), &r))
+}
+
+/// Run a scenario in one process with `controller`; returns every tick's samples.
+pub fn run(scenario: &Scenario, controller: ControllerChoice) -> Result<RunRecord, InprocessError> {
+    let model = scenario.nominal_model();
+    let reference = scenario.reference();
+    let mut plant = Plant::from_scenario(scenario);
+    let mut node = ControllerNode::from_scenario(scenario, Some(controller));
+    let ticks = scenario.ticks();
+    let meta = RunMeta {
+        scenario: scenario.name.clone(),
+        controller: controller.kind(),
+        mode: "inprocess".into(),
+        dt_s: scenario.dt_s,
+        seed: scenario.seed,
+        cartesian: reference.is_cartesian(),
+    };
+    let mut record = RunRecord::with_capacity(meta, ticks as usize);
+    for k in 0..ticks {
+        let tick = make_tick(scenario, &model, &reference, k)?;
+        let state = plant.on_tick(&tick, 0, || 0);
+        if let Some(e) = plant.fault() {
+            return Err(e.into());
+        }
+        let voltage = node.on_state(&tick, &state, 0, || 0).voltage().copied();
+        if let Some(v) = &voltage {
+            plant.receive_voltage(v, 0);
+        }
+        record.ticks.push(TickRecord {
+            tick,
+            state,
+            voltage,
+        });
+    }
+    Ok(record)
+}

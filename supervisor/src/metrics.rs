@@ -1,0 +1,355 @@
+//! The numbers that compare the controllers (NOTES.md, "Metrics that separate the controllers"),
+//! computed from a [`RunRecord`] alone, and the readable tables printed after a run.
+//!
+//! - tracking: RMS and max of `e = q_d - q` per joint; for Cartesian references the wrist-centre
+//!   distance to the butterfly point, mm;
+//! - control, on the voltage applied to the motors over each step (after saturation, as the
+//!   plant reports it): peak `|V|`, share of steps in saturation, energy `sum V^2 dt`, total
+//!   variation `sum |V_k - V_(k-1)| / duration`, and the RMS of the part of V above 50 Hz
+//!   (rustfft, Parseval).
+
+use crate::record::RunRecord;
+use puma_shared::{Puma560, N_JOINTS};
+use rustfft::num_complex::Complex;
+use rustfft::FftPlanner;
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+
+/// Cut-off of the chattering measure, Hz.
+pub const HF_CUTOFF_HZ: f64 = 50.0;
+
+/// Tracking metrics.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Tracking {
+    /// RMS of `e` per joint, rad.
+    pub rms_rad: [f64; N_JOINTS],
+    /// Max of `|e|` per joint, rad.
+    pub max_rad: [f64; N_JOINTS],
+    /// RMS of the wrist-centre error, mm (null for joint-space references).
+    pub cartesian_rms_mm: Option<f64>,
+    /// Max of the wrist-centre error, mm (null for joint-space references).
+    pub cartesian_max_mm: Option<f64>,
+}
+
+/// Control-effort metrics, on the applied voltage.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Control {
+    /// Peak `|V|` per joint, V.
+    pub peak_abs_v: [f64; N_JOINTS],
+    /// Share of steps with the joint's voltage clipped at the limit, 0..1.
+    pub saturated_fraction: [f64; N_JOINTS],
+    /// `sum V^2 dt` per joint, V^2 s.
+    pub energy_v2s: [f64; N_JOINTS],
+    /// `sum |V_k - V_(k-1)| / duration` per joint, V/s.
+    pub total_variation_v_per_s: [f64; N_JOINTS],
+    /// RMS of the part of V above 50 Hz per joint, V.
+    pub hf_rms_v: [f64; N_JOINTS],
+}
+
+impl Control {
+    /// Total variation summed over the joints, V/s.
+    pub fn total_variation_sum(&self) -> f64 {
+        self.total_variation_v_per_s.iter().sum()
+    }
+
+    /// Energy summed over the joints, V^2 s.
+    pub fn energy_sum(&self) -> f64 {
+        self.energy_v2s.iter().sum()
+    }
+}
+
+/// The tracking error of a record.
+pub fn tracking(record: &RunRecord, model: &Puma560) -> Tracking {
+    let n = record.ticks.len().max(1) as f64;
+    let mut sq = [0.0; N_JOINTS];
+    let mut max = [0.0f64; N_JOINTS];
+    let mut cart_sq = 0.0;
+    let mut cart_max = 0.0f64;
+    let mut cart_n = 0usize;
+    for k in 0..record.ticks.len() {
+        let e = record.error(k);
+        for i in 0..N_JOINTS {
+            sq[i] += e[i] * e[i];
+            max[i] = max[i].max(e[i].abs());
+        }
+        if let Some((desired, actual)) = record.wrist_centres(model, k) {
+            let d_mm = (desired - actual).norm() * 1e3;
+            cart_sq += d_mm * d_mm;
+            cart_max = cart_max.max(d_mm);
+            cart_n += 1;
+        }
+    }
+    let cartesian = record.meta.cartesian && cart_n > 0;
+    Tracking {
+        rms_rad: sq.map(|s| (s / n).sqrt()),
+        max_rad: max,
+        cartesian_rms_mm: cartesian.then(|| (cart_sq / cart_n as f64).sqrt()),
+        cartesian_max_mm: cartesian.then_some(cart_max),
+    }
+}
+
+/// RMS of the part of `signal` (sampled every `dt` s) above `cutoff_hz`, by FFT and Parseval.
+pub fn high_frequency_rms(signal: &[f64], dt: f64, cutoff_hz: f64) -> f64 {
+    let n = signal.len();
+    if n < 2 {
+        return 0.0;
+    }
+    let mut buf: Vec<Complex<f64>> = signal.iter().map(|&x| Complex::new(x, 0.0)).collect();
+    FftPlanner::new().plan_fft_forward(n).process(&mut buf);
+    let df = 1.0 / (n as f64 * dt);
+    let power: f64 = buf
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| (*k.min(&(n - k))) as f64 * df > cutoff_hz)
+        .map(|(_, c)| c.norm_sqr())
+        .sum();
+    power.sqrt() / n as f64
+}
+
+/// The control-effort metrics of a record.
+pub fn control(record: &RunRecord) -> Control {
+    let dt = record.meta.dt_s;
+    let duration = record.duration_s().max(dt);
+    let series: Vec<([f64; N_JOINTS], u32)> =
+        record.applied_voltages().map(|(_, v, m)| (v, m)).collect();
+    let steps = series.len().max(1) as f64;
+    let mut c = Control {
+        peak_abs_v: [0.0; N_JOINTS],
+        saturated_fraction: [0.0; N_JOINTS],
+        energy_v2s: [0.0; N_JOINTS],
+        total_variation_v_per_s: [0.0; N_JOINTS],
+        hf_rms_v: [0.0; N_JOINTS],
+    };
+    for i in 0..N_JOINTS {
+        let v: Vec<f64> = series.iter().map(|(v, _)| v[i]).collect();
+        let saturated = series.iter().filter(|(_, m)| m & (1 << i) != 0).count();
+        c.peak_abs_v[i] = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        c.saturated_fraction[i] = saturated as f64 / steps;
+        c.energy_v2s[i] = v.iter().map(|x| x * x * dt).sum();
+        c.total_variation_v_per_s[i] =
+            v.windows(2).map(|w| (w[1] - w[0]).abs()).sum::<f64>() / duration;
+        c.hf_rms_v[i] = high_frequency_rms(&v, dt, HF_CUTOFF_HZ);
+    }
+    c
+}
+
+/// The first keys of `summary.json` (later keys are added by other parts of the supervisor).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Control law.
+    pub controller: String,
+    /// `inprocess`, `lockstep` or `realtime`.
+    pub mode: String,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Step, s.
+    pub dt_s: f64,
+    /// Simulated duration, s.
+    pub duration_s: f64,
+    /// Seed.
+    pub seed: u64,
+    /// Tracking metrics.
+    pub tracking: Tracking,
+    /// Control metrics.
+    pub control: Control,
+}
+
+impl RunSummary {
+    /// Compute the summary of a record.
+    pub fn of(record: &RunRecord, model: &Puma560) -> Self {
+        RunSummary {
+            scenario: record.meta.scenario.clone(),
+            controller: record.meta.controller.name().to_string(),
+            mode: record.meta.mode.clone(),
+            ticks: record.ticks.len() as u64,
+            dt_s: record.meta.dt_s,
+            duration_s: record.duration_s(),
+            seed: record.meta.seed,
+            tracking: tracking(record, model),
+            control: control(record),
+        }
+    }
+
+    /// Largest per-joint RMS error, rad.
+    pub fn worst_rms(&self) -> f64 {
+        self.tracking.rms_rad.iter().fold(0.0, |m, x| m.max(*x))
+    }
+
+    /// Largest per-joint max error, rad.
+    pub fn worst_max(&self) -> f64 {
+        self.tracking.max_rad.iter().fold(0.0, |m, x| m.max(*x))
+    }
+
+    /// A readable table of the summary.
+    pub fn table(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "{} · {} · {} · {} ticks of {} ms ({:.3} s)",
+            self.scenario,
+            self.controller.to_uppercase(),
+            self.mode,
+            self.ticks,
+            self.dt_s * 1e3,
+            self.duration_s
+        );
+        let _ = writeln!(
+            s,
+            "{:<24}{}",
+            "",
+            (1..=N_JOINTS)
+                .map(|j| format!("{:>11}", format!("joint {j}")))
+                .collect::<String>()
+        );
+        let row = |s: &mut String, name: &str, v: &[f64; N_JOINTS], scale: f64, prec: usize| {
+            let _ = writeln!(
+                s,
+                "{:<24}{}",
+                name,
+                v.iter()
+                    .map(|x| format!("{:>11.*}", prec, x * scale))
+                    .collect::<String>()
+            );
+        };
+        row(&mut s, "rms error (mrad)", &self.tracking.rms_rad, 1e3, 4);
+        row(&mut s, "max error (mrad)", &self.tracking.max_rad, 1e3, 4);
+        row(&mut s, "peak |V| (V)", &self.control.peak_abs_v, 1.0, 2);
+        row(
+            &mut s,
+            "saturated (%)",
+            &self.control.saturated_fraction,
+            100.0,
+            2,
+        );
+        row(&mut s, "energy (V^2 s)", &self.control.energy_v2s, 1.0, 1);
+        row(
+            &mut s,
+            "total variation (V/s)",
+            &self.control.total_variation_v_per_s,
+            1.0,
+            1,
+        );
+        row(
+            &mut s,
+            "rms above 50 Hz (V)",
+            &self.control.hf_rms_v,
+            1.0,
+            4,
+        );
+        if let (Some(rms), Some(max)) = (
+            self.tracking.cartesian_rms_mm,
+            self.tracking.cartesian_max_mm,
+        ) {
+            let _ = writeln!(s, "wrist-centre error: rms {rms:.4} mm, max {max:.4} mm");
+        }
+        s
+    }
+}
+
+/// The paper's comparison of two runs (ANSMC first, SMC second), with ratios `b / a`.
+pub fn comparison_table(a: &RunSummary, b: &RunSummary) -> String {
+    let name_a = a.controller.to_uppercase();
+    let name_b = b.controller.to_uppercase();
+    let mut s = String::new();
+    let _ = writeln!(s, "{} · {} vs {} · {}", a.scenario, name_a, name_b, a.mode);
+    let _ = writeln!(
+        s,
+        "{:<34}{:>14}{:>14}{:>12}",
+        "",
+        name_a,
+        name_b,
+        format!("{name_b}/{name_a}")
+    );
+    let mut row = |name: &str, x: f64, y: f64, prec: usize| {
+        let ratio = if x != 0.0 {
+            format!("{:.2}x", y / x)
+        } else {
+            "-".into()
+        };
+        let _ = writeln!(
+            s,
+            "{:<34}{:>14.*}{:>14.*}{:>12}",
+            name, prec, x, prec, y, ratio
+        );
+    };
+    row(
+        "worst-joint rms error (mrad)",
+        a.worst_rms() * 1e3,
+        b.worst_rms() * 1e3,
+        4,
+    );
+    row(
+        "worst-joint max error (mrad)",
+        a.worst_max() * 1e3,
+        b.worst_max() * 1e3,
+        4,
+    );
+    if let (Some(x), Some(y)) = (a.tracking.cartesian_rms_mm, b.tracking.cartesian_rms_mm) {
+        row("wrist-centre rms error (mm)", x, y, 4);
+    }
+    if let (Some(x), Some(y)) = (a.tracking.cartesian_max_mm, b.tracking.cartesian_max_mm) {
+        row("wrist-centre max error (mm)", x, y, 4);
+    }
+    let max6 = |v: &[f64; N_JOINTS]| v.iter().fold(0.0f64, |m, x| m.max(*x));
+    let sum6 = |v: &[f64; N_JOINTS]| v.iter().sum::<f64>();
+    row(
+        "chattering: total variation (V/s)",
+        sum6(&a.control.total_variation_v_per_s),
+        sum6(&b.control.total_variation_v_per_s),
+        1,
+    );
+    row(
+        "chattering: max rms > 50 Hz (V)",
+        max6(&a.control.hf_rms_v),
+        max6(&b.control.hf_rms_v),
+        4,
+    );
+    row(
+        "energy, all joints (V^2 s)",
+        sum6(&a.control.energy_v2s),
+        sum6(&b.control.energy_v2s),
+        1,
+    );
+    row(
+        "peak |V| (V)",
+        max6(&a.control.peak_abs_v),
+        max6(&b.control.peak_abs_v),
+        2,
+    );
+    row(
+        "saturated steps, worst joint (%)",
+        max6(&a.control.saturated_fraction) * 100.0,
+        max6(&b.control.saturated_fraction) * 100.0,
+        2,
+    );
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn high_frequency_rms_separates_frequencies() {
+        let dt = 1e-3;
+        let n = 8000;
+        let sine = |f: f64, a: f64| {
+            (0..n)
+                .map(|k| a * (2.0 * std::f64::consts::PI * f * k as f64 * dt).sin())
+                .collect::<Vec<_>>()
+        };
+        let hf = high_frequency_rms(&sine(125.0, 2.0), dt, 50.0);
+        assert!((hf - 2.0 / 2f64.sqrt()).abs() < 1e-9, "{hf}");
+        let lf = high_frequency_rms(&sine(5.0, 2.0), dt, 50.0);
+        assert!(lf < 1e-9, "{lf}");
+        // A constant has no high-frequency content.
+        assert!(high_frequency_rms(&vec![3.0; n], dt, 50.0) < 1e-12);
+        // Alternating +-1 every sample (500 Hz): all of it is above 50 Hz.
+        let alt: Vec<f64> = (0..n)
+            .map(|k| if k % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        assert!((high_frequency_rms(&alt, dt, 50.0) - 1.0).abs() < 1e-9);
+    }
+}

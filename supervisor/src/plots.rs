@@ -1,0 +1,1422 @@
+//! Figures of a run, like the paper's: desired vs actual joint positions, tracking errors,
+//! control voltages, the wrist-centre path of the Cartesian (butterfly) reference and its
+//! error, and side-by-side comparisons of two runs (e.g. ANSMC vs SMC) of one scenario.
+//!
+//! Everything is drawn with `plotters` into PNG files. The font (DejaVu Sans) is embedded in the
+//! binary and registered with plotters' `ab_glyph` support, so no system font is needed.
+//!
+//! The plots are robust to degenerate data: no tick at all or a single one (an empty figure
+//! saying "no data" is written), constant signals (the y range is padded), NaN values (skipped,
+//! the line is broken there) and huge values (ranges are clamped to stay finite). Long series
+//! are decimated for drawing (min/max per pixel column), which keeps the envelope of a
+//! chattering signal.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use plotters::style::{register_font, FontStyle};
+use puma_shared::messages::ControllerKind;
+use puma_shared::{Puma560, N_JOINTS};
+
+use crate::record::RunRecord;
+
+/// Why a figure could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The output directory cannot be used.
+    #[error("cannot write plots into {path}: {source}")]
+    Io {
+        /// The directory or file concerned.
+        path: PathBuf,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Drawing or encoding the figure failed (this includes failing to save the PNG file).
+    #[error("cannot draw {path}: {message}")]
+    Draw {
+        /// The figure file being written.
+        path: PathBuf,
+        /// What plotters reported.
+        message: String,
+    },
+    /// The embedded font could not be loaded.
+    #[error("the embedded plot font could not be loaded (while writing {path})")]
+    Font {
+        /// The figure file being written.
+        path: PathBuf,
+    },
+}
+
+/// The embedded font, registered as plotters' "sans-serif".
+const FONT_BYTES: &[u8] = include_bytes!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/assets/DejaVuSans.ttf"
+));
+/// Family name the font is registered under.
+const FONT: &str = "sans-serif";
+
+/// Register the embedded font once; `false` if it could not be parsed.
+fn font_ready() -> bool {
+    static READY: OnceLock<bool> = OnceLock::new();
+    *READY.get_or_init(|| register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Look.
+
+/// Size of the six-panel figures, px.
+const GRID_SIZE: (u32, u32) = (1600, 1200);
+/// Size of the single-panel time figures, px.
+const WIDE_SIZE: (u32, u32) = (1600, 700);
+/// Size of the x-y path figures, px.
+const PATH_SIZE: (u32, u32) = (1400, 1200);
+/// Height of the header (title and legend), px.
+const HEADER_H: u32 = 100;
+const TITLE_FONT: u32 = 28;
+const LEGEND_FONT: u32 = 22;
+const PANEL_TITLE_FONT: u32 = 24;
+const AXIS_DESC_FONT: u32 = 20;
+const TICK_FONT: u32 = 18;
+const LINE_W: u32 = 2;
+/// Largest magnitude plotted; beyond it values are clamped (keeps every range finite).
+const MAX_ABS: f64 = 1e150;
+/// Relative margin added on each side of a data range.
+const MARGIN: f64 = 0.05;
+
+const BLUE_C: RGBColor = RGBColor(31, 101, 180);
+const RED_C: RGBColor = RGBColor(214, 39, 40);
+const GRID_BOLD: RGBColor = RGBColor(200, 200, 200);
+
+/// `c` drawn with opacity `alpha` over white.
+fn over_white(c: RGBColor, alpha: f64) -> RGBAColor {
+    let mix = |v: u8| (f64::from(v) * alpha + 255.0 * (1.0 - alpha)).round() as u8;
+    RGBAColor(mix(c.0), mix(c.1), mix(c.2), 1.0)
+}
+
+/// How one line is drawn.
+#[derive(Debug, Clone, Copy)]
+struct LineStyle {
+    color: RGBAColor,
+    width: u32,
+    dashed: bool,
+}
+
+impl LineStyle {
+    fn desired() -> Self {
+        LineStyle {
+            color: BLACK.to_rgba(),
+            width: LINE_W,
+            dashed: true,
+        }
+    }
+
+    fn actual() -> Self {
+        LineStyle {
+            color: BLUE_C.to_rgba(),
+            width: LINE_W,
+            dashed: false,
+        }
+    }
+
+    /// The second run of a comparison: light (as if semi-transparent over the white
+    /// background, but opaque, so a dense chattering band does not darken where it overlaps
+    /// itself); it is drawn first, under the other run.
+    fn other() -> Self {
+        LineStyle {
+            color: over_white(RED_C, 0.6),
+            width: LINE_W,
+            dashed: false,
+        }
+    }
+}
+
+/// A line of a panel: points in data units (NaN coordinates break the line).
+struct Line {
+    points: Vec<(f64, f64)>,
+    style: LineStyle,
+}
+
+/// One panel of a figure.
+struct Panel {
+    /// Panel title (`None` for single-panel figures, whose header says it all).
+    title: Option<String>,
+    x_desc: String,
+    y_desc: String,
+    /// Drawn in order (the last one is on top).
+    lines: Vec<Line>,
+}
+
+/// An entry of a figure's legend.
+struct LegendEntry {
+    label: String,
+    style: LineStyle,
+}
+
+// ---------------------------------------------------------------------------------------------
+// Public API.
+
+/// Plots of one run, like the paper's figures. Writes into `dir` (which must exist) and returns
+/// the paths written:
+/// - `joints.png`: desired (black dashed) vs actual (blue) joint positions q_d, q (rad) over
+///   time (s), one panel per joint (3 rows x 2 columns);
+/// - `errors.png`: tracking error e = q_d - q per joint over time, in mrad when it is small;
+/// - `voltages.png`: the voltage applied to each motor over time (V);
+/// - `butterfly.png` (Cartesian runs only): the wrist-centre path in the x-y plane, desired vs
+///   actual, mm, equal aspect ratio;
+/// - `cartesian_error.png` (Cartesian runs only): the wrist-centre distance |x_d - x| (mm) over
+///   time.
+///
+/// A record with no tick (or one) gives figures that say "no data" rather than an error.
+pub fn plot_run(record: &RunRecord, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
+    check_dir(dir)?;
+    let meta = &record.meta;
+    let who = format!("{} · {}", meta.scenario, controller_label(meta.controller));
+    let t_range = time_range(&[record]);
+    let mut written = Vec::new();
+
+    // Joint positions.
+    let path = dir.join("joints.png");
+    let desired = joint_series(record, |r, k| r.ticks[k].tick.q_d);
+    let actual = joint_series(record, |r, k| r.ticks[k].state.q);
+    let panels = (0..N_JOINTS)
+        .map(|j| Panel {
+            title: Some(format!("joint {}", j + 1)),
+            x_desc: "t (s)".into(),
+            y_desc: "q (rad)".into(),
+            lines: vec![
+                Line {
+                    points: actual[j].clone(),
+                    style: LineStyle::actual(),
+                },
+                Line {
+                    points: desired[j].clone(),
+                    style: LineStyle::desired(),
+                },
+            ],
+        })
+        .collect::<Vec<_>>();
+    let legend = [
+        LegendEntry {
+            label: "desired q_d".into(),
+            style: LineStyle::desired(),
+        },
+        LegendEntry {
+            label: "actual q".into(),
+            style: LineStyle::actual(),
+        },
+    ];
+    grid_figure(
+        &path,
+        &format!("{who} · desired vs actual joint positions"),
+        &legend,
+        &panels,
+        t_range,
+    )?;
+    written.push(path);
+
+    // Tracking errors.
+    let path = dir.join("errors.png");
+    let errors = error_series(record);
+    let (scale, unit) = error_unit(&[&errors]);
+    let panels = (0..N_JOINTS)
+        .map(|j| Panel {
+            title: Some(format!("joint {}", j + 1)),
+            x_desc: "t (s)".into(),
+            y_desc: format!("e ({unit})"),
+            lines: vec![Line {
+                points: scaled(&errors[j], scale),
+                style: LineStyle::actual(),
+            }],
+        })
+        .collect::<Vec<_>>();
+    let legend = [LegendEntry {
+        label: "e = q_d - q".into(),
+        style: LineStyle::actual(),
+    }];
+    grid_figure(
+        &path,
+        &format!("{who} · joint tracking errors"),
+        &legend,
+        &panels,
+        t_range,
+    )?;
+    written.push(path);
+
+    // Voltages.
+    let path = dir.join("voltages.png");
+    let volts = voltage_series(record);
+    let panels = (0..N_JOINTS)
+        .map(|j| Panel {
+            title: Some(format!("joint {}", j + 1)),
+            x_desc: "t (s)".into(),
+            y_desc: "V (V)".into(),
+            lines: vec![Line {
+                points: volts[j].clone(),
+                style: LineStyle::actual(),
+            }],
+        })
+        .collect::<Vec<_>>();
+    let legend = [LegendEntry {
+        label: "applied voltage".into(),
+        style: LineStyle::actual(),
+    }];
+    grid_figure(
+        &path,
+        &format!("{who} · motor voltages"),
+        &legend,
+        &panels,
+        t_range,
+    )?;
+    written.push(path);
+
+    if meta.cartesian {
+        let model = Puma560::plant();
+        let paths = cartesian_paths(record, &model);
+
+        let path = dir.join("butterfly.png");
+        let legend = [
+            LegendEntry {
+                label: "desired".into(),
+                style: LineStyle::desired(),
+            },
+            LegendEntry {
+                label: "actual".into(),
+                style: LineStyle::actual(),
+            },
+        ];
+        let lines = vec![
+            Line {
+                points: paths.actual,
+                style: LineStyle::actual(),
+            },
+            Line {
+                points: paths.desired,
+                style: LineStyle::desired(),
+            },
+        ];
+        path_figure(
+            &path,
+            &format!("{who} · wrist-centre path, x-y plane"),
+            &legend,
+            lines,
+        )?;
+        written.push(path);
+
+        let path = dir.join("cartesian_error.png");
+        let legend = [LegendEntry {
+            label: "|x_d - x|".into(),
+            style: LineStyle::actual(),
+        }];
+        let panel = Panel {
+            title: None,
+            x_desc: "t (s)".into(),
+            y_desc: "|x_d - x| (mm)".into(),
+            lines: vec![Line {
+                points: paths.distance,
+                style: LineStyle::actual(),
+            }],
+        };
+        single_figure(
+            &path,
+            &format!("{who} · wrist-centre position error"),
+            &legend,
+            &panel,
+            t_range,
+        )?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// Side-by-side comparison of two runs of the same scenario (e.g. ANSMC vs SMC) on the same
+/// axes, with a legend naming each run by its controller. Writes into `dir` (which must exist)
+/// and returns the paths written:
+/// - `compare-voltages.png`: both runs' applied voltages per joint (6 panels);
+/// - `compare-errors.png`: both runs' tracking errors per joint (6 panels);
+/// - `compare-butterfly.png` (if either run is Cartesian): the desired wrist-centre path and
+///   both actual paths, x-y plane, mm, equal aspect ratio.
+///
+/// The ANSMC is drawn in blue on top, the SMC in semi-transparent red underneath (its voltage
+/// chatters into a dense band that must not hide the ANSMC line). Two runs of the same law are
+/// told apart by a suffix, the first in blue.
+pub fn plot_compare(a: &RunRecord, b: &RunRecord, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
+    check_dir(dir)?;
+    let runs = compare_order(a, b);
+    let scenario = if a.meta.scenario == b.meta.scenario {
+        a.meta.scenario.clone()
+    } else {
+        format!("{} / {}", a.meta.scenario, b.meta.scenario)
+    };
+    let who = format!("{scenario} · {} vs {}", runs[0].label, runs[1].label);
+    let t_range = time_range(&[a, b]);
+    // Drawn bottom first: the run in the "other" style, then the one in blue.
+    let draw_order = [1usize, 0];
+    let legend = runs
+        .iter()
+        .map(|r| LegendEntry {
+            label: r.label.clone(),
+            style: r.style,
+        })
+        .collect::<Vec<_>>();
+    let mut written = Vec::new();
+
+    // Voltages.
+    let path = dir.join("compare-voltages.png");
+    let volts = [
+        voltage_series(runs[0].record),
+        voltage_series(runs[1].record),
+    ];
+    let panels = (0..N_JOINTS)
+        .map(|j| Panel {
+            title: Some(format!("joint {}", j + 1)),
+            x_desc: "t (s)".into(),
+            y_desc: "V (V)".into(),
+            lines: draw_order
+                .iter()
+                .map(|&i| Line {
+                    points: volts[i][j].clone(),
+                    style: runs[i].style,
+                })
+                .collect(),
+        })
+        .collect::<Vec<_>>();
+    grid_figure(
+        &path,
+        &format!("{who} · motor voltages"),
+        &legend,
+        &panels,
+        t_range,
+    )?;
+    written.push(path);
+
+    // Tracking errors.
+    let path = dir.join("compare-errors.png");
+    let errors = [error_series(runs[0].record), error_series(runs[1].record)];
+    let (scale, unit) = error_unit(&[&errors[0], &errors[1]]);
+    let panels = (0..N_JOINTS)
+        .map(|j| Panel {
+            title: Some(format!("joint {}", j + 1)),
+            x_desc: "t (s)".into(),
+            y_desc: format!("e ({unit})"),
+            lines: draw_order
+                .iter()
+                .map(|&i| Line {
+                    points: scaled(&errors[i][j], scale),
+                    style: runs[i].style,
+                })
+                .collect(),
+        })
+        .collect::<Vec<_>>();
+    grid_figure(
+        &path,
+        &format!("{who} · joint tracking errors e = q_d - q"),
+        &legend,
+        &panels,
+        t_range,
+    )?;
+    written.push(path);
+
+    if a.meta.cartesian || b.meta.cartesian {
+        let path = dir.join("compare-butterfly.png");
+        let model = Puma560::plant();
+        let paths = [
+            cartesian_paths(runs[0].record, &model),
+            cartesian_paths(runs[1].record, &model),
+        ];
+        // The desired path of the first run that has one.
+        let desired = if paths[0].desired.iter().any(|p| p.0.is_finite()) {
+            paths[0].desired.clone()
+        } else {
+            paths[1].desired.clone()
+        };
+        let mut lines = draw_order
+            .iter()
+            .map(|&i| Line {
+                points: paths[i].actual.clone(),
+                style: runs[i].style,
+            })
+            .collect::<Vec<_>>();
+        lines.push(Line {
+            points: desired,
+            style: LineStyle::desired(),
+        });
+        let mut legend_path = vec![LegendEntry {
+            label: "desired".into(),
+            style: LineStyle::desired(),
+        }];
+        legend_path.extend(runs.iter().map(|r| LegendEntry {
+            label: r.label.clone(),
+            style: r.style,
+        }));
+        path_figure(
+            &path,
+            &format!("{who} · wrist-centre path, x-y plane"),
+            &legend_path,
+            lines,
+        )?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Data extraction.
+
+/// Upper-case name of a control law, for titles and legends.
+fn controller_label(kind: ControllerKind) -> String {
+    kind.name().to_uppercase()
+}
+
+/// A run of a comparison with its legend label and style.
+struct CompareRun<'a> {
+    record: &'a RunRecord,
+    label: String,
+    style: LineStyle,
+}
+
+/// The two runs, the one to draw in blue (on top) first: the ANSMC if there is exactly one.
+fn compare_order<'a>(a: &'a RunRecord, b: &'a RunRecord) -> [CompareRun<'a>; 2] {
+    let (first, second) = if a.meta.controller != ControllerKind::Ansmc
+        && b.meta.controller == ControllerKind::Ansmc
+    {
+        (b, a)
+    } else {
+        (a, b)
+    };
+    let (mut l1, mut l2) = (
+        controller_label(first.meta.controller),
+        controller_label(second.meta.controller),
+    );
+    if l1 == l2 {
+        l1.push_str(" (1)");
+        l2.push_str(" (2)");
+    }
+    [
+        CompareRun {
+            record: first,
+            label: l1,
+            style: LineStyle::actual(),
+        },
+        CompareRun {
+            record: second,
+            label: l2,
+            style: LineStyle::other(),
+        },
+    ]
+}
+
+/// `dir` must be an existing directory.
+fn check_dir(dir: &Path) -> Result<(), PlotError> {
+    match std::fs::metadata(dir) {
+        Ok(m) if m.is_dir() => Ok(()),
+        Ok(_) => Err(PlotError::Io {
+            path: dir.to_path_buf(),
+            source: std::io::Error::new(std::io::ErrorKind::NotADirectory, "not a directory"),
+        }),
+        Err(source) => Err(PlotError::Io {
+            path: dir.to_path_buf(),
+            source,
+        }),
+    }
+}
+
+/// Per joint, `(t, f(record, k)[j])` for every tick.
+fn joint_series(
+    record: &RunRecord,
+    f: impl Fn(&RunRecord, usize) -> [f64; N_JOINTS],
+) -> Vec<Vec<(f64, f64)>> {
+    let mut out = (0..N_JOINTS)
+        .map(|_| Vec::with_capacity(record.ticks.len()))
+        .collect::<Vec<_>>();
+    for k in 0..record.ticks.len() {
+        let t = record.time(k);
+        let v = f(record, k);
+        for j in 0..N_JOINTS {
+            out[j].push((t, v[j]));
+        }
+    }
+    out
+}
+
+/// Per joint, the tracking error `q_d - q`, rad.
+fn error_series(record: &RunRecord) -> Vec<Vec<(f64, f64)>> {
+    joint_series(record, |r, k| r.error(k).into())
+}
+
+/// Per joint, the applied voltage, V.
+fn voltage_series(record: &RunRecord) -> Vec<Vec<(f64, f64)>> {
+    let mut out = (0..N_JOINTS)
+        .map(|_| Vec::with_capacity(record.ticks.len()))
+        .collect::<Vec<_>>();
+    for (t, v, _) in record.applied_voltages() {
+        for j in 0..N_JOINTS {
+            out[j].push((t, v[j]));
+        }
+    }
+    out
+}
+
+/// Scale of the error axis: mrad when every error is below 0.1 rad.
+fn error_unit(sets: &[&Vec<Vec<(f64, f64)>>]) -> (f64, &'static str) {
+    let max = sets
+        .iter()
+        .flat_map(|s| s.iter())
+        .flat_map(|s| s.iter())
+        .map(|p| p.1.abs())
+        .filter(|v| v.is_finite())
+        .fold(0.0f64, f64::max);
+    if max < 0.1 {
+        (1e3, "mrad")
+    } else {
+        (1.0, "rad")
+    }
+}
+
+fn scaled(points: &[(f64, f64)], scale: f64) -> Vec<(f64, f64)> {
+    points.iter().map(|&(t, v)| (t, v * scale)).collect()
+}
+
+/// The wrist-centre paths of a Cartesian run, mm.
+struct CartesianPaths {
+    /// Desired (x, y).
+    desired: Vec<(f64, f64)>,
+    /// Actual (x, y).
+    actual: Vec<(f64, f64)>,
+    /// (t, |x_d - x|).
+    distance: Vec<(f64, f64)>,
+}
+
+fn cartesian_paths(record: &RunRecord, model: &Puma560) -> CartesianPaths {
+    let n = record.ticks.len();
+    let mut p = CartesianPaths {
+        desired: Vec::with_capacity(n),
+        actual: Vec::with_capacity(n),
+        distance: Vec::with_capacity(n),
+    };
+    for k in 0..n {
+        let t = record.time(k);
+        match record.wrist_centres(model, k) {
+            Some((d, a)) => {
+                p.desired.push((d.x * 1e3, d.y * 1e3));
+                p.actual.push((a.x * 1e3, a.y * 1e3));
+                p.distance.push((t, (d - a).norm() * 1e3));
+            }
+            None => {
+                // A tick without a Cartesian reference breaks the lines.
+                p.desired.push((f64::NAN, f64::NAN));
+                p.actual.push((f64::NAN, f64::NAN));
+                p.distance.push((t, f64::NAN));
+            }
+        }
+    }
+    p
+}
+
+/// The time axis covering every tick of `records` (tick `k` covers `[t_k, t_k + dt)`), s.
+fn time_range(records: &[&RunRecord]) -> (f64, f64) {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for r in records {
+        let dt = r.meta.dt_s;
+        let dt = if dt.is_finite() && dt > 0.0 { dt } else { 0.0 };
+        for k in 0..r.ticks.len() {
+            let t = r.time(k);
+            if t.is_finite() {
+                lo = lo.min(t);
+                hi = hi.max(t + dt);
+            }
+        }
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let (lo, hi) = (lo.clamp(-MAX_ABS, MAX_ABS), hi.clamp(-MAX_ABS, MAX_ABS));
+    if hi - lo > 0.0 {
+        (lo, hi)
+    } else {
+        // A single instant: a window around it.
+        let pad = records
+            .iter()
+            .map(|r| r.meta.dt_s)
+            .find(|d| d.is_finite() && *d > 0.0)
+            .unwrap_or(1.0)
+            .max(lo.abs() * 1e-9);
+        (lo - pad, hi + pad)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Ranges, ticks, decimation.
+
+/// Clamp a value into the plotted range of magnitudes (NaN stays NaN).
+fn clamp_value(v: f64) -> f64 {
+    if v.is_nan() {
+        v
+    } else {
+        v.clamp(-MAX_ABS, MAX_ABS)
+    }
+}
+
+/// `(min, max)` of the finite values, `None` if there is none.
+fn finite_bounds(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+    values
+        .filter(|v| v.is_finite())
+        .map(clamp_value)
+        .fold(None, |acc, v| match acc {
+            None => Some((v, v)),
+            Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
+        })
+}
+
+/// An axis range from data bounds: a margin on each side, padded if of zero width, finite.
+fn padded_range(bounds: Option<(f64, f64)>) -> (f64, f64) {
+    let Some((lo, hi)) = bounds else {
+        return (-1.0, 1.0);
+    };
+    let width = hi - lo;
+    let scale = lo.abs().max(hi.abs());
+    let (lo, hi) = if width > scale * 1e-9 && width > f64::MIN_POSITIVE {
+        (lo - MARGIN * width, hi + MARGIN * width)
+    } else {
+        // Constant (or numerically constant) signal.
+        let pad = if scale > 0.0 { scale * MARGIN } else { 1.0 };
+        (lo - pad, hi + pad)
+    };
+    (lo.max(-2.0 * MAX_ABS), hi.min(2.0 * MAX_ABS))
+}
+
+/// Label of an axis tick: as many decimals as the tick step needs, scientific notation for very
+/// large or very small magnitudes.
+fn tick_label(v: f64, range: (f64, f64), n_labels: usize) -> String {
+    let span = range.1 - range.0;
+    let mag = range.0.abs().max(range.1.abs());
+    let scientific = mag >= 1e6 || (mag > 0.0 && mag < 1e-3);
+    let format = |x: f64, d: usize| {
+        if scientific {
+            format!("{x:.d$e}")
+        } else {
+            format!("{x:.d$}")
+        }
+    };
+    // As many digits as the tick values plotters will label need (the same for all of them).
+    let needed = |x: f64| {
+        (0..12usize)
+            .find(|&d| {
+                format(x, d)
+                    .parse::<f64>()
+                    .is_ok_and(|y| (y - x).abs() <= span.abs() * 1e-6)
+            })
+            .unwrap_or(12)
+    };
+    let digits = RangedCoordf64::from(range.0..range.1)
+        .key_points(n_labels)
+        .into_iter()
+        .chain(std::iter::once(v))
+        .map(needed)
+        .max()
+        .unwrap_or(0);
+    if v == 0.0 && scientific {
+        return "0".into();
+    }
+    let s = format(v, digits);
+    // No "-0".
+    if s.trim_start_matches('-')
+        .chars()
+        .all(|c| c == '0' || c == '.')
+    {
+        s.trim_start_matches('-').to_string()
+    } else {
+        s
+    }
+}
+
+/// The finite runs of a line (a NaN or infinite point breaks it), clamped to the plotted
+/// magnitudes.
+fn segments(points: &[(f64, f64)]) -> Vec<Vec<(f64, f64)>> {
+    let mut out = Vec::new();
+    let mut current: Vec<(f64, f64)> = Vec::new();
+    for &(x, y) in points {
+        if x.is_finite() && y.is_finite() {
+            current.push((clamp_value(x), clamp_value(y)));
+        } else if !current.is_empty() {
+            out.push(std::mem::take(&mut current));
+        }
+    }
+    if !current.is_empty() {
+        out.push(current);
+    }
+    out
+}
+
+/// Decimation in pixels: consecutive duplicates dropped and, with `columns` (time series), the
+/// points of one pixel column reduced to the first, the lowest, the highest and the last, in
+/// their order. What is drawn is unchanged (the envelope of a chattering signal is kept), with
+/// at most four points per column.
+fn compress(px: &[(i32, i32)], columns: bool) -> Vec<(i32, i32)> {
+    let mut out: Vec<(i32, i32)> = Vec::with_capacity(px.len().min(8192));
+    let mut i = 0;
+    while i < px.len() {
+        let mut j = i;
+        if columns {
+            while j + 1 < px.len() && px[j + 1].0 == px[i].0 {
+                j += 1;
+            }
+        }
+        let run = &px[i..=j];
+        let (mut lo, mut hi) = (0, 0);
+        for (k, p) in run.iter().enumerate() {
+            if p.1 < run[lo].1 {
+                lo = k;
+            }
+            if p.1 > run[hi].1 {
+                hi = k;
+            }
+        }
+        let (first, second) = if lo <= hi { (lo, hi) } else { (hi, lo) };
+        for k in [0, first, second, run.len() - 1] {
+            if out.last() != Some(&run[k]) {
+                out.push(run[k]);
+            }
+        }
+        i = j + 1;
+    }
+    out
+}
+
+/// Dash length and gap of the dashed lines, px.
+const DASH: (f64, f64) = (10.0, 8.0);
+
+/// A polyline (pixel coordinates, not rounded) cut into dashes `on` px long separated by
+/// `off` px gaps, measured along the line.
+fn dashes(px: &[(f64, f64)], (on, off): (f64, f64)) -> Vec<Vec<(f64, f64)>> {
+    let mut out = Vec::new();
+    let mut current: Vec<(f64, f64)> = px.first().copied().into_iter().collect();
+    let mut solid = true;
+    // Length left in the current dash or gap.
+    let mut left = on;
+    for w in px.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let d = (b.0 - a.0).hypot(b.1 - a.1);
+        let mut s = 0.0;
+        while d - s > left {
+            s += left;
+            let f = s / d;
+            current.push((a.0 + (b.0 - a.0) * f, a.1 + (b.1 - a.1) * f));
+            if solid {
+                out.push(std::mem::take(&mut current));
+                left = off;
+            } else {
+                // `current` now holds the first point of the next dash.
+                left = on;
+            }
+            solid = !solid;
+        }
+        left -= d - s;
+        if solid {
+            current.push(b);
+        }
+    }
+    if solid && current.len() > 1 {
+        out.push(current);
+    }
+    out
+}
+
+/// Round pixel coordinates (kept well inside `i32`).
+fn round_px(px: &[(f64, f64)]) -> Vec<(i32, i32)> {
+    let r = |v: f64| v.clamp(-1e6, 1e6).round() as i32;
+    px.iter().map(|p| (r(p.0), r(p.1))).collect()
+}
+
+// ---------------------------------------------------------------------------------------------
+// Drawing.
+
+type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+type DResult<T> = DrawResult<T, BitMapBackend<'static>>;
+
+/// Run `draw` on a fresh white bitmap of `size` and save it to `path`.
+fn render(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&Area<'_>) -> DResult<()>,
+) -> Result<(), PlotError> {
+    if !font_ready() {
+        return Err(PlotError::Font {
+            path: path.to_path_buf(),
+        });
+    }
+    let to_err = |e: DrawingAreaErrorKind<_>| PlotError::Draw {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(to_err)?;
+    draw(&root).map_err(to_err)?;
+    root.present().map_err(to_err)?;
+    Ok(())
+}
+
+/// Split off the header, draw the title and the legend in it, return the rest.
+fn header<'a>(root: &Area<'a>, title: &str, legend: &[LegendEntry]) -> DResult<Area<'a>> {
+    let (head, body) = root.split_vertically(HEADER_H);
+    let (w, _) = head.dim_in_pixel();
+    let title_style = TextStyle::from((FONT, TITLE_FONT).into_font())
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Center, VPos::Top));
+    head.draw_text(title, &title_style, (w as i32 / 2, 14))?;
+
+    let text = TextStyle::from((FONT, LEGEND_FONT).into_font())
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Left, VPos::Center));
+    let sample = 56;
+    let gap = 12;
+    let sep = 48;
+    let mut widths = Vec::with_capacity(legend.len());
+    for e in legend {
+        widths.push(head.estimate_text_size(&e.label, &text)?.0 as i32);
+    }
+    let total: i32 =
+        widths.iter().map(|tw| sample + gap + tw).sum::<i32>() + sep * (legend.len() as i32 - 1);
+    let mut x = (w as i32 - total).max(0) / 2;
+    let y = 70;
+    for (e, tw) in legend.iter().zip(widths) {
+        let style = LineStyle {
+            width: e.style.width + 1,
+            ..e.style
+        };
+        let pts = [
+            (f64::from(x), f64::from(y)),
+            (f64::from(x + sample), f64::from(y)),
+        ];
+        stroke_styled(&head, &pts, style, false)?;
+        head.draw_text(&e.label, &text, (x + sample + gap, y))?;
+        x += sample + gap + tw + sep;
+    }
+    Ok(body)
+}
+
+/// A figure of six time panels (3 rows x 2 columns).
+fn grid_figure(
+    path: &Path,
+    title: &str,
+    legend: &[LegendEntry],
+    panels: &[Panel],
+    t_range: (f64, f64),
+) -> Result<(), PlotError> {
+    render(path, GRID_SIZE, |root| {
+        let body = header(root, title, legend)?;
+        let cols = 2;
+        let rows = panels.len().div_ceil(cols);
+        // The same label area on every panel, so that the time axes line up.
+        let mut label_w = 0;
+        for panel in panels {
+            label_w = label_w.max(y_label_area(root, panel_y_range(panel), Y_LABELS)?);
+        }
+        for (area, panel) in body.split_evenly((rows, cols)).iter().zip(panels) {
+            time_panel(area, panel, t_range, label_w)?;
+        }
+        Ok(())
+    })
+}
+
+/// A figure of one time panel.
+fn single_figure(
+    path: &Path,
+    title: &str,
+    legend: &[LegendEntry],
+    panel: &Panel,
+    t_range: (f64, f64),
+) -> Result<(), PlotError> {
+    render(path, WIDE_SIZE, |root| {
+        let body = header(root, title, legend)?;
+        let label_w = y_label_area(root, panel_y_range(panel), Y_LABELS)?;
+        time_panel(&body, panel, t_range, label_w)
+    })
+}
+
+/// The chart type of every panel.
+type Chart<'a> = ChartContext<'a, BitMapBackend<'a>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// Draw a pixel polyline (coordinates of `area`) `width` px wide. Wide lines are drawn as
+/// shifted copies of a 1 px line: plotters fills wide paths as one polygon, which goes wrong on
+/// zigzags (a chattering voltage) and on sharp turns.
+fn stroke(area: &Area<'_>, px: &[(i32, i32)], style: LineStyle) -> DResult<()> {
+    match px.len() {
+        0 => return Ok(()),
+        1 => {
+            let r = style.width.max(2);
+            return area.draw(&Circle::new(px[0], r, style.color.filled()));
+        }
+        _ => {}
+    }
+    let offsets: &[(i32, i32)] = match style.width {
+        0 | 1 => &[(0, 0)],
+        2 => &[(0, 0), (1, 0), (0, 1)],
+        _ => &[(0, 0), (1, 0), (0, 1), (-1, 0), (0, -1)],
+    };
+    for &(dx, dy) in offsets {
+        let shifted = px.iter().map(|p| (p.0 + dx, p.1 + dy)).collect::<Vec<_>>();
+        area.draw(&PathElement::new(shifted, style.color.stroke_width(1)))?;
+    }
+    Ok(())
+}
+
+/// Draw a polyline (pixel coordinates of `area`, not rounded), dashed or solid; `columns`
+/// decimates it by pixel column (time series).
+fn stroke_styled(
+    area: &Area<'_>,
+    px: &[(f64, f64)],
+    style: LineStyle,
+    columns: bool,
+) -> DResult<()> {
+    if style.dashed && px.len() > 1 {
+        for dash in dashes(px, DASH) {
+            stroke(area, &compress(&round_px(&dash), columns), style)?;
+        }
+        Ok(())
+    } else {
+        stroke(area, &compress(&round_px(px), columns), style)
+    }
+}
+
+/// Draw the lines of a panel, in order, into a built chart; `time_series` decimates by pixel
+/// column.
+fn draw_lines(chart: &Chart<'_>, lines: &[Line], time_series: bool) -> DResult<()> {
+    let area = chart.plotting_area().strip_coord_spec();
+    let base = area.get_base_pixel();
+    // The chart's mapping, in floating point (plotters rounds every point to a pixel, which
+    // would break the dash lengths of dense lines).
+    let (xr, yr) = (chart.x_range(), chart.y_range());
+    let c0 = chart.backend_coord(&(xr.start, yr.start));
+    let c1 = chart.backend_coord(&(xr.end, yr.end));
+    let sx = f64::from(c1.0 - c0.0) / (xr.end - xr.start);
+    let sy = f64::from(c1.1 - c0.1) / (yr.end - yr.start);
+    let to_px = |p: &(f64, f64)| {
+        (
+            f64::from(c0.0 - base.0) + (p.0 - xr.start) * sx,
+            f64::from(c0.1 - base.1) + (p.1 - yr.start) * sy,
+        )
+    };
+    for line in lines {
+        for seg in segments(&line.points) {
+            let px = seg.iter().map(to_px).collect::<Vec<_>>();
+            stroke_styled(&area, &px, line.style, time_series)?;
+        }
+    }
+    Ok(())
+}
+
+/// Whether the panel has any finite point to draw.
+fn has_data(lines: &[Line]) -> bool {
+    lines
+        .iter()
+        .any(|l| l.points.iter().any(|p| p.0.is_finite() && p.1.is_finite()))
+}
+
+/// "no data" in the middle of the plotting area.
+fn no_data(chart: &Chart<'_>) -> DResult<()> {
+    let area = chart.plotting_area().strip_coord_spec();
+    let (w, h) = area.dim_in_pixel();
+    let style = TextStyle::from((FONT, PANEL_TITLE_FONT).into_font())
+        .color(&RGBColor(120, 120, 120))
+        .pos(Pos::new(HPos::Center, VPos::Center));
+    area.draw_text("no data", &style, (w as i32 / 2, h as i32 / 2))
+}
+
+/// Axis labels and grid of a chart.
+fn mesh(
+    chart: &mut Chart<'_>,
+    x_desc: &str,
+    y_desc: &str,
+    x_range: (f64, f64),
+    y_range: (f64, f64),
+    n_labels: (usize, usize),
+) -> DResult<()> {
+    let fx = move |v: &f64| tick_label(*v, x_range, n_labels.0);
+    let fy = move |v: &f64| tick_label(*v, y_range, n_labels.1);
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .x_labels(n_labels.0)
+        .y_labels(n_labels.1)
+        .x_label_formatter(&fx)
+        .y_label_formatter(&fy)
+        .axis_desc_style((FONT, AXIS_DESC_FONT))
+        .label_style((FONT, TICK_FONT))
+        .bold_line_style(GRID_BOLD)
+        .light_line_style(TRANSPARENT)
+        .axis_style(BLACK.stroke_width(1))
+        .draw()
+}
+
+/// Number of tick labels asked for on the time axis and on the y axis of time panels.
+const T_LABELS: usize = 8;
+const Y_LABELS: usize = 6;
+
+/// The y range of a time panel: its data with a margin.
+fn panel_y_range(panel: &Panel) -> (f64, f64) {
+    padded_range(finite_bounds(
+        panel
+            .lines
+            .iter()
+            .flat_map(|l| l.points.iter().map(|p| p.1)),
+    ))
+}
+
+/// Width of the y label area fitting the tick labels of `range` and the axis description, px.
+fn y_label_area(area: &Area<'_>, range: (f64, f64), n_labels: usize) -> DResult<u32> {
+    let style = TextStyle::from((FONT, TICK_FONT).into_font());
+    let mut widest = 0;
+    for v in RangedCoordf64::from(range.0..range.1).key_points(n_labels) {
+        let label = tick_label(v, range, n_labels);
+        widest = widest.max(area.estimate_text_size(&label, &style)?.0);
+    }
+    // Tick marks, gaps and the (rotated) axis description.
+    Ok((widest + 20 + AXIS_DESC_FONT + 24).max(90))
+}
+
+/// One time panel: lines over `t_range`, the y range from the data, a y label area `label_w`
+/// px wide.
+fn time_panel(area: &Area<'_>, panel: &Panel, t_range: (f64, f64), label_w: u32) -> DResult<()> {
+    let y_range = panel_y_range(panel);
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .margin(8)
+        .margin_right(24)
+        .x_label_area_size(58)
+        .y_label_area_size(label_w);
+    if let Some(t) = &panel.title {
+        builder.caption(t, (FONT, PANEL_TITLE_FONT));
+    }
+    let mut chart = builder.build_cartesian_2d(t_range.0..t_range.1, y_range.0..y_range.1)?;
+    mesh(
+        &mut chart,
+        &panel.x_desc,
+        &panel.y_desc,
+        t_range,
+        y_range,
+        (T_LABELS, Y_LABELS),
+    )?;
+    if has_data(&panel.lines) {
+        draw_lines(&chart, &panel.lines, true)?;
+    } else {
+        no_data(&chart)?;
+    }
+    Ok(())
+}
+
+/// Number of tick labels asked for on each axis of the x-y path figures.
+const PATH_LABELS: usize = 10;
+
+/// An x-y path figure (mm), with the same scale on both axes.
+fn path_figure(
+    path: &Path,
+    title: &str,
+    legend: &[LegendEntry],
+    lines: Vec<Line>,
+) -> Result<(), PlotError> {
+    render(path, PATH_SIZE, |root| {
+        let body = header(root, title, legend)?;
+        let xb = finite_bounds(
+            lines
+                .iter()
+                .flat_map(|l| l.points.iter().filter(|p| p.1.is_finite()).map(|p| p.0)),
+        );
+        let yb = finite_bounds(
+            lines
+                .iter()
+                .flat_map(|l| l.points.iter().filter(|p| p.0.is_finite()).map(|p| p.1)),
+        );
+        let (x0, x1) = padded_range(xb);
+        let (y0, y1) = padded_range(yb);
+        // Labels of the widened range may be a little longer: some slack.
+        let label_w = y_label_area(root, (y0, y1), PATH_LABELS)? + 12;
+
+        let build = |xr: (f64, f64), yr: (f64, f64)| {
+            ChartBuilder::on(&body)
+                .margin(16)
+                .margin_right(40)
+                .x_label_area_size(60)
+                .y_label_area_size(label_w)
+                .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
+        };
+        // The plotting area does not depend on the ranges: measure it, then widen the range of
+        // one axis so that a millimetre is as many pixels on both.
+        let (pw, ph) = build((x0, x1), (y0, y1))?.plotting_area().dim_in_pixel();
+        let (pw, ph) = (pw.max(1) as f64, ph.max(1) as f64);
+        let mm_per_px = ((x1 - x0) / pw).max((y1 - y0) / ph);
+        let (xc, yc) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+        let xr = (xc - mm_per_px * pw / 2.0, xc + mm_per_px * pw / 2.0);
+        let yr = (yc - mm_per_px * ph / 2.0, yc + mm_per_px * ph / 2.0);
+        let mut chart = build(xr, yr)?;
+        mesh(
+            &mut chart,
+            "x (mm)",
+            "y (mm)",
+            xr,
+            yr,
+            (PATH_LABELS, PATH_LABELS),
+        )?;
+        if has_data(&lines) {
+            draw_lines(&chart, &lines, false)?;
+        } else {
+            no_data(&chart)?;
+        }
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::record::{RunMeta, TickRecord};
+    use puma_shared::messages::{State, Tick, TickMode, Voltage, NO_SEQ};
+    use puma_shared::trajectory::ReferenceSample;
+    use puma_shared::{Vec3, Vec6};
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// A fresh, empty directory under the system temp dir.
+    fn temp_dir(name: &str) -> PathBuf {
+        static COUNTER: AtomicUsize = AtomicUsize::new(0);
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0);
+        let dir = std::env::temp_dir().join(format!(
+            "puma-plots-{name}-{}-{n}-{nanos}",
+            std::process::id()
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    fn tick(seq: u64, q_d: [f64; 6], x_d: Option<[f64; 3]>) -> Tick {
+        let reference = ReferenceSample {
+            q: Vec6::from(q_d),
+            qd: Vec6::zeros(),
+            qdd: Vec6::zeros(),
+            cartesian: x_d.map(Vec3::from),
+        };
+        Tick::new(seq, TickMode::Run, seq * 1_000_000, &reference)
+    }
+
+    fn state(seq: u64, q: [f64; 6], v: [f64; 6]) -> State {
+        // SAFETY: `State` is a `#[repr(C)]` wire sample made of integers and floats only (no
+        // pointers, references, enums or bools), so all-zero bytes are a valid value. Zeroing
+        // and setting the fields used here keeps the tests independent of the sample's other
+        // fields.
+        let mut s: State = unsafe { std::mem::zeroed() };
+        s.seq = seq;
+        s.applied_voltage_seq = if seq == 0 { NO_SEQ } else { seq - 1 };
+        s.q = q;
+        s.v_applied = v;
+        s
+    }
+
+    fn meta(controller: ControllerKind, cartesian: bool) -> RunMeta {
+        RunMeta {
+            scenario: "test".into(),
+            controller,
+            mode: "inprocess".into(),
+            dt_s: 1e-3,
+            seed: 1,
+            cartesian,
+        }
+    }
+
+    /// `n` ticks with `f(k) = (q_d, q, v)`.
+    fn record(
+        controller: ControllerKind,
+        cartesian: bool,
+        n: u64,
+        f: impl Fn(u64) -> ([f64; 6], [f64; 6], [f64; 6]),
+    ) -> RunRecord {
+        let mut r = RunRecord::with_capacity(meta(controller, cartesian), n as usize);
+        for k in 0..n {
+            let (q_d, q, v) = f(k);
+            let x_d = cartesian.then_some([0.35 + 1e-4 * k as f64, 0.2, 1.1]);
+            let mut voltage = Voltage::zeroed(k, controller);
+            voltage.v = v;
+            r.ticks.push(TickRecord {
+                tick: tick(k, q_d, x_d),
+                state: state(k, q, v),
+                voltage: Some(voltage),
+            });
+        }
+        r
+    }
+
+    fn smooth(controller: ControllerKind, cartesian: bool, n: u64) -> RunRecord {
+        record(controller, cartesian, n, |k| {
+            let t = k as f64 * 1e-3;
+            let q_d = [0.1 * t, 0.2 * t, -0.1 * t, 0.3 * t, 0.0, 0.5 * t];
+            let mut q = q_d;
+            for (j, x) in q.iter_mut().enumerate() {
+                *x -= 1e-4 * (j as f64 + 1.0) * (-t).exp();
+            }
+            let v = [t.sin(), t.cos(), 2.0 * t, -t, 0.5, 3.0 * t.sin()];
+            (q_d, q, v)
+        })
+    }
+
+    fn assert_pngs(paths: &[PathBuf], names: &[&str]) {
+        let got: Vec<_> = paths
+            .iter()
+            .map(|p| p.file_name().unwrap().to_str().unwrap().to_string())
+            .collect();
+        assert_eq!(got, names);
+        for p in paths {
+            let bytes = std::fs::read(p).unwrap();
+            assert!(bytes.len() > 1000, "{} is too small", p.display());
+            assert_eq!(
+                &bytes[..8],
+                b"\x89PNG\r\n\x1a\n",
+                "{} is not a PNG",
+                p.display()
+            );
+        }
+    }
+
+    #[test]
+    fn run_plots_are_written_as_png() {
+        let dir = temp_dir("run");
+        let r = smooth(ControllerKind::Ansmc, false, 40);
+        let paths = plot_run(&r, &dir).unwrap();
+        assert_pngs(&paths, &["joints.png", "errors.png", "voltages.png"]);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn cartesian_and_compare_plots_are_written_as_png() {
+        let dir = temp_dir("cartesian");
+        let a = smooth(ControllerKind::Ansmc, true, 40);
+        let b = smooth(ControllerKind::Smc, true, 30);
+        let paths = plot_run(&a, &dir).unwrap();
+        assert_pngs(
+            &paths,
+            &[
+                "joints.png",
+                "errors.png",
+                "voltages.png",
+                "butterfly.png",
+                "cartesian_error.png",
+            ],
+        );
+        let paths = plot_compare(&b, &a, &dir).unwrap();
+        assert_pngs(
+            &paths,
+            &[
+                "compare-voltages.png",
+                "compare-errors.png",
+                "compare-butterfly.png",
+            ],
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn constant_signals_do_not_panic() {
+        let dir = temp_dir("constant");
+        let r = record(ControllerKind::Smc, true, 20, |_| {
+            ([0.5; 6], [0.5; 6], [0.0; 6])
+        });
+        assert_eq!(plot_run(&r, &dir).unwrap().len(), 5);
+        assert_eq!(plot_compare(&r, &r, &dir).unwrap().len(), 3);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn empty_and_single_tick_records_give_valid_plots() {
+        let dir = temp_dir("empty");
+        for n in [0, 1] {
+            let r = smooth(ControllerKind::Ansmc, true, n);
+            let paths = plot_run(&r, &dir).unwrap();
+            assert_eq!(paths.len(), 5);
+            assert_pngs(&paths[..1], &["joints.png"]);
+            plot_compare(&r, &r, &dir).unwrap();
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn nan_and_huge_values_do_not_panic() {
+        let dir = temp_dir("nan");
+        let r = record(ControllerKind::Ansmc, true, 50, |k| {
+            let x = match k % 7 {
+                0 => f64::NAN,
+                1 => 1e300,
+                2 => -f64::MAX,
+                3 => f64::INFINITY,
+                _ => k as f64,
+            };
+            ([x; 6], [0.1; 6], [x; 6])
+        });
+        assert_eq!(plot_run(&r, &dir).unwrap().len(), 5);
+        let all_nan = record(ControllerKind::Smc, false, 10, |_| {
+            ([f64::NAN; 6], [f64::NAN; 6], [f64::NAN; 6])
+        });
+        assert_eq!(plot_run(&all_nan, &dir).unwrap().len(), 3);
+        assert_eq!(plot_compare(&all_nan, &r, &dir).unwrap().len(), 3);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn missing_directory_is_an_error() {
+        let dir = temp_dir("missing").join("does-not-exist");
+        let r = smooth(ControllerKind::Ansmc, false, 5);
+        assert!(matches!(plot_run(&r, &dir), Err(PlotError::Io { .. })));
+    }
+
+    #[test]
+    fn tick_labels_are_tidy() {
+        assert_eq!(tick_label(0.30000000000000004, (0.0, 1.0), 6), "0.3");
+        assert_eq!(tick_label(-0.0, (-1.0, 1.0), 6), "0.0");
+        assert_eq!(tick_label(-0.0, (-1.0, 1.0), 3), "0");
+        assert_eq!(tick_label(2.0, (0.0, 12.0), 8), "2");
+        assert_eq!(tick_label(0.1, (-0.0137, 0.289), 6), "0.10");
+        assert_eq!(tick_label(0.05, (-0.0137, 0.289), 6), "0.05");
+        assert_eq!(tick_label(2e7, (0.0, 1e8), 6), "2e7");
+        assert_eq!(tick_label(2.5e7, (0.0, 1e8), 12), "2.5e7");
+        assert_eq!(tick_label(0.0, (-1e150, 1e150), 6), "0");
+        assert_eq!(tick_label(1e6 + 0.5, (1e6, 1e6 + 1.0), 3), "1.0000005e6");
+    }
+
+    #[test]
+    fn column_decimation_keeps_the_envelope() {
+        // 40 points per pixel column, alternating between two rows.
+        let px: Vec<_> = (0..4000)
+            .map(|k| (k / 40, if k % 2 == 0 { 10 } else { 50 }))
+            .collect();
+        let c = compress(&px, true);
+        assert!(c.len() <= 4 * 100);
+        for x in 0..100 {
+            assert!(c.contains(&(x, 10)) && c.contains(&(x, 50)));
+        }
+        assert_eq!(c.first(), px.first());
+        assert_eq!(c.last(), px.last());
+        // Paths only lose their repeated points.
+        let path = [(0, 0), (0, 0), (1, 1), (0, 1), (0, 1)];
+        assert_eq!(compress(&path, false), vec![(0, 0), (1, 1), (0, 1)]);
+    }
+
+    #[test]
+    fn dashes_alternate() {
+        let d = dashes(&[(0.0, 0.0), (100.0, 0.0)], (10.0, 8.0));
+        assert_eq!(d.len(), 6);
+        assert_eq!(round_px(&d[0]), vec![(0, 0), (10, 0)]);
+        assert_eq!(round_px(&d[1]), vec![(18, 0), (28, 0)]);
+        assert_eq!(round_px(&d[5]), vec![(90, 0), (100, 0)]);
+        // Dense points: the lengths are measured along the line, not per point.
+        let dense: Vec<_> = (0..=1000).map(|k| (k as f64 * 0.1, 0.0)).collect();
+        let d = dashes(&dense, (10.0, 8.0));
+        assert_eq!(d.len(), 6);
+        assert!((d[1][0].0 - 18.0).abs() < 1e-9);
+    }
+}
