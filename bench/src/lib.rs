@@ -1,1 +1,10 @@
-//! Bench.
+//! # puma-bench
+//!
+//! Latency, jitter and throughput of the puma-rt stack, each next to a baseline measured in the
+//! same run on the same machine: a bare absolute-deadline timer loop ([`timer`]), IPC transports
+//! ([`ipc`]), the full three-process stack ([`stackbench`]) and the model's functions
+//! ([`dynamics`]).
+
+pub mod dynamics;
+pub mod stackbench;
+pub mod timer;

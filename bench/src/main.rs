@@ -1,1 +1,302 @@
-fn main() {}
+//! `puma-bench`: latency, jitter and throughput of the stack next to baselines measured in the
+//! same run. Each subcommand prints a table, or with `--json` one JSON object.
+
+use anyhow::{bail, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use puma_bench::stackbench::{self, StackOptions};
+use puma_bench::{dynamics, timer};
+use puma_shared::child::ChildArgs;
+use puma_shared::rt::RtRequest;
+use serde::Serialize;
+use std::io::IsTerminal;
+use std::process::ExitCode;
+
+/// puma-rt benchmarks: every number next to a baseline of the same run.
+#[derive(Debug, Parser)]
+#[command(name = "puma-bench", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+    /// Print one JSON object instead of a table.
+    #[arg(long, global = true)]
+    json: bool,
+    /// Real-time knobs (SCHED_FIFO, pinning, mlockall, timer slack, PM QoS) on or off.
+    #[arg(long, value_enum, global = true, default_value_t = Rt::On)]
+    rt: Rt,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Rt {
+    On,
+    Off,
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// A bare 1 ms absolute-deadline loop (the cyclictest equivalent).
+    Timer {
+        /// Length, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+    },
+    /// The three-process stack in real time, with the bare timer in the same invocation.
+    Loop {
+        /// Length of each part, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Scenario (file or built-in name).
+        #[arg(long, default_value = "joint-uncertain")]
+        scenario: String,
+        /// The supervisor's early wake before each release, µs (default: the scenario's).
+        #[arg(long)]
+        wake_lead_us: Option<u64>,
+    },
+    /// In-process and lock-step throughput on a scenario.
+    Sim {
+        /// Simulated length, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Scenario (file or built-in name).
+        #[arg(long, default_value = "joint-uncertain")]
+        scenario: String,
+    },
+    /// Per-call time of the model's functions (median over batches).
+    Dynamics,
+    /// (internal) The plant process of `loop` and `sim`.
+    #[command(name = "__plant", hide = true)]
+    Plant(ChildArgs),
+    /// (internal) The controller process of `loop` and `sim`.
+    #[command(name = "__controller", hide = true)]
+    Controller(ChildArgs),
+}
+
+/// The JSON envelope: the command, what it ran on, and its results.
+#[derive(Serialize)]
+struct Envelope<T: Serialize> {
+    command: &'static str,
+    machine: puma_shared::system::Machine,
+    git: &'static str,
+    rt: &'static str,
+    #[serde(flatten)]
+    result: T,
+}
+
+fn progress_bar(expected_s: f64) -> Option<ProgressBar> {
+    (std::io::stdout().is_terminal() && expected_s > 2.0).then(|| {
+        let pb = ProgressBar::new(1000);
+        pb.set_style(
+            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:40} {percent}% {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        pb
+    })
+}
+
+fn emit<T: Serialize>(
+    json: bool,
+    command: &'static str,
+    rt: Rt,
+    result: T,
+    table: impl FnOnce(&T) -> String,
+) -> Result<()> {
+    if json {
+        let env = Envelope {
+            command,
+            machine: puma_shared::system::machine(),
+            git: puma_shared::GIT_REVISION,
+            rt: if rt == Rt::On { "on" } else { "off" },
+            result,
+        };
+        println!("{}", serde_json::to_string_pretty(&env)?);
+    } else {
+        print!("{}", table(&result));
+    }
+    Ok(())
+}
+
+fn timer_rt(rt: Rt) -> RtRequest {
+    let on = rt == Rt::On;
+    RtRequest {
+        fifo_priority: on.then_some(80),
+        core: on.then_some(1),
+        mlockall: on,
+        timer_slack: on,
+        pm_qos: on,
+    }
+}
+
+fn pct_row(name: &str, p: &puma_supervisor::accounting::Percentiles) -> String {
+    format!(
+        "{name:<28}{:>9.1}{:>9.1}{:>9.1}{:>9.1}{:>10.1}{:>9}\n",
+        p.p50, p.p90, p.p99, p.p999, p.max, p.count
+    )
+}
+
+fn pct_header() -> String {
+    format!(
+        "{:<28}{:>9}{:>9}{:>9}{:>9}{:>10}{:>9}\n",
+        "latency (us)", "p50", "p90", "p99", "p99.9", "max", "count"
+    )
+}
+
+fn run(cli: &Cli) -> Result<()> {
+    let machine = puma_shared::system::machine();
+    match &cli.command {
+        Cmd::Timer { seconds } => {
+            let pb = progress_bar(*seconds);
+            let r = timer::run(
+                &timer::TimerOptions {
+                    seconds: *seconds,
+                    period_ns: 1_000_000,
+                    rt: timer_rt(cli.rt),
+                },
+                &|f| {
+                    if let Some(pb) = &pb {
+                        pb.set_position((f * 1000.0) as u64)
+                    }
+                },
+            );
+            if let Some(pb) = pb {
+                pb.finish_and_clear();
+            }
+            emit(cli.json, "timer", cli.rt, r, |r| {
+                format!(
+                    "bare 1 ms absolute-deadline timer, {} wake-ups ({}; {} cores; cpuidle {})\n{}{}over 100 us: {}, over 1 ms: {}\n",
+                    r.wakes, machine.cpu_model, machine.cores, machine.cpuidle_driver,
+                    pct_header(), pct_row("wake latency", &r.wake_latency_us), r.over_100us, r.over_1ms
+                )
+            })
+        }
+        Cmd::Loop {
+            seconds,
+            scenario,
+            wake_lead_us,
+        } => {
+            let opts = StackOptions {
+                scenario: scenario.clone(),
+                seconds: *seconds,
+                rt: Some(cli.rt == Rt::On),
+                wake_lead_us: *wake_lead_us,
+            };
+            let pb = progress_bar(2.0 * seconds);
+            let r = stackbench::run_loop(&opts, &|f| {
+                if let Some(pb) = &pb {
+                    pb.set_position((f * 1000.0) as u64)
+                }
+            })?;
+            if let Some(pb) = pb {
+                pb.finish_and_clear();
+            }
+            emit(cli.json, "loop", cli.rt, r, |r| {
+                format!(
+                    "{} s bare timer, then {} s of the three-process stack ({}), same run\n{}{}{}{}{}\
+                     stack: {} ticks, {} deadline misses, {} skipped; {}\n\
+                     wake p99 ratio stack / timer: {:.2} (supervisor wakes {} us early and spins to the release)\n",
+                    seconds, seconds, scenario, pct_header(),
+                    pct_row("timer: wake latency", &r.timer.wake_latency_us),
+                    pct_row("stack: wake latency", &r.stack.wake_latency_us),
+                    pct_row("stack: state latency", &r.stack.state_latency_us),
+                    pct_row("stack: loop latency", &r.stack.loop_latency_us),
+                    r.stack.ticks, r.stack.deadline_misses, r.stack.skipped_ticks, r.stack.outcome,
+                    r.wake_p99_ratio, r.stack.wake_lead_us
+                )
+            })
+        }
+        Cmd::Sim { seconds, scenario } => {
+            let opts = StackOptions {
+                scenario: scenario.clone(),
+                seconds: *seconds,
+                rt: Some(cli.rt == Rt::On),
+                wake_lead_us: None,
+            };
+            let pb = progress_bar(1.5);
+            let r = stackbench::run_sim(&opts, 5, &|f| {
+                if let Some(pb) = &pb {
+                    pb.set_position((f * 1000.0) as u64)
+                }
+            })?;
+            if let Some(pb) = pb {
+                pb.finish_and_clear();
+            }
+            emit(cli.json, "sim", cli.rt, r, |r| {
+                let mut s = format!(
+                    "{} ({} ticks)\n{:<12}{:>14}{:>14}{:>12}\n",
+                    r.scenario, r.ticks, "", "ticks/s", "x real time", "wall (s)"
+                );
+                for (k, v) in &r.runs {
+                    s.push_str(&format!(
+                        "{k:<12}{:>14.0}{:>14.1}{:>12.4}\n",
+                        v.ticks_per_s, v.x_real_time, v.wall_s
+                    ));
+                }
+                s
+            })
+        }
+        Cmd::Dynamics => {
+            #[derive(Serialize)]
+            struct D {
+                ns_per_call: std::collections::BTreeMap<&'static str, f64>,
+            }
+            let pb = progress_bar(3.0);
+            let r = D {
+                ns_per_call: dynamics::run(&|f| {
+                    if let Some(pb) = &pb {
+                        pb.set_position((f * 1000.0) as u64)
+                    }
+                }),
+            };
+            if let Some(pb) = pb {
+                pb.finish_and_clear();
+            }
+            emit(cli.json, "dynamics", cli.rt, r, |r| {
+                let mut s =
+                    String::from("function              ns per call (median of 31 batches)\n");
+                for (k, v) in &r.ns_per_call {
+                    s.push_str(&format!("{k:<22}{v:>10.1}\n"));
+                }
+                s
+            })
+        }
+        Cmd::Plant(_) | Cmd::Controller(_) => bail!("internal subcommand"),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match &cli.command {
+        Cmd::Plant(a) => {
+            return match puma_plant::process::run(a) {
+                Ok(c) => ExitCode::from(c.clamp(0, 255) as u8),
+                Err(e) => {
+                    eprintln!("puma-plant: error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
+        Cmd::Controller(a) => {
+            return match puma_controller::process::run(a) {
+                Ok(c) => ExitCode::from(c.clamp(0, 255) as u8),
+                Err(e) => {
+                    eprintln!("puma-controller: error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
+        _ => {}
+    }
+    if cfg!(debug_assertions) {
+        eprintln!(
+            "puma-bench: refusing to run from a debug build: its timings would measure the debug \
+             profile, not the code; run `cargo run --release -p puma-bench -- ...`"
+        );
+        return ExitCode::from(2);
+    }
+    match run(&cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -369,3 +369,67 @@ pub fn wrist_kinematics(model: &Puma560, q: &Vec3, qd: &Vec3) -> WristKinematics
         jdot_qd,
     }
 }
+
+/// Frame names of the arm as the URDF (`foxglove/puma560.urdf`) and `/tf` name them, from the
+/// world down to the flange.
+pub const TF_FRAMES: [&str; 9] = [
+    "world",
+    "base_link",
+    "link1",
+    "link2",
+    "link3",
+    "link4",
+    "link5",
+    "link6",
+    "flange",
+];
+
+/// The chain `base_link -> link1 -> ... -> link6 -> flange` as URDF joints see it.
+///
+/// Standard DH frames cannot be URDF link frames when `a != 0` (a URDF joint is a fixed origin,
+/// then a rotation about an axis through the child's origin, while `A_i = Rz(q_i) Tz(d_i)
+/// Tx(a_i) Rx(alpha_i)` rotates first), so the product is split differently:
+/// - `base_link -> link1 = Rz(q1)`;
+/// - `link(i-1) -> link(i) = Tz(d_(i-1)) Tx(a_(i-1)) Rx(alpha_(i-1)) Rz(q_i)` for i = 2..6;
+/// - `link6 -> flange = Tz(d6) Tx(a6) Rx(alpha6)` (fixed).
+///
+/// Element `j` is the transform of URDF joint `j` (parent `TF_FRAMES[j + 1]`, child
+/// `TF_FRAMES[j + 2]`); their product equals `A_1 ... A_6`. The world -> base_link transform is
+/// the identity.
+pub fn urdf_chain(model: &Puma560, q: &Vec6) -> [Frame; N_JOINTS + 1] {
+    let trig = JointTrig::new(model, q);
+    let rz = |i: usize| Frame {
+        rotation: Mat3::new(
+            trig.c[i], -trig.s[i], 0.0, trig.s[i], trig.c[i], 0.0, 0.0, 0.0, 1.0,
+        ),
+        translation: Vec3::zeros(),
+    };
+    let fixed = |i: usize| urdf_joint_origin(model, i);
+    let mut chain = [Frame::identity(); N_JOINTS + 1];
+    chain[0] = rz(0);
+    for i in 1..N_JOINTS {
+        chain[i] = fixed(i - 1).compose(&rz(i));
+    }
+    chain[N_JOINTS] = fixed(N_JOINTS - 1);
+    chain
+}
+
+/// The fixed part `Tz(d_i) Tx(a_i) Rx(alpha_i)` of DH row `i` (0-based): the `origin` of the
+/// URDF joint that follows link `i + 1` (`xyz = (a_i, 0, d_i)`, `rpy = (alpha_i, 0, 0)`).
+pub fn urdf_joint_origin(model: &Puma560, i: usize) -> Frame {
+    let l = &model.links[i];
+    Frame {
+        rotation: Mat3::new(
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+            l.cos_alpha,
+            -l.sin_alpha,
+            0.0,
+            l.sin_alpha,
+            l.cos_alpha,
+        ),
+        translation: Vec3::new(l.a, 0.0, l.d),
+    }
+}

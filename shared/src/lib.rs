@@ -20,8 +20,12 @@ pub mod model;
 pub mod params;
 pub mod rt;
 pub mod scenario;
+pub mod system;
 pub mod topology;
 pub mod trajectory;
+
+/// The git revision this build came from (`-dirty` with uncommitted changes).
+pub const GIT_REVISION: &str = env!("PUMA_GIT_REVISION");
 
 /// A 3-vector.
 pub type Vec3 = nalgebra::SVector<f64, 3>;

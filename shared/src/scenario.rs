@@ -399,6 +399,95 @@ impl ControllerChoice {
     }
 }
 
+/// The process stack's real-time settings (`[realtime]`). Every knob is optional at run time:
+/// a refused one gives a warning and the run goes on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeSpec {
+    /// Consecutive deadline misses that trigger a safe stop.
+    #[serde(default = "d_misses")]
+    pub max_consecutive_misses: u32,
+    /// Run the three processes with SCHED_FIFO.
+    #[serde(default = "d_true")]
+    pub sched_fifo: bool,
+    /// SCHED_FIFO priority of the supervisor (1..99).
+    #[serde(default = "d_prio_sup")]
+    pub priority_supervisor: i32,
+    /// SCHED_FIFO priority of the plant.
+    #[serde(default = "d_prio_plant")]
+    pub priority_plant: i32,
+    /// SCHED_FIFO priority of the controller.
+    #[serde(default = "d_prio_controller")]
+    pub priority_controller: i32,
+    /// Pin each process to its core.
+    #[serde(default = "d_true")]
+    pub pin: bool,
+    /// Core of the supervisor.
+    #[serde(default = "d_one")]
+    pub core_supervisor: usize,
+    /// Core of the plant.
+    #[serde(default = "d_one")]
+    pub core_plant: usize,
+    /// Core of the controller.
+    #[serde(default = "d_one")]
+    pub core_controller: usize,
+    /// mlockall in every process.
+    #[serde(default = "d_true")]
+    pub mlockall: bool,
+    /// Timer slack 1 ns in every process.
+    #[serde(default = "d_true")]
+    pub timer_slack: bool,
+    /// Hold /dev/cpu_dma_latency at 0 while the run lasts.
+    #[serde(default = "d_true")]
+    pub pm_qos: bool,
+    /// The supervisor wakes this long before each release and spins to it (0: sleep straight
+    /// to the release). The only busy-wait of the stack, bounded by this lead.
+    #[serde(default = "d_lead")]
+    pub wake_lead_us: u64,
+}
+
+fn d_misses() -> u32 {
+    20
+}
+fn d_true() -> bool {
+    true
+}
+fn d_prio_sup() -> i32 {
+    80
+}
+fn d_prio_plant() -> i32 {
+    75
+}
+fn d_prio_controller() -> i32 {
+    78
+}
+fn d_one() -> usize {
+    1
+}
+fn d_lead() -> u64 {
+    30
+}
+
+impl Default for RealtimeSpec {
+    fn default() -> Self {
+        RealtimeSpec {
+            max_consecutive_misses: d_misses(),
+            sched_fifo: true,
+            priority_supervisor: d_prio_sup(),
+            priority_plant: d_prio_plant(),
+            priority_controller: d_prio_controller(),
+            pin: true,
+            core_supervisor: 1,
+            core_plant: 1,
+            core_controller: 1,
+            mlockall: true,
+            timer_slack: true,
+            pm_qos: true,
+            wake_lead_us: d_lead(),
+        }
+    }
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ScenarioFile {
@@ -418,6 +507,8 @@ struct ScenarioFile {
     model: ModelSpec,
     #[serde(default)]
     controller: ControllerSpec,
+    #[serde(default)]
+    realtime: RealtimeSpec,
 }
 
 fn default_dt() -> f64 {
@@ -450,6 +541,8 @@ pub struct Scenario {
     pub model: ModelSpec,
     /// Controller and gains.
     pub controller: ControllerSpec,
+    /// Real-time settings of the process stack.
+    pub realtime: RealtimeSpec,
 }
 
 /// Largest step accepted, s.
@@ -507,6 +600,7 @@ impl Scenario {
             plant: raw.plant,
             model: raw.model,
             controller: raw.controller,
+            realtime: raw.realtime,
         };
         scenario.validate()?;
         Ok(scenario)
@@ -548,6 +642,48 @@ impl Scenario {
         self.validate_plant()?;
         self.validate_model()?;
         self.validate_gains(&model)?;
+        self.validate_realtime()?;
+        Ok(())
+    }
+
+    fn validate_realtime(&self) -> Result<(), ScenarioError> {
+        let r = &self.realtime;
+        if r.wake_lead_us > 500 {
+            return Err(self.error(
+                "realtime.wake_lead_us",
+                format!("{} is out of range: accepted 0..=500 us", r.wake_lead_us),
+            ));
+        }
+        if r.max_consecutive_misses == 0 {
+            return Err(self.error(
+                "realtime.max_consecutive_misses",
+                "0 is out of range: accepted >= 1".into(),
+            ));
+        }
+        for (key, p) in [
+            ("realtime.priority_supervisor", r.priority_supervisor),
+            ("realtime.priority_plant", r.priority_plant),
+            ("realtime.priority_controller", r.priority_controller),
+        ] {
+            if !(1..=99).contains(&p) {
+                return Err(self.error(
+                    key,
+                    format!("{p} is out of range: accepted 1..=99 (SCHED_FIFO priorities)"),
+                ));
+            }
+        }
+        for (key, c) in [
+            ("realtime.core_supervisor", r.core_supervisor),
+            ("realtime.core_plant", r.core_plant),
+            ("realtime.core_controller", r.core_controller),
+        ] {
+            if c >= 1024 {
+                return Err(self.error(
+                    key,
+                    format!("{c} is out of range: accepted a core number < 1024"),
+                ));
+            }
+        }
         Ok(())
     }
 
@@ -850,6 +986,7 @@ impl Scenario {
             plant: self.plant,
             model: self.model,
             controller: self.controller,
+            realtime: self.realtime,
         };
         toml::to_string(&file).unwrap_or_default()
     }

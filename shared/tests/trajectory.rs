@@ -206,3 +206,21 @@ fn wrist_jacobian_and_its_derivative_match_finite_differences() {
         assert!((j6.fixed_view::<3, 3>(0, 0) - wk.jacobian).amax() <= 1e-12);
     }
 }
+
+#[test]
+fn the_urdf_chain_multiplies_to_the_dh_forward_kinematics() {
+    let model = Puma560::plant();
+    for q in [
+        Vec6::new(0.3, 0.6, -0.9, 0.4, 0.7, -0.2),
+        Vec6::new(-2.0, 3.0, 0.5, -1.5, 1.2, 4.0),
+        Vec6::zeros(),
+    ] {
+        let chain = puma_shared::kinematics::urdf_chain(&model, &q);
+        let mut t = puma_shared::kinematics::Frame::identity();
+        for f in &chain {
+            t = t.compose(f);
+        }
+        let fk = puma_shared::kinematics::fkine(&model, &q);
+        assert!((t.to_homogeneous() - fk).amax() < 1e-14);
+    }
+}

@@ -98,6 +98,8 @@ pub struct Accountant {
     voltages: Vec<Option<Voltage>>,
     /// Release time of each released tick, ns (0: not released).
     releases: Vec<u64>,
+    /// Whether each released tick is one of the run's ticks (not safe stop or shutdown).
+    counted: Vec<bool>,
     /// Wake latency of the supervisor at each release.
     pub wake: LatencyHistogram,
     /// Release -> state published.
@@ -122,8 +124,6 @@ pub struct Accountant {
     pub max_consecutive_misses: u32,
     /// Seq of the newest state accounted.
     last_state_seq: Option<u64>,
-    /// Seq of the previous released tick (the one whose voltage the next state reports).
-    released_seqs: Vec<u64>,
     /// States whose seq went backwards or repeated (must stay 0).
     pub reordered_states: u64,
     events: Vec<Event>,
@@ -143,6 +143,7 @@ impl Accountant {
             states: vec![None; n],
             voltages: vec![None; n],
             releases: vec![0; n],
+            counted: vec![false; n],
             wake: LatencyHistogram::new(),
             state: LatencyHistogram::new(),
             loop_latency: LatencyHistogram::new(),
@@ -155,7 +156,6 @@ impl Accountant {
             consecutive_misses: 0,
             max_consecutive_misses: 0,
             last_state_seq: None,
-            released_seqs: Vec::with_capacity(n),
             reordered_states: 0,
             events: Vec::with_capacity(MAX_EVENTS),
             events_dropped: 0,
@@ -176,16 +176,19 @@ impl Accountant {
         &self.events
     }
 
-    /// Tick `t` was published (released at `release_ns`, 0 without a clock). Repeats of the
-    /// start-up hello are not counted again.
+    /// Tick `t` was published (released at `release_ns`, 0 without a clock). `counted`: one of
+    /// the run's ticks (not a safe-stop or shutdown tick). Repeats of the start-up hello are not
+    /// counted again.
     #[inline]
-    pub fn released(&mut self, t: &Tick, release_ns: u64) {
+    pub fn released(&mut self, t: &Tick, release_ns: u64, counted: bool) {
         let i = t.seq as usize;
         if i < self.ticks.len() && self.ticks[i].is_none() {
             self.ticks[i] = Some(*t);
             self.releases[i] = release_ns;
-            self.released += 1;
-            self.released_seqs.push(t.seq);
+            self.counted[i] = counted;
+            if counted {
+                self.released += 1;
+            }
         }
     }
 
@@ -246,7 +249,7 @@ impl Accountant {
             self.state.record_ns(s.t_sent_ns.saturating_sub(release));
         }
         self.plant_compute.record_ns(s.compute_ns);
-        if let Some(prev) = self.last_state_seq {
+        if let Some(prev) = self.last_state_seq.filter(|p| self.counted[*p as usize]) {
             // The voltage of the previous released tick was due for this step.
             if s.applied_voltage_seq == prev && s.applied_voltage_seq != NO_SEQ {
                 self.voltages_applied += 1;
@@ -286,7 +289,7 @@ impl Accountant {
     }
 
     /// The record of the run: every tick `< ticks` that was released, with its state and voltage.
-    pub fn into_record(self, meta: RunMeta, ticks: u64) -> RunRecord {
+    pub fn take_record(&mut self, meta: RunMeta, ticks: u64) -> RunRecord {
         let mut record = RunRecord::with_capacity(meta, ticks as usize);
         for i in 0..(ticks as usize).min(self.ticks.len()) {
             if let (Some(tick), Some(state)) = (self.ticks[i], self.states[i]) {
@@ -346,7 +349,7 @@ mod tests {
         let mut a = Accountant::new(100);
         let (_, n) = count_allocations(|| {
             for k in 0..10u64 {
-                a.released(&tick(k), 0);
+                a.released(&tick(k), 0, true);
                 // Voltage 4 is missing.
                 if k != 4 {
                     a.voltage(&Voltage::zeroed(k, ControllerKind::Ansmc));
@@ -356,17 +359,165 @@ mod tests {
                 a.check_deadline(k, 0);
             }
             // Final accounting tick.
-            a.released(&tick(10), 0);
+            a.released(&tick(10), 0, false);
             a.state(&state(10, 9));
         });
         assert_eq!(n, 0);
-        assert_eq!(a.released, 11);
-        assert_eq!(a.voltages_applied + a.deadline_misses, a.released - 1);
+        assert_eq!(a.released, 10);
+        assert_eq!(a.voltages_applied + a.deadline_misses, a.released);
         assert_eq!(a.deadline_misses, 1);
         assert_eq!(a.max_consecutive_misses, 1);
         assert_eq!(a.events(), &[Event::DeadlineMiss { seq: 4, run: 1 }]);
         // The counter really counts in this test binary.
         let (_, n) = count_allocations(|| std::hint::black_box(vec![0u8; 8]));
         assert_eq!(n, 1);
+    }
+}
+
+/// The real-time knobs granted, as `summary.json` reports them: each is true when every
+/// process that asked for it got it (`null` when none asked), with the details per process.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RtSummary {
+    /// SCHED_FIFO.
+    pub sched_fifo: Option<bool>,
+    /// mlockall.
+    pub mlockall: Option<bool>,
+    /// Core pinning.
+    pub affinity: Option<bool>,
+    /// /dev/cpu_dma_latency held at 0.
+    pub pm_qos: Option<bool>,
+    /// Timer slack 1 ns.
+    pub timer_slack: Option<bool>,
+    /// Per process.
+    pub per_process: crate::stack::RtByProcess,
+}
+
+impl RtSummary {
+    /// Combine the knobs of the three processes.
+    pub fn of(rt: &crate::stack::RtByProcess) -> Self {
+        use puma_shared::rt::RtGranted;
+        let all = |f: fn(&RtGranted) -> Option<bool>| {
+            let v: Vec<bool> = [&rt.supervisor, &rt.plant, &rt.controller]
+                .iter()
+                .filter_map(|g| f(g))
+                .collect();
+            (!v.is_empty()).then(|| v.iter().all(|x| *x))
+        };
+        RtSummary {
+            sched_fifo: all(|g| g.sched_fifo),
+            mlockall: all(|g| g.mlockall),
+            affinity: all(|g| g.affinity),
+            pm_qos: all(|g| g.pm_qos),
+            timer_slack: all(|g| g.timer_slack),
+            per_process: *rt,
+        }
+    }
+}
+
+/// `timing` in `summary.json` (process modes).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TimingSummary {
+    /// Actual - scheduled release (realtime).
+    pub wake_latency_us: Percentiles,
+    /// Release -> state published (realtime).
+    pub state_latency_us: Percentiles,
+    /// Release -> voltage received at the plant (realtime).
+    pub loop_latency_us: Percentiles,
+    /// The plant's step.
+    pub plant_compute_us: Percentiles,
+    /// The control law.
+    pub controller_compute_us: Percentiles,
+    /// Released ticks whose voltage did not reach the plant before the next release.
+    pub deadline_misses: u64,
+    /// Ticks skipped because their release came more than a period late.
+    pub skipped_ticks: u64,
+    /// Longest run of consecutive misses.
+    pub max_consecutive_misses: u32,
+    /// Ticks the scenario asked for.
+    pub ticks_scheduled: u64,
+    /// Ticks released (`ticks_released + skipped_ticks = ticks_scheduled` for a full run).
+    pub ticks_released: u64,
+    /// Released ticks whose voltage the plant applied (`+ deadline_misses = ticks_released`).
+    pub voltages_received: u64,
+    /// Ticks per second of wall time (lockstep; also given for realtime).
+    pub ticks_per_s: f64,
+    /// States that arrived out of order (must be 0).
+    pub reordered_states: u64,
+    /// Log events that did not fit the preallocated log.
+    pub events_dropped: u64,
+    /// What was granted.
+    pub rt: RtSummary,
+}
+
+impl TimingSummary {
+    /// The timing of a process run.
+    pub fn of(run: &crate::stack::StackRun) -> Self {
+        let a = &run.accountant;
+        TimingSummary {
+            wake_latency_us: a.wake.percentiles(),
+            state_latency_us: a.state.percentiles(),
+            loop_latency_us: a.loop_latency.percentiles(),
+            plant_compute_us: a.plant_compute.percentiles(),
+            controller_compute_us: a.controller_compute.percentiles(),
+            deadline_misses: a.deadline_misses,
+            skipped_ticks: a.skipped,
+            max_consecutive_misses: a.max_consecutive_misses,
+            ticks_scheduled: run.ticks_scheduled,
+            ticks_released: a.released,
+            voltages_received: a.voltages_applied,
+            ticks_per_s: if run.loop_wall_s > 0.0 {
+                a.released as f64 / run.loop_wall_s
+            } else {
+                0.0
+            },
+            reordered_states: a.reordered_states,
+            events_dropped: a.events_dropped,
+            rt: RtSummary::of(&run.rt),
+        }
+    }
+
+    /// A readable table.
+    pub fn table(&self, mode: &str) -> String {
+        use std::fmt::Write as _;
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "{:<26}{:>9}{:>9}{:>9}{:>9}{:>10}{:>8}",
+            "timing (us)", "p50", "p90", "p99", "p99.9", "max", "count"
+        );
+        let mut row = |name: &str, p: &Percentiles| {
+            let _ = writeln!(
+                s,
+                "{:<26}{:>9.1}{:>9.1}{:>9.1}{:>9.1}{:>10.1}{:>8}",
+                name, p.p50, p.p90, p.p99, p.p999, p.max, p.count
+            );
+        };
+        if mode == "realtime" {
+            row("wake latency", &self.wake_latency_us);
+            row("state latency", &self.state_latency_us);
+            row("loop latency", &self.loop_latency_us);
+        }
+        row("plant compute", &self.plant_compute_us);
+        row("controller compute", &self.controller_compute_us);
+        let _ = writeln!(
+            s,
+            "ticks: {} scheduled, {} released, {} skipped; voltages: {} on time, {} deadline misses (longest run {}); {:.0} ticks/s",
+            self.ticks_scheduled, self.ticks_released, self.skipped_ticks, self.voltages_received, self.deadline_misses, self.max_consecutive_misses, self.ticks_per_s
+        );
+        let knob = |v: Option<bool>| match v {
+            Some(true) => "yes",
+            Some(false) => "REFUSED",
+            None => "off",
+        };
+        let _ = writeln!(
+            s,
+            "rt: sched_fifo {}, affinity {}, mlockall {}, timer_slack {}, pm_qos {}",
+            knob(self.rt.sched_fifo),
+            knob(self.rt.affinity),
+            knob(self.rt.mlockall),
+            knob(self.rt.timer_slack),
+            knob(self.rt.pm_qos)
+        );
+        s
     }
 }

@@ -21,11 +21,21 @@ pub enum Command {
     Run(RunArgs),
     /// Run ANSMC and SMC on the same scenario and print them side by side with the ratios.
     Compare(CompareArgs),
+    /// (internal) The plant process, started by `run`.
+    #[command(name = "__plant", hide = true)]
+    Plant(puma_shared::child::ChildArgs),
+    /// (internal) The controller process, started by `run`.
+    #[command(name = "__controller", hide = true)]
+    Controller(puma_shared::child::ChildArgs),
 }
 
 /// How plant and controller run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Mode {
+    /// Three processes on the supervisor's 1 ms wall-clock tick.
+    Realtime,
+    /// Three processes, as fast as possible, every process finishing each tick.
+    Lockstep,
     /// One process, tick by tick, as fast as possible.
     Inprocess,
 }
@@ -34,7 +44,76 @@ impl Mode {
     /// The name used in files.
     pub fn name(self) -> &'static str {
         match self {
+            Mode::Realtime => "realtime",
+            Mode::Lockstep => "lockstep",
             Mode::Inprocess => "inprocess",
+        }
+    }
+}
+
+/// On or off.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Switch {
+    /// On.
+    On,
+    /// Off.
+    Off,
+}
+
+impl Switch {
+    /// As a bool.
+    pub fn on(self) -> bool {
+        self == Switch::On
+    }
+}
+
+/// A process that can be started by hand instead.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AttachArg {
+    /// The plant.
+    Plant,
+    /// The controller.
+    Controller,
+}
+
+/// The real-time knobs on the command line (default: the scenario's `[realtime]` section).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct RtArgs {
+    /// Every real-time knob on or off at once (the individual flags below win over it).
+    #[arg(long, value_enum)]
+    pub rt: Option<Switch>,
+    /// SCHED_FIFO priorities.
+    #[arg(long, value_enum)]
+    pub sched_fifo: Option<Switch>,
+    /// Core pinning (supervisor on one core, plant and controller on another).
+    #[arg(long, value_enum)]
+    pub pin: Option<Switch>,
+    /// mlockall in every process.
+    #[arg(long, value_enum)]
+    pub mlockall: Option<Switch>,
+    /// Timer slack 1 ns.
+    #[arg(long, value_enum)]
+    pub timer_slack: Option<Switch>,
+    /// Hold /dev/cpu_dma_latency at 0 while the run lasts.
+    #[arg(long, value_enum)]
+    pub pm_qos: Option<Switch>,
+    /// Wake this many microseconds before each release and spin to it (0: plain sleep;
+    /// default: the scenario's realtime.wake_lead_us; `--rt off` makes it 0).
+    #[arg(long)]
+    pub wake_lead_us: Option<u64>,
+}
+
+impl RtArgs {
+    /// The overrides these flags make.
+    pub fn overrides(&self) -> crate::stack::RtOverrides {
+        let base = self.rt.map(|s| s.on());
+        let pick = |x: Option<Switch>| x.map(|s| s.on()).or(base);
+        crate::stack::RtOverrides {
+            sched_fifo: pick(self.sched_fifo),
+            pin: pick(self.pin),
+            mlockall: pick(self.mlockall),
+            timer_slack: pick(self.timer_slack),
+            pm_qos: pick(self.pm_qos),
         }
     }
 }
@@ -61,7 +140,7 @@ impl From<ControllerArg> for ControllerChoice {
 #[derive(Debug, Clone, clap::Args)]
 pub struct CommonArgs {
     /// How plant and controller run.
-    #[arg(long, value_enum, default_value_t = Mode::Inprocess)]
+    #[arg(long, value_enum, default_value_t = Mode::Realtime)]
     pub mode: Mode,
     /// Output folder (default: runs/<UTC time>-<scenario>-<controller>/).
     #[arg(long)]
@@ -72,6 +151,20 @@ pub struct CommonArgs {
     /// Skip writing the PNG plots.
     #[arg(long)]
     pub no_plots: bool,
+    /// Real-time knobs.
+    #[command(flatten)]
+    pub rt: RtArgs,
+    /// Do not start this process: print the command that starts it by hand (e.g. under a
+    /// debugger) and wait for it to connect.
+    #[arg(long, value_enum)]
+    pub attach: Option<AttachArg>,
+    /// How long to wait for plant and controller to connect, s (default 10, or 300 with
+    /// `--attach`).
+    #[arg(long)]
+    pub connect_timeout: Option<f64>,
+    /// Print start-up details.
+    #[arg(long, short)]
+    pub verbose: bool,
 }
 
 /// `run`.

@@ -4,6 +4,7 @@
 //! (in-process or as processes), computes the metrics, writes the summary and the plots.
 
 pub mod accounting;
+pub mod children;
 pub mod cli;
 pub mod commands;
 pub mod inprocess;
@@ -12,6 +13,7 @@ pub mod output;
 pub mod plots;
 pub mod record;
 pub mod scenarios;
+pub mod stack;
 
 /// Unit tests count allocations (the per-tick paths must not allocate).
 #[cfg(test)]

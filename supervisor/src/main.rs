@@ -1,5 +1,6 @@
-//! `puma-supervisor`: the command users run. Exit status: 0 success, 1 the run failed,
-//! 2 bad input (a file, flag or value that cannot be used).
+//! `puma-supervisor`: the command users run. Exit status: 0 success, 1 the run failed or went
+//! to safe stop, 2 bad input (a file, flag or value that cannot be used), 128 + n when signal n
+//! stopped it.
 
 use clap::Parser;
 use puma_shared::scenario::ScenarioError;
@@ -8,14 +9,28 @@ use puma_supervisor::commands;
 use puma_supervisor::output::BadInput;
 use std::process::ExitCode;
 
+fn child(code: Result<i32, impl std::fmt::Display>, who: &str) -> ExitCode {
+    match code {
+        Ok(c) => ExitCode::from(c.clamp(0, 255) as u8),
+        Err(e) => {
+            eprintln!("{who}: error: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Run(a) => commands::run(a),
         Command::Compare(a) => commands::compare(a),
+        Command::Plant(a) => return child(puma_plant::process::run(a), "puma-plant"),
+        Command::Controller(a) => {
+            return child(puma_controller::process::run(a), "puma-controller")
+        }
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             let bad_input = e
                 .chain()

@@ -1,0 +1,220 @@
+//! The full three-process stack in real time (`loop`), next to the bare timer of the same run,
+//! and the throughput of the in-process runner and the lock-step stack (`sim`).
+
+use crate::timer::{self, TimerOptions, TimerReport};
+use puma_shared::scenario::{ControllerChoice, Scenario};
+use puma_supervisor::accounting::{Percentiles, TimingSummary};
+use puma_supervisor::stack::{
+    self, Outcome, ProcessMode, RtOverrides, RtPlan, StackConfig, StopFlag,
+};
+use puma_supervisor::{inprocess, scenarios};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// Options shared by `loop` and `sim`.
+#[derive(Debug, Clone)]
+pub struct StackOptions {
+    /// Scenario (file or built-in name).
+    pub scenario: String,
+    /// Length, s of simulated time.
+    pub seconds: f64,
+    /// RT knobs on/off (None: the scenario's).
+    pub rt: Option<bool>,
+    /// The supervisor's early wake (None: the scenario's).
+    pub wake_lead_us: Option<u64>,
+}
+
+/// The stack's part of `loop`.
+#[derive(Debug, Clone, Serialize)]
+pub struct StackReport {
+    /// Actual - scheduled release at the supervisor.
+    pub wake_latency_us: Percentiles,
+    /// Release -> state published.
+    pub state_latency_us: Percentiles,
+    /// Release -> voltage received at the plant.
+    pub loop_latency_us: Percentiles,
+    /// Deadline misses.
+    pub deadline_misses: u64,
+    /// Skipped ticks.
+    pub skipped_ticks: u64,
+    /// Ticks scheduled.
+    pub ticks: u64,
+    /// How the run ended.
+    pub outcome: String,
+    /// The supervisor's early wake, µs.
+    pub wake_lead_us: u64,
+    /// Everything the supervisor measured.
+    pub timing: TimingSummary,
+}
+
+/// `loop` in the JSON.
+#[derive(Debug, Clone, Serialize)]
+pub struct LoopReport {
+    /// The bare timer, same run.
+    pub timer: TimerReport,
+    /// The stack.
+    pub stack: StackReport,
+    /// Stack wake p99 / timer wake p99.
+    pub wake_p99_ratio: f64,
+}
+
+fn prepare(opts: &StackOptions) -> anyhow::Result<(Scenario, PathBuf)> {
+    let scenario =
+        scenarios::resolve(Some(&opts.scenario))?.with_duration(opts.seconds, "--seconds")?;
+    let dir = std::env::temp_dir().join(format!("puma-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let file = dir.join("scenario.toml");
+    std::fs::write(&file, &scenario.source)?;
+    Ok((scenario, file))
+}
+
+fn config(
+    scenario: &Scenario,
+    file: PathBuf,
+    mode: ProcessMode,
+    opts: &StackOptions,
+) -> anyhow::Result<StackConfig> {
+    let overrides = opts.rt.map(RtOverrides::all).unwrap_or_default();
+    let lead = opts.wake_lead_us.unwrap_or(if opts.rt == Some(false) {
+        0
+    } else {
+        scenario.realtime.wake_lead_us
+    });
+    Ok(StackConfig {
+        mode,
+        controller: ControllerChoice::Ansmc,
+        rt: RtPlan::from_scenario(scenario, &overrides),
+        scenario_file: file,
+        attach: None,
+        connect_timeout: Duration::from_secs(20),
+        verbose: false,
+        wake_lead_us: lead,
+        child_exe: Some(std::env::current_exe()?),
+    })
+}
+
+fn outcome_name(o: &Outcome) -> String {
+    match o {
+        Outcome::Completed => "completed".into(),
+        Outcome::SafeStop { reason, .. } => format!("safe stop: {reason}"),
+        Outcome::Interrupted { signal, .. } => format!("interrupted by signal {signal}"),
+    }
+}
+
+/// The bare timer, then the stack, for `seconds` each.
+pub fn run_loop(
+    opts: &StackOptions,
+    progress: &(dyn Fn(f64) + Sync),
+) -> anyhow::Result<LoopReport> {
+    let (scenario, file) = prepare(opts)?;
+    let cfg = config(&scenario, file, ProcessMode::Realtime, opts)?;
+    // The timer gets exactly the supervisor's knobs.
+    let timer = timer::run(
+        &TimerOptions {
+            seconds: opts.seconds,
+            period_ns: (scenario.dt_s * 1e9).round() as u64,
+            rt: cfg.rt.supervisor,
+        },
+        &|f| progress(0.5 * f),
+    );
+    let stop = StopFlag::install()?;
+    let done = std::sync::atomic::AtomicBool::new(false);
+    let start = Instant::now();
+    let run = std::thread::scope(|s| {
+        s.spawn(|| {
+            while !done.load(std::sync::atomic::Ordering::Relaxed) {
+                progress(0.5 + 0.5 * (start.elapsed().as_secs_f64() / opts.seconds).min(1.0));
+                std::thread::sleep(Duration::from_millis(200));
+            }
+        });
+        let r = stack::run(&scenario, &cfg, &stop);
+        done.store(true, std::sync::atomic::Ordering::Relaxed);
+        r
+    })?;
+    let timing = TimingSummary::of(&run);
+    let stack = StackReport {
+        wake_latency_us: timing.wake_latency_us,
+        state_latency_us: timing.state_latency_us,
+        loop_latency_us: timing.loop_latency_us,
+        deadline_misses: timing.deadline_misses,
+        skipped_ticks: timing.skipped_ticks,
+        ticks: run.ticks_scheduled,
+        outcome: outcome_name(&run.outcome),
+        wake_lead_us: cfg.wake_lead_us,
+        timing,
+    };
+    let ratio = if timer.wake_latency_us.p99 > 0.0 {
+        stack.wake_latency_us.p99 / timer.wake_latency_us.p99
+    } else {
+        0.0
+    };
+    Ok(LoopReport {
+        timer,
+        stack,
+        wake_p99_ratio: ratio,
+    })
+}
+
+/// Throughput of one way of running.
+#[derive(Debug, Clone, Serialize)]
+pub struct Throughput {
+    /// Ticks per second of wall time.
+    pub ticks_per_s: f64,
+    /// Simulated time per wall time.
+    pub x_real_time: f64,
+    /// Wall time of the run, s.
+    pub wall_s: f64,
+}
+
+/// `sim` in the JSON.
+#[derive(Debug, Clone, Serialize)]
+pub struct SimReport {
+    /// Scenario.
+    pub scenario: String,
+    /// Ticks per run.
+    pub ticks: u64,
+    /// `ticks_per_s` etc. keyed by `inprocess` and `lockstep`.
+    pub ticks_per_s: std::collections::BTreeMap<&'static str, f64>,
+    /// Details.
+    pub runs: std::collections::BTreeMap<&'static str, Throughput>,
+}
+
+/// In-process and lock-step throughput on a scenario (median of `repeats` in-process runs).
+pub fn run_sim(
+    opts: &StackOptions,
+    repeats: usize,
+    progress: &(dyn Fn(f64) + Sync),
+) -> anyhow::Result<SimReport> {
+    let (scenario, file) = prepare(opts)?;
+    let ticks = scenario.ticks();
+    let mut walls: Vec<f64> = (0..repeats.max(1))
+        .map(|i| {
+            let t = Instant::now();
+            let r = inprocess::run(&scenario, ControllerChoice::Ansmc);
+            progress(0.5 * (i + 1) as f64 / repeats.max(1) as f64);
+            r.map(|_| t.elapsed().as_secs_f64())
+        })
+        .collect::<Result<_, _>>()?;
+    walls.sort_by(|a, b| a.total_cmp(b));
+    let inproc = walls[walls.len() / 2];
+    let cfg = config(&scenario, file, ProcessMode::Lockstep, opts)?;
+    let run = stack::run(&scenario, &cfg, &StopFlag::default())?;
+    progress(1.0);
+    let lock = run.loop_wall_s;
+    let sim_s = ticks as f64 * scenario.dt_s;
+    let entry = |wall: f64| Throughput {
+        ticks_per_s: ticks as f64 / wall,
+        x_real_time: sim_s / wall,
+        wall_s: wall,
+    };
+    let mut runs = std::collections::BTreeMap::new();
+    runs.insert("inprocess", entry(inproc));
+    runs.insert("lockstep", entry(lock));
+    Ok(SimReport {
+        scenario: scenario.name.clone(),
+        ticks,
+        ticks_per_s: runs.iter().map(|(k, v)| (*k, v.ticks_per_s)).collect(),
+        runs,
+    })
+}

@@ -1,0 +1,798 @@
+//! The three-process stack: the supervisor creates the run's services, starts plant and
+//! controller, waits until every port is connected, runs the ticks (`realtime`: on a 1 ms
+//! CLOCK_MONOTONIC clock; `lockstep`: as fast as every process finishes each tick), and stops
+//! and reaps the children.
+//!
+//! One tick `k` (the protocol; see also `shared::messages`):
+//! 1. the supervisor sleeps to release `k` (absolute deadline), drains `state` and `voltage` to
+//!    account for tick `k - 1`, polls its children, publishes `Tick k` and wakes the plant;
+//! 2. the plant drains `voltage` and `tick`, applies `Voltage k-1` if it was sent before release
+//!    `k` (else holds the last one: a deadline miss), integrates one RK4 step, publishes
+//!    `State k` (with `applied_voltage_seq`) and wakes the controller;
+//! 3. the controller answers `State k` with `Voltage k` and wakes the plant (which stamps the
+//!    receipt: the loop latency); in lock-step also the supervisor.
+//!
+//! Misses are counted from `seq` and timestamps, never from drain order. A release more than a
+//! period late skips to the next future release (no catch-up burst). A dead child is seen at
+//! the next release, confirmed by iceoryx2's dead-node scan, and ends the run in a safe stop.
+
+use crate::accounting::{Accountant, Event};
+use crate::children::{child_executable, describe, manual_command, ChildProcess};
+use crate::record::{RunMeta, RunRecord};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use puma_shared::child::ChildArgs;
+use puma_shared::clock::{monotonic_ns, sleep_until_ns};
+use puma_shared::messages::{
+    State, Tick, TickMode, STATE_FLAG_BRAKED, STATE_FLAG_FAULT, TICK_FLAG_LOCKSTEP,
+};
+use puma_shared::rt::{self, RtGranted, RtRequest};
+use puma_shared::scenario::{ControllerChoice, Scenario};
+use puma_shared::topology::{
+    quiet_iceoryx_logs, scan_dead_nodes, Ipc, Pub, Role, Sub, Topology, TopologyError, Wake,
+    MAX_BUFFER,
+};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// How the processes are clocked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ProcessMode {
+    /// A 1 ms (dt) wall-clock tick kept by the supervisor.
+    Realtime,
+    /// No clock: tick k+1 is released as soon as voltage k is in.
+    Lockstep,
+}
+
+impl ProcessMode {
+    /// The name used in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            ProcessMode::Realtime => "realtime",
+            ProcessMode::Lockstep => "lockstep",
+        }
+    }
+}
+
+/// The RT knobs of the three processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RtPlan {
+    /// The supervisor's.
+    pub supervisor: RtRequest,
+    /// The plant's.
+    pub plant: RtRequest,
+    /// The controller's.
+    pub controller: RtRequest,
+}
+
+impl RtPlan {
+    /// The plan of a scenario's `[realtime]` section, with `overrides` applied.
+    pub fn from_scenario(s: &Scenario, o: &RtOverrides) -> Self {
+        let r = &s.realtime;
+        let fifo = o.sched_fifo.unwrap_or(r.sched_fifo);
+        let pin = o.pin.unwrap_or(r.pin);
+        let mlock = o.mlockall.unwrap_or(r.mlockall);
+        let slack = o.timer_slack.unwrap_or(r.timer_slack);
+        let pm_qos = o.pm_qos.unwrap_or(r.pm_qos);
+        let req = |prio: i32, core: usize, qos: bool| RtRequest {
+            fifo_priority: fifo.then_some(prio),
+            core: pin.then_some(core),
+            mlockall: mlock,
+            timer_slack: slack,
+            pm_qos: qos,
+        };
+        RtPlan {
+            // One process holding /dev/cpu_dma_latency is enough for the whole machine.
+            supervisor: req(r.priority_supervisor, r.core_supervisor, pm_qos),
+            plant: req(r.priority_plant, r.core_plant, false),
+            controller: req(r.priority_controller, r.core_controller, false),
+        }
+    }
+}
+
+/// Command-line overrides of the scenario's RT knobs (`None`: the scenario's value).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RtOverrides {
+    /// SCHED_FIFO.
+    pub sched_fifo: Option<bool>,
+    /// Core pinning.
+    pub pin: Option<bool>,
+    /// mlockall.
+    pub mlockall: Option<bool>,
+    /// Timer slack 1 ns.
+    pub timer_slack: Option<bool>,
+    /// /dev/cpu_dma_latency at 0.
+    pub pm_qos: Option<bool>,
+}
+
+impl RtOverrides {
+    /// Every knob on or off.
+    pub fn all(on: bool) -> Self {
+        RtOverrides {
+            sched_fifo: Some(on),
+            pin: Some(on),
+            mlockall: Some(on),
+            timer_slack: Some(on),
+            pm_qos: Some(on),
+        }
+    }
+}
+
+/// Everything a process run needs besides the scenario.
+#[derive(Debug, Clone)]
+pub struct StackConfig {
+    /// Clocked or lock-step.
+    pub mode: ProcessMode,
+    /// The control law.
+    pub controller: ControllerChoice,
+    /// RT knobs.
+    pub rt: RtPlan,
+    /// The scenario file the children read (same text as the supervisor's).
+    pub scenario_file: PathBuf,
+    /// Do not start this process: print its command and wait for it (debugging one process).
+    pub attach: Option<Role>,
+    /// How long to wait for every port to connect.
+    pub connect_timeout: Duration,
+    /// Print start-up details.
+    pub verbose: bool,
+    /// The supervisor wakes this long before each release and spins to it.
+    pub wake_lead_us: u64,
+    /// The executable whose `__plant`/`__controller` subcommands run the children (default:
+    /// this process's own).
+    pub child_exe: Option<PathBuf>,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(tag = "status", rename_all = "kebab-case")]
+pub enum Outcome {
+    /// Every tick ran.
+    Completed,
+    /// The run went to safe stop: V = 0 and brakes engaged.
+    SafeStop {
+        /// The tick at which it stopped.
+        tick: u64,
+        /// Why, in one line.
+        reason: String,
+    },
+    /// SIGINT, SIGTERM or SIGHUP stopped the run in order.
+    Interrupted {
+        /// The tick at which it stopped.
+        tick: u64,
+        /// The signal number.
+        signal: i32,
+    },
+}
+
+/// Pids of the run's processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+pub struct Pids {
+    /// The supervisor.
+    pub supervisor: u32,
+    /// The plant (0 if started by hand).
+    pub plant: u32,
+    /// The controller (0 if started by hand).
+    pub controller: u32,
+}
+
+/// What the system granted each process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
+pub struct RtByProcess {
+    /// The supervisor.
+    pub supervisor: RtGranted,
+    /// The plant.
+    pub plant: RtGranted,
+    /// The controller.
+    pub controller: RtGranted,
+}
+
+/// The result of a process run.
+pub struct StackRun {
+    /// Every tick's samples.
+    pub record: RunRecord,
+    /// Counters and histograms.
+    pub accountant: Accountant,
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Pids.
+    pub pids: Pids,
+    /// RT knobs granted.
+    pub rt: RtByProcess,
+    /// Ticks the scenario asked for.
+    pub ticks_scheduled: u64,
+    /// Wall time of the tick loop, s.
+    pub loop_wall_s: f64,
+    /// The run id (service names).
+    pub run_id: String,
+    /// Warnings raised (RT knobs refused, ...).
+    pub warnings: Vec<String>,
+}
+
+/// Why a process run could not be carried out at all.
+#[derive(Debug, thiserror::Error)]
+pub enum StackError {
+    /// The services could not be created.
+    #[error(transparent)]
+    Topology(#[from] TopologyError),
+    /// A child could not be started.
+    #[error("starting {role}: {source}")]
+    Spawn {
+        /// Which.
+        role: &'static str,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The handshake did not complete.
+    #[error("start-up: {0}")]
+    Startup(String),
+    /// The reference could not be evaluated.
+    #[error("reference: {0}")]
+    Reference(#[from] puma_shared::trajectory::TrajectoryError),
+    /// iceoryx2 failed while running.
+    #[error("iceoryx2 while running: {0}")]
+    Ipc(String),
+}
+
+fn ipc<E: core::fmt::Debug>(e: E) -> StackError {
+    StackError::Ipc(format!("{e:?}"))
+}
+
+/// The signal that asked the run to stop (0: none).
+#[derive(Debug, Clone, Default)]
+pub struct StopFlag(Arc<AtomicUsize>);
+
+impl StopFlag {
+    /// Register SIGINT, SIGTERM and SIGHUP.
+    pub fn install() -> std::io::Result<Self> {
+        let flag = Arc::new(AtomicUsize::new(0));
+        for sig in [
+            signal_hook::consts::SIGINT,
+            signal_hook::consts::SIGTERM,
+            signal_hook::consts::SIGHUP,
+        ] {
+            signal_hook::flag::register_usize(sig, flag.clone(), sig as usize)?;
+        }
+        Ok(StopFlag(flag))
+    }
+
+    /// The signal received, if any.
+    #[inline]
+    pub fn signal(&self) -> Option<i32> {
+        match self.0.load(Ordering::Relaxed) {
+            0 => None,
+            s => Some(s as i32),
+        }
+    }
+}
+
+/// The supervisor's ports.
+struct Ports {
+    ticks: Pub<Tick>,
+    states: Sub<State>,
+    voltages: Sub<puma_shared::messages::Voltage>,
+    wake_plant: Notifier<Ipc>,
+    wake_controller: Notifier<Ipc>,
+    listener: Listener<Ipc>,
+}
+
+impl Ports {
+    #[inline]
+    fn drain(&self, acc: &mut Accountant, latest: &mut Option<State>) -> Result<(), StackError> {
+        while let Some(s) = self.states.receive().map_err(ipc)? {
+            acc.state(&s);
+            if latest.is_none_or(|l| s.seq >= l.seq) {
+                *latest = Some(*s);
+            }
+        }
+        while let Some(v) = self.voltages.receive().map_err(ipc)? {
+            acc.voltage(&v);
+        }
+        Ok(())
+    }
+
+    /// Publish a tick (stamped with its send time) and wake the plant; returns what was sent.
+    #[inline]
+    fn publish(&self, tick: &Tick, wake_controller: bool) -> Result<Tick, StackError> {
+        let mut t = *tick;
+        t.t_sent_ns = monotonic_ns();
+        self.ticks.send_copy(t).map_err(ipc)?;
+        self.wake_plant.notify().map_err(ipc)?;
+        if wake_controller {
+            self.wake_controller.notify().map_err(ipc)?;
+        }
+        Ok(t)
+    }
+}
+
+/// Run `scenario` as three processes.
+pub fn run(
+    scenario: &Scenario,
+    cfg: &StackConfig,
+    stop: &StopFlag,
+) -> Result<StackRun, StackError> {
+    quiet_iceoryx_logs();
+    let mut warnings = Vec::new();
+    // Resources left by an earlier run that was killed: iceoryx2's own dead-node cleanup.
+    let cleaned = scan_dead_nodes();
+    if cfg.verbose && !cleaned.is_empty() {
+        eprintln!(
+            "cleaned up {} dead iceoryx2 node(s) of earlier runs",
+            cleaned.len()
+        );
+    }
+
+    let run_id = Topology::fresh_run_id();
+    let topo = Topology::new(&run_id);
+    let node = topo.node(Role::Supervisor)?;
+    let tick_svc = topo.tick(&node)?;
+    let state_svc = topo.state(&node)?;
+    let voltage_svc = topo.voltage(&node)?;
+    let _disturbance_svc = topo.disturbance(&node)?;
+    let _fault_svc = topo.controller_fault(&node)?;
+    let plant_wake = topo.wake(&node, Wake::Plant)?;
+    let controller_wake = topo.wake(&node, Wake::Controller)?;
+    let supervisor_wake = topo.wake(&node, Wake::Supervisor)?;
+    let ports = Ports {
+        ticks: Topology::publisher(&tick_svc)?,
+        states: Topology::subscriber(&state_svc, MAX_BUFFER)?,
+        voltages: Topology::subscriber(&voltage_svc, MAX_BUFFER)?,
+        wake_plant: plant_wake.notifier_builder().create().map_err(ipc)?,
+        wake_controller: controller_wake.notifier_builder().create().map_err(ipc)?,
+        listener: supervisor_wake.listener_builder().create().map_err(ipc)?,
+    };
+
+    // Children first (they must not inherit the supervisor's RT policy), then its own knobs.
+    let exe = match &cfg.child_exe {
+        Some(p) => p.clone(),
+        None => child_executable().map_err(|source| StackError::Spawn {
+            role: "the child executable",
+            source,
+        })?,
+    };
+    let child_args = |role: Role, req: &RtRequest| ChildArgs {
+        run_id: run_id.clone(),
+        scenario: cfg.scenario_file.clone(),
+        controller: (role == Role::Controller).then(|| cfg.controller.kind().name().to_string()),
+        fifo_priority: req.fifo_priority,
+        core: req.core,
+        mlockall: req.mlockall,
+        timer_slack: req.timer_slack,
+        pm_qos: req.pm_qos,
+        watchdog_ms: 1000,
+        parent_pid: Some(std::process::id()),
+        connect_timeout_ms: cfg.connect_timeout.as_millis() as u64,
+    };
+    let mut children: Vec<ChildProcess> = Vec::new();
+    let mut pids = Pids {
+        supervisor: std::process::id(),
+        ..Pids::default()
+    };
+    for (role, req) in [
+        (Role::Plant, &cfg.rt.plant),
+        (Role::Controller, &cfg.rt.controller),
+    ] {
+        let args = child_args(role, req);
+        if cfg.attach == Some(role) {
+            eprintln!(
+                "waiting for {} to be started by hand (run id {run_id}):\n  {}",
+                role.name(),
+                manual_command(role, &args)
+            );
+            continue;
+        }
+        let child = ChildProcess::spawn(role, &exe, &args).map_err(|source| StackError::Spawn {
+            role: role.name(),
+            source,
+        })?;
+        match role {
+            Role::Plant => pids.plant = child.pid(),
+            _ => pids.controller = child.pid(),
+        }
+        children.push(child);
+    }
+    let (granted, _pm_qos, w) = rt::apply(&cfg.rt.supervisor, Role::Supervisor.name());
+    warnings.extend(w);
+    let mut rt_by = RtByProcess {
+        supervisor: granted,
+        ..Default::default()
+    };
+
+    // Start-up handshake: repeat the hello tick 0 until State 0 and Voltage 0 are back.
+    let model = scenario.nominal_model();
+    let reference = scenario.reference();
+    let ticks_scheduled = scenario.ticks();
+    let mut acc = Accountant::new(ticks_scheduled);
+    let lockstep_flag = if cfg.mode == ProcessMode::Lockstep {
+        TICK_FLAG_LOCKSTEP
+    } else {
+        0
+    };
+    let make = |k: u64, mode: TickMode| -> Result<Tick, StackError> {
+        let mut t =
+            crate::inprocess::make_tick(scenario, &model, &reference, k.min(ticks_scheduled - 1))?;
+        t.seq = k;
+        t.sim_time_ns = crate::inprocess::sim_time_ns(k, scenario.dt_s);
+        t.mode = mode as u32;
+        t.flags |= lockstep_flag;
+        Ok(t)
+    };
+    let hello = make(0, TickMode::Hello)?;
+    let mut latest: Option<State> = None;
+    let start = Instant::now();
+    let connect_timeout = cfg.connect_timeout;
+    loop {
+        ports.publish(&hello, true)?;
+        std::thread::sleep(Duration::from_millis(10));
+        ports.drain(&mut acc, &mut latest)?;
+        if acc.has_state(0) && acc.has_voltage(0, 0) {
+            break;
+        }
+        for c in children.iter_mut() {
+            if let Some(s) = c.poll() {
+                return Err(StackError::Startup(format!(
+                    "{} (pid {}) {} before it connected",
+                    c.role().name(),
+                    c.pid(),
+                    describe(&s)
+                )));
+            }
+        }
+        if let Some(sig) = stop.signal() {
+            return Err(StackError::Startup(format!("interrupted by signal {sig}")));
+        }
+        if start.elapsed() > connect_timeout {
+            let missing = match (acc.has_state(0), acc.has_voltage(0, 0)) {
+                (false, _) => "the plant never answered the hello tick",
+                _ => "the controller never answered the first state",
+            };
+            return Err(StackError::Startup(format!(
+                "{missing} within {:.1} s",
+                connect_timeout.as_secs_f64()
+            )));
+        }
+    }
+    acc.released(&hello, 0, true);
+    if cfg.rt.supervisor.mlockall {
+        let (ok, w) = rt::lock_memory(Role::Supervisor.name());
+        rt_by.supervisor.mlockall = Some(ok);
+        warnings.extend(w);
+    }
+
+    let mut ctx = Loop {
+        scenario,
+        ports: &ports,
+        acc,
+        latest,
+        children: &mut children,
+        stop,
+        run_id: &run_id,
+        max_misses: scenario.realtime.max_consecutive_misses,
+        make: &make,
+        scanned_at_run: 0,
+        wake_lead_ns: cfg.wake_lead_us * 1000,
+    };
+    let loop_start = Instant::now();
+    let stopped = match cfg.mode {
+        ProcessMode::Realtime => ctx.realtime()?,
+        ProcessMode::Lockstep => ctx.lockstep()?,
+    };
+    let loop_wall_s = loop_start.elapsed().as_secs_f64();
+    ctx.shutdown(&stopped)?;
+    let outcome = stopped.unwrap_or(Outcome::Completed);
+    let Loop {
+        mut acc, latest, ..
+    } = ctx;
+    let meta = RunMeta {
+        scenario: scenario.name.clone(),
+        controller: cfg.controller.kind(),
+        mode: cfg.mode.name().to_string(),
+        dt_s: scenario.dt_s,
+        seed: scenario.seed,
+        cartesian: reference.is_cartesian(),
+    };
+    let record = acc.take_record(meta, ticks_scheduled);
+    // The children's knobs travel in their samples.
+    if let Some(s) = latest {
+        rt_by.plant = RtGranted::from_bits(s.rt_granted);
+    }
+    if let Some(v) = record.ticks.iter().rev().find_map(|t| t.voltage) {
+        rt_by.controller = RtGranted::from_bits(v.rt_granted);
+    }
+    let accountant = acc;
+    if cfg.verbose {
+        print_breakdown(&record);
+    }
+    Ok(StackRun {
+        record,
+        accountant,
+        outcome,
+        pids,
+        rt: rt_by,
+        ticks_scheduled,
+        loop_wall_s,
+        run_id,
+        warnings,
+    })
+}
+
+/// The state of the tick loop.
+struct Loop<'a, F: Fn(u64, TickMode) -> Result<Tick, StackError>> {
+    scenario: &'a Scenario,
+    ports: &'a Ports,
+    acc: Accountant,
+    latest: Option<State>,
+    children: &'a mut Vec<ChildProcess>,
+    stop: &'a StopFlag,
+    run_id: &'a str,
+    max_misses: u32,
+    make: &'a F,
+    /// Miss run length at the last dead-node scan.
+    scanned_at_run: u32,
+    /// Early wake before each release, spun off (realtime).
+    wake_lead_ns: u64,
+}
+
+impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
+    /// A child that ended, or a node of this run iceoryx2 reports dead: the reason to stop.
+    fn dead_peer(&mut self, scan: bool) -> Option<String> {
+        for c in self.children.iter_mut() {
+            if let Some(status) = c.poll() {
+                // Confirm with iceoryx2 and clean its resources.
+                let dead = scan_dead_nodes();
+                let confirmed = dead.iter().any(|d| {
+                    d.name
+                        .as_deref()
+                        .and_then(Role::parse_node_name)
+                        .is_some_and(|(r, run)| r == c.role() && run == self.run_id)
+                });
+                return Some(format!(
+                    "{} (pid {}) {}{}",
+                    c.role().name(),
+                    c.pid(),
+                    describe(&status),
+                    if confirmed {
+                        "; iceoryx2 reports its node dead"
+                    } else {
+                        ""
+                    }
+                ));
+            }
+        }
+        if scan {
+            for d in scan_dead_nodes() {
+                if let Some((role, run)) = d.name.as_deref().and_then(Role::parse_node_name) {
+                    if run == self.run_id {
+                        return Some(format!(
+                            "{} stopped answering; iceoryx2 reports its node dead",
+                            role.name()
+                        ));
+                    }
+                }
+            }
+        }
+        None
+    }
+
+    /// Checks at each release: signals, dead peers, misses, plant faults.
+    fn check(&mut self, k: u64, misses: u32) -> Option<Outcome> {
+        if let Some(signal) = self.stop.signal() {
+            return Some(Outcome::Interrupted { tick: k, signal });
+        }
+        let scan = misses >= 3 && misses >= self.scanned_at_run + 3;
+        if scan {
+            self.scanned_at_run = misses;
+        }
+        if misses > 0 || scan {
+            if let Some(reason) = self.dead_peer(scan) {
+                return Some(Outcome::SafeStop { tick: k, reason });
+            }
+        }
+        if misses >= self.max_misses {
+            return Some(Outcome::SafeStop {
+                tick: k,
+                reason: format!("{misses} consecutive deadline misses (limit realtime.max_consecutive_misses = {})", self.max_misses),
+            });
+        }
+        if let Some(s) = &self.latest {
+            if s.flags & STATE_FLAG_FAULT != 0 {
+                return Some(Outcome::SafeStop {
+                    tick: k,
+                    reason: format!(
+                        "the plant's integration failed at tick {} (non-finite state)",
+                        s.seq
+                    ),
+                });
+            }
+        }
+        None
+    }
+
+    fn realtime(&mut self) -> Result<Option<Outcome>, StackError> {
+        let period = crate::inprocess::dt_ns(self.scenario.dt_s);
+        let n = self.acc_ticks();
+        let t0 = monotonic_ns() + period;
+        let release = |k: u64| t0 + (k - 1) * period;
+        let lead = self.wake_lead_ns;
+        let mut prev = 0u64;
+        let mut k = 1u64;
+        while k < n {
+            let r = release(k);
+            sleep_until_ns(r.saturating_sub(lead));
+            let mut woke = monotonic_ns();
+            while woke < r {
+                core::hint::spin_loop();
+                woke = monotonic_ns();
+            }
+            self.acc.wake.record_ns(woke.saturating_sub(r));
+            if woke >= r + period {
+                // More than a period late: no catch-up burst, go to the first future release.
+                let next = ((woke - t0) / period + 2).min(n);
+                self.acc.skip(k, next - k);
+                k = next;
+                continue;
+            }
+            self.ports.drain(&mut self.acc, &mut self.latest)?;
+            let misses = self.acc.check_deadline(prev, r);
+            if let Some(o) = self.check(k, misses) {
+                return Ok(Some(o));
+            }
+            let mut tick = (self.make)(k, TickMode::Run)?;
+            tick.t_release_ns = r;
+            let sent = self.ports.publish(&tick, false)?;
+            self.acc.released(&sent, r, true);
+            prev = k;
+            k += 1;
+        }
+        // The last voltage gets its full period too.
+        sleep_until_ns(release(n));
+        self.ports.drain(&mut self.acc, &mut self.latest)?;
+        self.acc.check_deadline(prev, release(n));
+        Ok(None)
+    }
+
+    fn lockstep(&mut self) -> Result<Option<Outcome>, StackError> {
+        let n = self.acc_ticks();
+        let watchdog = Duration::from_millis(100);
+        for k in 1..n {
+            let tick = (self.make)(k, TickMode::Run)?;
+            let sent = self.ports.publish(&tick, false)?;
+            self.acc.released(&sent, 0, true);
+            let mut silent = 0u32;
+            loop {
+                let woke = self
+                    .ports
+                    .listener
+                    .timed_wait(|_| {}, watchdog)
+                    .map_err(ipc)?;
+                self.ports.drain(&mut self.acc, &mut self.latest)?;
+                if self.acc.has_voltage(k, 0) && self.acc.has_state(k) {
+                    break;
+                }
+                if woke == 0 {
+                    silent += 1;
+                    if let Some(o) = self.check(k, silent) {
+                        return Ok(Some(o));
+                    }
+                }
+                if let Some(signal) = self.stop.signal() {
+                    return Ok(Some(Outcome::Interrupted { tick: k, signal }));
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    fn acc_ticks(&self) -> u64 {
+        self.scenario.ticks()
+    }
+
+    /// End the run: a safe stop first if asked, then the shutdown tick; wait for the final state
+    /// (the accounting of the last voltage) and the children.
+    fn shutdown(&mut self, outcome: &Option<Outcome>) -> Result<(), StackError> {
+        let n = self.acc_ticks();
+        let next = self.latest.map(|s| s.seq + 1).unwrap_or(1).max(1);
+        if let Some(Outcome::SafeStop { .. }) | Some(Outcome::Interrupted { .. }) = outcome {
+            if matches!(outcome, Some(Outcome::SafeStop { .. })) {
+                let t = (self.make)(next, TickMode::SafeStop)?;
+                self.ports.publish(&t, true)?;
+                self.acc.released(&t, 0, false);
+                // Wait (briefly) for the plant to confirm the brakes.
+                let until = Instant::now() + Duration::from_millis(100);
+                while Instant::now() < until {
+                    std::thread::sleep(Duration::from_millis(1));
+                    self.ports.drain(&mut self.acc, &mut self.latest)?;
+                    if self
+                        .latest
+                        .is_some_and(|s| s.flags & STATE_FLAG_BRAKED != 0)
+                    {
+                        break;
+                    }
+                }
+            }
+        }
+        let final_seq = match outcome {
+            None => n,
+            Some(Outcome::SafeStop { .. }) => next + 1,
+            Some(_) => next,
+        };
+        let t = (self.make)(final_seq, TickMode::Shutdown)?;
+        self.ports.publish(&t, true)?;
+        // The final state accounts for the last voltage; the shutdown tick itself is not one
+        // of the run's ticks.
+        self.acc.released(&t, 0, false);
+        let until = Instant::now() + Duration::from_millis(500);
+        while Instant::now() < until {
+            self.ports.drain(&mut self.acc, &mut self.latest)?;
+            if self.acc.last_state_seq() == Some(final_seq) {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        for c in self.children.iter_mut() {
+            c.finish(Duration::from_millis(500));
+        }
+        self.ports.drain(&mut self.acc, &mut self.latest)?;
+        Ok(())
+    }
+}
+
+/// Text for the events of a run (printed after it, never from the loop).
+pub fn describe_events(events: &[Event], dt_s: f64, limit: usize) -> Vec<String> {
+    events
+        .iter()
+        .take(limit)
+        .map(|e| match e {
+            Event::DeadlineMiss { seq, run } => format!(
+                "deadline miss: voltage {seq} (t = {:.3} s) not at the plant before the next release ({run} in a row)",
+                *seq as f64 * dt_s
+            ),
+            Event::Skipped { first, count } => format!(
+                "release late by more than a period: {count} tick(s) skipped from {first} (t = {:.3} s)",
+                *first as f64 * dt_s
+            ),
+            Event::StateMissing { seq } => format!("state {seq} not received before the next release"),
+        })
+        .collect()
+}
+
+/// Median of each hop of a tick, µs (with `--verbose`).
+fn print_breakdown(record: &RunRecord) {
+    let mut hops: [Vec<f64>; 6] = Default::default();
+    let d = |a: u64, b: u64| (a as f64 - b as f64) / 1000.0;
+    for w in record.ticks.windows(2) {
+        let (t, s) = (&w[0].tick, &w[0].state);
+        let Some(v) = &w[0].voltage else { continue };
+        if t.t_release_ns == 0 {
+            continue;
+        }
+        hops[0].push(d(t.t_sent_ns, t.t_release_ns));
+        hops[1].push(d(s.t_tick_received_ns, t.t_sent_ns));
+        hops[2].push(d(s.t_sent_ns, s.t_tick_received_ns));
+        hops[3].push(d(v.t_state_received_ns, s.t_sent_ns));
+        hops[4].push(d(v.t_sent_ns, v.t_state_received_ns));
+        if w[1].state.t_voltage_received_ns != 0 {
+            hops[5].push(d(w[1].state.t_voltage_received_ns, v.t_sent_ns));
+        }
+    }
+    let names = [
+        "release -> tick sent",
+        "tick sent -> plant woke",
+        "plant step -> state sent",
+        "state sent -> controller woke",
+        "controller -> voltage sent",
+        "voltage sent -> plant got it",
+    ];
+    for (name, h) in names.iter().zip(hops.iter_mut()) {
+        h.sort_by(|a, b| a.total_cmp(b));
+        if !h.is_empty() {
+            eprintln!(
+                "{name:<32} p50 {:8.1} us  p99 {:8.1} us",
+                h[h.len() / 2],
+                h[h.len() * 99 / 100]
+            );
+        }
+    }
+}

@@ -1,0 +1,484 @@
+//! The three-process stack on real processes and real iceoryx2 shared memory (processes issue,
+//! point 11). No timing assertions: counts, invariants, `seq` integrity, exit statuses.
+
+use puma_shared::scenario::{ControllerChoice, Scenario};
+use puma_supervisor::inprocess;
+use puma_supervisor::record::{RunRecord, TickRecord};
+use puma_supervisor::stack::{
+    self, Outcome, ProcessMode, RtOverrides, RtPlan, StackConfig, StopFlag,
+};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// The process tests share the cores: run them one at a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+const EXE: &str = env!("CARGO_BIN_EXE_puma-supervisor");
+
+fn scenario_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(format!("{name}.toml"))
+}
+
+fn scenario(name: &str, duration: f64) -> Scenario {
+    Scenario::load(&scenario_path(name))
+        .unwrap()
+        .with_duration(duration, "test")
+        .unwrap()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("puma-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn config(s: &Scenario, mode: ProcessMode, controller: ControllerChoice) -> StackConfig {
+    StackConfig {
+        mode,
+        controller,
+        rt: RtPlan::from_scenario(s, &RtOverrides::default()),
+        scenario_file: s.path.clone(),
+        attach: None,
+        connect_timeout: Duration::from_secs(20),
+        verbose: false,
+        wake_lead_us: s.realtime.wake_lead_us,
+        child_exe: Some(PathBuf::from(EXE)),
+    }
+}
+
+/// A tick's physics and control, without the timestamps and compute times of a process run.
+fn physics(t: &TickRecord) -> impl PartialEq + std::fmt::Debug {
+    let v = t.voltage.map(|v| {
+        (
+            v.seq,
+            v.controller,
+            v.v,
+            v.sigma,
+            v.u_eq,
+            v.corrective,
+            v.weight_norm,
+        )
+    });
+    let s = &t.state;
+    (
+        (
+            t.tick.seq,
+            t.tick.q_d,
+            t.tick.qd_d,
+            t.tick.qdd_d,
+            t.tick.x_d,
+        ),
+        (
+            s.seq,
+            s.applied_voltage_seq,
+            s.flags,
+            s.saturated_mask,
+            s.q,
+            s.qd,
+        ),
+        (s.v_applied, s.tau_motor, s.disturbance),
+        v,
+    )
+}
+
+fn assert_same_physics(a: &RunRecord, b: &RunRecord, what: &str) {
+    assert_eq!(a.ticks.len(), b.ticks.len(), "{what}: tick count");
+    for (x, y) in a.ticks.iter().zip(&b.ticks) {
+        assert_eq!(
+            physics(x),
+            physics(y),
+            "{what}: tick {} differs",
+            x.tick.seq
+        );
+    }
+}
+
+#[test]
+fn lockstep_reproduces_the_in_process_run_bit_for_bit() {
+    let _g = serial();
+    for (name, c) in [
+        ("joint-uncertain", ControllerChoice::Ansmc),
+        ("butterfly-uncertain", ControllerChoice::Ansmc),
+        ("joint-nominal", ControllerChoice::Smc),
+    ] {
+        let s = scenario(name, 1.5);
+        let run = stack::run(
+            &s,
+            &config(&s, ProcessMode::Lockstep, c),
+            &StopFlag::default(),
+        )
+        .unwrap();
+        assert_eq!(run.outcome, Outcome::Completed);
+        let reference = inprocess::run(&s, c).unwrap();
+        assert_same_physics(&run.record, &reference, name);
+        assert_eq!(run.accountant.deadline_misses, 0);
+        assert_eq!(run.accountant.voltages_applied, run.accountant.released);
+    }
+}
+
+#[test]
+fn a_realtime_run_accounts_for_every_tick() {
+    let _g = serial();
+    let mut s = scenario("joint-uncertain", 2.0);
+    // Host stalls of tens of ms happen on this VM; this test is about accounting, not about
+    // surviving them, so a long miss run must not end it.
+    s.realtime.max_consecutive_misses = 100_000;
+    let run = stack::run(
+        &s,
+        &config(&s, ProcessMode::Realtime, ControllerChoice::Ansmc),
+        &StopFlag::default(),
+    )
+    .unwrap();
+    assert_eq!(run.outcome, Outcome::Completed);
+    let a = &run.accountant;
+    assert_eq!(run.ticks_scheduled, 2000);
+    assert_eq!(
+        a.voltages_applied + a.deadline_misses,
+        a.released,
+        "voltages received + misses = released"
+    );
+    assert_eq!(
+        a.released + a.skipped,
+        run.ticks_scheduled,
+        "released + skipped = scheduled"
+    );
+    assert_eq!(a.reordered_states, 0);
+    // Every released tick has its state, in order, none twice.
+    assert_eq!(run.record.ticks.len() as u64, a.released);
+    for w in run.record.ticks.windows(2) {
+        assert!(
+            w[1].state.seq > w[0].state.seq,
+            "state {} after {}",
+            w[1].state.seq,
+            w[0].state.seq
+        );
+        assert_eq!(w[0].tick.seq, w[0].state.seq);
+    }
+    // Latencies were measured on every released tick.
+    assert!(a.wake.percentiles().count >= a.released - 1);
+    assert!(a.loop_latency.percentiles().count > 0);
+    eprintln!(
+        "realtime 2 s: {} released, {} skipped, {} misses; loop p50 {:.1} us",
+        a.released,
+        a.skipped,
+        a.deadline_misses,
+        a.loop_latency.percentiles().p50
+    );
+}
+
+fn spawn_supervisor(args: &[&str]) -> Child {
+    Command::new(EXE)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Pids of the processes whose parent is `parent` and whose name is `name`.
+fn children_named(parent: u32, name: &str) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid ...
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        let comm = &stat[open + 1..close];
+        let ppid: u32 = stat[close + 2..]
+            .split_whitespace()
+            .nth(1)
+            .and_then(|p| p.parse().ok())
+            .unwrap_or(0);
+        if ppid == parent && comm == name {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+fn alive(pid: u32) -> bool {
+    // A zombie counts as gone.
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .map(|s| !s[s.rfind(')').unwrap() + 2..].starts_with('Z'))
+        .unwrap_or(false)
+}
+
+fn wait_for_children(sup: u32) -> (u32, u32) {
+    let start = Instant::now();
+    loop {
+        let p = children_named(sup, "puma-plant");
+        let c = children_named(sup, "puma-controller");
+        if p.len() == 1 && c.len() == 1 {
+            return (p[0], c[0]);
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the children never appeared"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn finish(child: Child) -> (i32, String, String) {
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn killing_the_controller_ends_in_a_safe_stop_naming_it() {
+    let _g = serial();
+    let dir = tmp("kill-controller");
+    let sup = spawn_supervisor(&[
+        "run",
+        "joint-uncertain",
+        "--duration",
+        "20",
+        "--no-plots",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let (plant, controller) = wait_for_children(sup.id());
+    std::thread::sleep(Duration::from_millis(1000));
+    unsafe { libc::kill(controller as i32, libc::SIGKILL) };
+    let (code, stdout, stderr) = finish(sup);
+    assert_eq!(code, 1, "exit status\nstdout: {stdout}\nstderr: {stderr}");
+    assert!(
+        stderr.contains("safe stop") && stderr.contains("puma-controller"),
+        "{stderr}"
+    );
+    let s = summary(&dir);
+    assert_eq!(s["status"], "safe-stop");
+    assert!(
+        s["stop_reason"]
+            .as_str()
+            .unwrap()
+            .contains("puma-controller"),
+        "{s}"
+    );
+    assert_eq!(s["brakes_engaged"], true);
+    let t = &s["timing"];
+    let n = |k: &str| t[k].as_u64().unwrap();
+    assert_eq!(n("voltages_received") + n("deadline_misses"), n("ticks_released"), "{t}");
+    assert!(n("deadline_misses") >= 1);
+    assert!(!alive(plant), "the plant must be stopped and reaped");
+}
+
+#[test]
+fn sigterm_stops_all_three_in_order() {
+    let _g = serial();
+    let dir = tmp("sigterm");
+    let sup = spawn_supervisor(&[
+        "run",
+        "butterfly-nominal",
+        "--duration",
+        "20",
+        "--no-plots",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let (plant, controller) = wait_for_children(sup.id());
+    std::thread::sleep(Duration::from_millis(500));
+    unsafe { libc::kill(sup.id() as i32, libc::SIGTERM) };
+    let (code, stdout, stderr) = finish(sup);
+    assert_eq!(
+        code,
+        128 + libc::SIGTERM,
+        "stdout: {stdout}\nstderr: {stderr}"
+    );
+    assert!(stderr.contains("interrupted by signal 15"), "{stderr}");
+    let s = summary(&dir);
+    assert_eq!(s["status"], "interrupted");
+    assert!(!alive(plant) && !alive(controller));
+}
+
+#[test]
+fn a_killed_supervisor_leaves_no_orphan_and_the_next_run_cleans_up() {
+    let _g = serial();
+    let dir = tmp("kill-supervisor");
+    let mut sup = spawn_supervisor(&[
+        "run",
+        "joint-nominal",
+        "--duration",
+        "20",
+        "--no-plots",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let (plant, controller) = wait_for_children(sup.id());
+    std::thread::sleep(Duration::from_millis(500));
+    sup.kill().unwrap();
+    let killed = Instant::now();
+    sup.wait().unwrap();
+    while alive(plant) || alive(controller) {
+        assert!(
+            killed.elapsed() < Duration::from_secs(10),
+            "orphans left running"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    eprintln!(
+        "children gone {:.1} ms after the supervisor was killed",
+        killed.elapsed().as_secs_f64() * 1e3
+    );
+    // The next run removes what the killed one left, through iceoryx2's dead-node cleanup.
+    let dir2 = tmp("after-kill");
+    let next = spawn_supervisor(&[
+        "run",
+        "joint-nominal",
+        "--duration",
+        "0.2",
+        "--no-plots",
+        "-v",
+        "--out",
+        dir2.to_str().unwrap(),
+    ]);
+    let (code, _, stderr) = finish(next);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stderr.contains("cleaned up") && stderr.contains("dead iceoryx2 node"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn two_runs_started_at_the_same_time_do_not_interfere() {
+    let _g = serial();
+    let (d1, d2) = (tmp("twin-a"), tmp("twin-b"));
+    let a = spawn_supervisor(&[
+        "run",
+        "joint-uncertain",
+        "--mode",
+        "lockstep",
+        "--duration",
+        "1.5",
+        "--no-plots",
+        "--out",
+        d1.to_str().unwrap(),
+    ]);
+    let b = spawn_supervisor(&[
+        "run",
+        "joint-uncertain",
+        "--mode",
+        "lockstep",
+        "--controller",
+        "smc",
+        "--duration",
+        "1.5",
+        "--no-plots",
+        "--out",
+        d2.to_str().unwrap(),
+    ]);
+    let (ca, _, ea) = finish(a);
+    let (cb, _, eb) = finish(b);
+    assert_eq!((ca, cb), (0, 0), "{ea}\n{eb}");
+    let s = scenario("joint-uncertain", 1.5);
+    for (dir, c) in [(&d1, ControllerChoice::Ansmc), (&d2, ControllerChoice::Smc)] {
+        let expected = puma_supervisor::metrics::RunSummary::of(
+            &inprocess::run(&s, c).unwrap(),
+            &s.nominal_model(),
+        );
+        let got = summary(dir);
+        let rms: Vec<f64> = got["tracking"]["rms_rad"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(
+            rms,
+            expected.tracking.rms_rad.to_vec(),
+            "{}",
+            c.kind().name()
+        );
+        let tv: Vec<f64> = got["control"]["total_variation_v_per_s"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(tv, expected.control.total_variation_v_per_s.to_vec());
+        assert_ne!(got["run_id"], serde_json::Value::Null);
+    }
+    assert_ne!(summary(&d1)["run_id"], summary(&d2)["run_id"]);
+}
+
+#[test]
+fn bad_input_and_failed_start_ups_leave_no_child_process() {
+    let _g = serial();
+    let dir = tmp("bad");
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        "duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\nbogus = 3\n",
+    )
+    .unwrap();
+    let sup = spawn_supervisor(&[
+        "run",
+        bad.to_str().unwrap(),
+        "--out",
+        dir.join("out").to_str().unwrap(),
+    ]);
+    let pid = sup.id();
+    let (code, _, stderr) = finish(sup);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(
+        stderr.contains("bad.toml") && stderr.contains("bogus"),
+        "{stderr}"
+    );
+    assert!(
+        children_named(pid, "puma-plant").is_empty()
+            && children_named(pid, "puma-controller").is_empty()
+    );
+    // A start-up that fails after the children were spawned: the plant is never started (it is
+    // "attached" by hand and nobody starts it), the connect timeout expires, and the controller
+    // that was spawned must be stopped and reaped.
+    let sup = spawn_supervisor(&[
+        "run",
+        "joint-nominal",
+        "--attach",
+        "plant",
+        "--connect-timeout",
+        "1",
+        "--no-plots",
+        "--out",
+        dir.join("out2").to_str().unwrap(),
+    ]);
+    let pid = sup.id();
+    let (_, controller) = loop {
+        let c = children_named(pid, "puma-controller");
+        if let Some(c) = c.first() {
+            break (0, *c);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let (code, _, stderr) = finish(sup);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(stderr.contains("the plant never answered"), "{stderr}");
+    assert!(
+        !alive(controller),
+        "the spawned controller must not outlive the failed start-up"
+    );
+}
