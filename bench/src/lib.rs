@@ -6,5 +6,6 @@
 //! ([`dynamics`]).
 
 pub mod dynamics;
+pub mod ipc;
 pub mod stackbench;
 pub mod timer;

@@ -63,6 +63,16 @@ enum Cmd {
     },
     /// Per-call time of the model's functions (median over batches).
     Dynamics,
+    /// One-way and round-trip latency between two processes: iceoryx2 busy-poll, iceoryx2 with
+    /// event wake-ups, a Unix domain socket and a pipe, same-core and cross-core.
+    Ipc {
+        /// Round trips per transport and placement.
+        #[arg(long, default_value_t = 20_000)]
+        iterations: usize,
+        /// Round trips discarded first.
+        #[arg(long, default_value_t = 2_000)]
+        warmup: usize,
+    },
     /// (internal) The plant process of `loop` and `sim`.
     #[command(name = "__plant", hide = true)]
     Plant(ChildArgs),
@@ -258,11 +268,60 @@ fn run(cli: &Cli) -> Result<()> {
                 s
             })
         }
+        Cmd::Ipc { iterations, warmup } => {
+            use puma_bench::ipc::{self, IpcOptions, Placement, Transport};
+            #[derive(Serialize)]
+            struct I {
+                payload_bytes: usize,
+                iterations: usize,
+                entries: Vec<ipc::IpcEntry>,
+            }
+            let opts = IpcOptions {
+                iterations: *iterations,
+                warmup: *warmup,
+                rt: cli.rt == Rt::On,
+                transports: vec![
+                    Transport::Iceoryx2BusyPoll,
+                    Transport::Iceoryx2Event,
+                    Transport::UnixSocket,
+                    Transport::Pipe,
+                ],
+                placements: vec![Placement::SameCore, Placement::CrossCore],
+            };
+            let pb = progress_bar(4.0);
+            if let Some(pb) = &pb {
+                pb.set_length(8);
+            }
+            let entries = ipc::run(&opts, &mut |done, total| {
+                if let Some(pb) = &pb {
+                    pb.set_length(total as u64);
+                    pb.set_position(done as u64);
+                }
+            })?;
+            if let Some(pb) = pb {
+                pb.finish_and_clear();
+            }
+            emit(
+                cli.json,
+                "ipc",
+                cli.rt,
+                I {
+                    payload_bytes: std::mem::size_of::<puma_shared::messages::State>(),
+                    iterations: *iterations,
+                    entries,
+                },
+                |r| ipc::table(&r.entries),
+            )
+        }
         Cmd::Plant(_) | Cmd::Controller(_) => bail!("internal subcommand"),
     }
 }
 
 fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(code) = puma_bench::ipc::maybe_run_echo(&args) {
+        return ExitCode::from(code.clamp(0, 255) as u8);
+    }
     let cli = Cli::parse();
     match &cli.command {
         Cmd::Plant(a) => {

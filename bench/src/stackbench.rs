@@ -91,6 +91,7 @@ fn config(
         verbose: false,
         wake_lead_us: lead,
         child_exe: Some(std::env::current_exe()?),
+        run_id: None,
     })
 }
 
@@ -128,7 +129,13 @@ pub fn run_loop(
                 std::thread::sleep(Duration::from_millis(200));
             }
         });
-        let r = stack::run(&scenario, &cfg, &stop);
+        let r = stack::run(
+            &scenario,
+            &cfg,
+            &stop,
+            &puma_supervisor::mcap_log::LogSender::disabled(),
+            &puma_supervisor::faults::Schedule::build(&scenario, &[]),
+        );
         done.store(true, std::sync::atomic::Ordering::Relaxed);
         r
     })?;
@@ -199,7 +206,13 @@ pub fn run_sim(
     walls.sort_by(|a, b| a.total_cmp(b));
     let inproc = walls[walls.len() / 2];
     let cfg = config(&scenario, file, ProcessMode::Lockstep, opts)?;
-    let run = stack::run(&scenario, &cfg, &StopFlag::default())?;
+    let run = stack::run(
+        &scenario,
+        &cfg,
+        &StopFlag::default(),
+        &puma_supervisor::mcap_log::LogSender::disabled(),
+        &puma_supervisor::faults::Schedule::build(&scenario, &[]),
+    )?;
     progress(1.0);
     let lock = run.loop_wall_s;
     let sim_s = ticks as f64 * scenario.dt_s;

@@ -4,8 +4,12 @@
 use crate::ansmc::Ansmc;
 use crate::law::{ControlLaw, Controller};
 use crate::smc::Smc;
+use puma_shared::disturbance::unit_uniform;
 use puma_shared::integrator::JointState;
-use puma_shared::messages::{ControllerKind, State, Tick, TickMode, Voltage};
+use puma_shared::messages::{
+    ControllerFault, ControllerFaultKind, ControllerKind, State, Tick, TickMode, Voltage,
+    VOLTAGE_FLAG_WITHHELD,
+};
 use puma_shared::scenario::{ControllerChoice, Scenario};
 use puma_shared::Vec6;
 
@@ -24,6 +28,9 @@ pub enum Decision {
     NoCommand,
     /// The state is not finite: send nothing.
     InvalidState,
+    /// A `voltage-drop` fault swallowed this tick's command: the marker to send instead (no
+    /// voltage; the plant ignores it, the lock-step supervisor learns the tick is done).
+    Dropped(Voltage),
 }
 
 impl Decision {
@@ -34,19 +41,109 @@ impl Decision {
             _ => None,
         }
     }
+
+    /// The sample to publish, if any (a voltage, or the marker of a withheld one).
+    pub fn sample(&self) -> Option<&Voltage> {
+        match self {
+            Decision::Command(v) | Decision::Repeat(v) | Decision::Dropped(v) => Some(v),
+            _ => None,
+        }
+    }
 }
+
+/// Commands remembered for the `voltage-delay` fault, ticks.
+pub const DELAY_HISTORY: usize = 1024;
+/// Controller faults that can be scheduled at once.
+pub const MAX_CONTROLLER_FAULTS: usize = 16;
 
 /// The control law with the per-tick protocol around it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ControllerNode {
     law: Controller,
     last: Option<Voltage>,
+    /// The newest tick whose law ran.
+    handled: Option<u64>,
+    /// Controller-fault commands received.
+    received_faults: u32,
+    faults: [Option<ControllerFault>; MAX_CONTROLLER_FAULTS],
+    /// The commands computed, by `seq % DELAY_HISTORY` (allocated once, at start-up).
+    history: Box<[Option<Voltage>]>,
 }
 
 impl ControllerNode {
     /// A node running `law`.
     pub fn new(law: Controller) -> Self {
-        ControllerNode { law, last: None }
+        ControllerNode {
+            law,
+            last: None,
+            handled: None,
+            received_faults: 0,
+            faults: [None; MAX_CONTROLLER_FAULTS],
+            history: vec![None; DELAY_HISTORY].into_boxed_slice(),
+        }
+    }
+
+    /// Schedule a stack fault on the controller's output path. Returns false if it is invalid
+    /// or too many are scheduled.
+    pub fn add_fault(&mut self, f: &ControllerFault) -> bool {
+        self.received_faults += 1;
+        let valid = ControllerFaultKind::from_wire(f.kind).is_some()
+            && (f.kind != ControllerFaultKind::Delay as u32
+                || (f.value >= 1.0 && f.value < DELAY_HISTORY as f64));
+        match self.faults.iter_mut().find(|s| s.is_none()) {
+            Some(slot) if valid => {
+                *slot = Some(*f);
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Controller-fault commands received so far (valid or not).
+    pub fn faults_received(&self) -> u32 {
+        self.received_faults
+    }
+
+    /// How long to stall (not answer) when tick `seq` comes, ms.
+    pub fn stall_ms(&self, seq: u64) -> Option<f64> {
+        self.faults.iter().flatten().find_map(|f| {
+            (f.kind == ControllerFaultKind::Stall as u32 && f.start_tick == seq).then_some(f.value)
+        })
+    }
+
+    /// Apply the faults active at tick `k` to its freshly computed command.
+    fn faulted(&self, mut v: Voltage) -> Option<Voltage> {
+        let k = v.seq;
+        for f in self.faults.iter().flatten() {
+            let active = f.start_tick <= k && k < f.end_tick;
+            match ControllerFaultKind::from_wire(f.kind) {
+                Some(ControllerFaultKind::Corrupt) if f.start_tick == k => {
+                    v.v = [f.value; puma_shared::N_JOINTS]
+                }
+                Some(ControllerFaultKind::Drop) if active => {
+                    let mut s = f.seed ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                    if unit_uniform(&mut s) < f.value {
+                        return None;
+                    }
+                }
+                Some(ControllerFaultKind::Delay) if active => {
+                    let n = f.value as u64;
+                    let from = k.saturating_sub(n);
+                    if let Some(old) =
+                        self.history[(from as usize) % DELAY_HISTORY].filter(|o| o.seq == from)
+                    {
+                        // The command of tick k - n, applied as tick k's: a transport delay.
+                        let mut d = old;
+                        d.seq = k;
+                        d.t_state_received_ns = v.t_state_received_ns;
+                        d.compute_ns = v.compute_ns;
+                        v = d;
+                    }
+                }
+                _ => {}
+            }
+        }
+        Some(v)
     }
 
     /// The law a scenario configures (`choice` overrides the scenario's default).
@@ -84,11 +181,18 @@ impl ControllerNode {
             Some(TickMode::Run) | Some(TickMode::Hello) => {}
             _ => return Decision::NoCommand,
         }
-        if let Some(last) = &self.last {
-            if tick.seq == last.seq {
-                return Decision::Repeat(*last);
+        // Each tick's law runs once: a tick handled already gets the same answer again.
+        if let Some(h) = self.handled {
+            if tick.seq == h {
+                return match self.last {
+                    Some(last) if last.seq == h && last.flags & VOLTAGE_FLAG_WITHHELD != 0 => {
+                        Decision::Dropped(last)
+                    }
+                    Some(last) if last.seq == h => Decision::Repeat(last),
+                    _ => Decision::NoCommand,
+                };
             }
-            if tick.seq < last.seq {
+            if tick.seq < h {
                 return Decision::NoCommand;
             }
         }
@@ -113,7 +217,20 @@ impl ControllerNode {
         v.u_eq = out.u_eq.into();
         v.corrective = out.corrective.into();
         v.weight_norm = out.weight_norm;
-        self.last = Some(v);
-        Decision::Command(v)
+        self.handled = Some(v.seq);
+        self.history[(v.seq as usize) % DELAY_HISTORY] = Some(v);
+        match self.faulted(v) {
+            Some(sent) => {
+                self.last = Some(sent);
+                Decision::Command(sent)
+            }
+            None => {
+                let mut marker = Voltage::zeroed(v.seq, v.controller_kind());
+                marker.flags = VOLTAGE_FLAG_WITHHELD;
+                marker.t_state_received_ns = v.t_state_received_ns;
+                self.last = Some(marker);
+                Decision::Dropped(marker)
+            }
+        }
     }
 }

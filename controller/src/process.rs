@@ -8,7 +8,7 @@ use puma_shared::messages::{State, Tick, TickMode, TICK_FLAG_LOCKSTEP};
 use puma_shared::rt;
 use puma_shared::scenario::{ControllerChoice, Scenario};
 use puma_shared::topology::{
-    quiet_iceoryx_logs, retry, Role, Topology, TopologyError, Wake, RT_BUFFER,
+    quiet_iceoryx_logs, retry, Role, Topology, TopologyError, Wake, MAX_BUFFER, RT_BUFFER,
 };
 use std::time::Duration;
 
@@ -60,11 +60,13 @@ pub fn run(args: &ChildArgs) -> Result<i32, ControllerProcessError> {
     let tick_svc = retry(timeout, || topo.tick(&node))?;
     let state_svc = retry(timeout, || topo.state(&node))?;
     let voltage_svc = retry(timeout, || topo.voltage(&node))?;
+    let fault_svc = retry(timeout, || topo.controller_fault(&node))?;
     let controller_wake = retry(timeout, || topo.wake(&node, Wake::Controller))?;
     let plant_wake = retry(timeout, || topo.wake(&node, Wake::Plant))?;
     let supervisor_wake = retry(timeout, || topo.wake(&node, Wake::Supervisor))?;
     let ticks = Topology::subscriber(&tick_svc, RT_BUFFER)?;
     let states = Topology::subscriber(&state_svc, RT_BUFFER)?;
+    let faults = Topology::subscriber(&fault_svc, MAX_BUFFER)?;
     let voltages = Topology::publisher(&voltage_svc)?;
     let listener = controller_wake.listener_builder().create().map_err(ipc)?;
     let wake_plant = plant_wake.notifier_builder().create().map_err(ipc)?;
@@ -86,10 +88,22 @@ pub fn run(args: &ChildArgs) -> Result<i32, ControllerProcessError> {
         Duration::from_millis(args.watchdog_ms),
     );
     let mut tick: Option<Tick> = None;
+    let mut last_fault_seq = 0u64;
     let mut state: Option<(State, u64)> = None;
     loop {
         if listener.blocking_wait(|_| {}).is_err() {
             continue;
+        }
+        while let Some(f) = faults.receive().map_err(ipc)? {
+            if f.seq > last_fault_seq {
+                last_fault_seq = f.seq;
+                if !node_state.add_fault(&f) {
+                    eprintln!(
+                        "puma-controller: fault command {} ignored (invalid or too many)",
+                        f.seq
+                    );
+                }
+            }
         }
         while let Some(t) = ticks.receive().map_err(ipc)? {
             if tick.is_none_or(|old| t.seq >= old.seq) {
@@ -111,8 +125,15 @@ pub fn run(args: &ChildArgs) -> Result<i32, ControllerProcessError> {
         }
         let Some((s, received)) = state else { continue };
         let decision = node_state.on_state(&t, &s, received, monotonic_ns);
-        if let Decision::Command(mut v) | Decision::Repeat(mut v) = decision {
+        if let (Decision::Command(_), Some(ms)) = (&decision, node_state.stall_ms(t.seq)) {
+            // A controller-stall fault: not answering for a while.
+            std::thread::sleep(Duration::from_secs_f64(ms * 1e-3));
+        }
+        if let Decision::Command(mut v) | Decision::Repeat(mut v) | Decision::Dropped(mut v) =
+            decision
+        {
             v.rt_granted = rt_bits;
+            v.faults_applied = node_state.faults_received();
             v.t_sent_ns = monotonic_ns();
             voltages.send_copy(v).map_err(ipc)?;
             wake_plant.notify().map_err(ipc)?;

@@ -22,7 +22,7 @@ fn state(seq: u64, q: [f64; 6]) -> State {
         flags: 0,
         saturated_mask: 0,
         rt_granted: 0,
-        reserved: 0,
+        commands_applied: 0,
         q,
         qd: [0.1; 6],
         v_applied: [0.0; 6],

@@ -11,8 +11,8 @@
 use puma_shared::disturbance::{DisturbanceEntry, DisturbanceError, DisturbanceSet};
 use puma_shared::integrator::{Disturbance, JointState, PlantDynamics};
 use puma_shared::messages::{
-    State, Tick, TickMode, Voltage, NO_SEQ, STATE_FLAG_BRAKED, STATE_FLAG_FAULT,
-    STATE_FLAG_VOLTAGE_HELD,
+    DisturbanceCommand, DisturbanceOp, PlantFault, PlantFaultKind, State, Tick, TickMode, Voltage,
+    NO_SEQ, STATE_FLAG_BRAKED, STATE_FLAG_FAULT, STATE_FLAG_VOLTAGE_HELD, VOLTAGE_FLAG_WITHHELD,
 };
 use puma_shared::scenario::{DisturbanceChoice, Scenario};
 use puma_shared::{Vec6, N_JOINTS};
@@ -28,6 +28,8 @@ pub enum VoltageVerdict {
     Duplicate,
     /// Older than one already accepted (stale or out of order): ignored and counted.
     Stale,
+    /// A withheld command (a `voltage-drop` fault): nothing to apply.
+    Withheld,
 }
 
 /// A voltage received and not applied yet.
@@ -48,6 +50,15 @@ pub enum PlantError {
         /// The tick.
         seq: u64,
     },
+    /// A plant-fault command with an unknown kind or invalid values.
+    #[error("plant fault command {seq} is invalid (unknown kind or non-finite values)")]
+    InvalidFault {
+        /// The command.
+        seq: u64,
+    },
+    /// More plant faults than can wait at once.
+    #[error("more than {MAX_PLANT_FAULTS} plant faults pending")]
+    TooManyFaults,
 }
 
 /// Parameter changes applied to the plant only, from a given tick (faults).
@@ -83,6 +94,29 @@ pub struct Plant {
     stale: u64,
     rt_granted: u32,
     fault: Option<PlantError>,
+    /// Plant faults waiting for their tick.
+    pending_faults: [Option<PlantFault>; MAX_PLANT_FAULTS],
+    /// Disturbance and plant-fault commands applied so far.
+    commands_applied: u32,
+}
+
+/// Plant faults that can wait for their tick at once.
+pub const MAX_PLANT_FAULTS: usize = 16;
+
+/// Add a payload to link 6 of `model`: `mass` kg at `com_z` m along link 6's z axis, a uniform
+/// inertia `inertia` kg m^2 about its own centre of mass.
+pub fn add_payload(model: &mut puma_shared::Puma560, mass: f64, com_z: f64, inertia: f64) {
+    use puma_shared::{Mat3, Vec3};
+    let l = &mut model.links[N_JOINTS - 1];
+    let rp = Vec3::new(0.0, 0.0, com_z);
+    let origin_p = Mat3::identity() * inertia
+        + (Mat3::identity() * rp.norm_squared() - rp * rp.transpose()) * mass;
+    l.inertia_origin += origin_p;
+    l.first_moment += rp * mass;
+    l.m += mass;
+    l.r = l.first_moment / l.m;
+    l.inertia_com =
+        l.inertia_origin - (Mat3::identity() * l.r.norm_squared() - l.r * l.r.transpose()) * l.m;
 }
 
 impl Plant {
@@ -104,21 +138,81 @@ impl Plant {
             stale: 0,
             rt_granted: 0,
             fault: None,
+            pending_faults: [None; MAX_PLANT_FAULTS],
+            commands_applied: 0,
         }
     }
 
-    /// The plant a scenario describes, with the disturbance it names applied for the whole run.
+    /// The plant a scenario describes. Its disturbances and faults are not part of it: the
+    /// supervisor sends them at run time ([`Plant::command_disturbance`],
+    /// [`Plant::command_fault`]).
     pub fn from_scenario(scenario: &Scenario) -> Self {
-        let mut plant = Self::new(
+        Self::new(
             scenario.plant_dynamics(),
             scenario.dt_s,
             scenario.initial_state(),
-        );
-        if let Some(entry) = scenario_disturbance(scenario) {
-            // A fresh set has room: this cannot fail.
-            let _ = plant.add_disturbance(entry);
+        )
+    }
+
+    /// Apply a disturbance command from the supervisor (counted in `commands_applied`).
+    pub fn command_disturbance(
+        &mut self,
+        cmd: &DisturbanceCommand,
+    ) -> Result<(), DisturbanceError> {
+        self.commands_applied += 1;
+        match DisturbanceOp::from_wire(cmd.op) {
+            Some(DisturbanceOp::Add) => self.disturbances.push(cmd.entry),
+            Some(DisturbanceOp::Clear) => {
+                self.disturbances.clear();
+                Ok(())
+            }
+            None => Err(DisturbanceError::Invalid("unknown disturbance command")),
         }
-        plant
+    }
+
+    /// Schedule a plant fault from the supervisor (counted in `commands_applied`); it applies
+    /// to the steps from its `at_tick` on.
+    pub fn command_fault(&mut self, fault: &PlantFault) -> Result<(), PlantError> {
+        self.commands_applied += 1;
+        let ok = match fault.kind {
+            k if k == PlantFaultKind::Payload as u32 => {
+                fault.mass.is_finite()
+                    && fault.mass > 0.0
+                    && fault.com_z.is_finite()
+                    && fault.inertia.is_finite()
+                    && fault.inertia >= 0.0
+            }
+            k if k == PlantFaultKind::MotorGain as u32 => {
+                (fault.joint as usize) < N_JOINTS && fault.factor.is_finite()
+            }
+            _ => false,
+        };
+        if !ok {
+            return Err(PlantError::InvalidFault { seq: fault.seq });
+        }
+        match self.pending_faults.iter_mut().find(|f| f.is_none()) {
+            Some(slot) => {
+                *slot = Some(*fault);
+                Ok(())
+            }
+            None => Err(PlantError::TooManyFaults),
+        }
+    }
+
+    /// Apply the faults due at step `j` (the step starting at tick `j`).
+    fn apply_due_faults(&mut self, j: u64) {
+        for slot in self.pending_faults.iter_mut() {
+            if let Some(f) = *slot {
+                if f.at_tick <= j {
+                    *slot = None;
+                    if f.kind == PlantFaultKind::Payload as u32 {
+                        add_payload(&mut self.dynamics.model, f.mass, f.com_z, f.inertia);
+                    } else {
+                        self.gain_factor[f.joint as usize] = f.factor;
+                    }
+                }
+            }
+        }
     }
 
     /// Current state.
@@ -175,6 +269,10 @@ impl Plant {
 
     /// Take a voltage sample from the controller.
     pub fn receive_voltage(&mut self, v: &Voltage, received_ns: u64) -> VoltageVerdict {
+        if v.flags & VOLTAGE_FLAG_WITHHELD != 0 {
+            // No voltage in it: the controller withheld this tick's command.
+            return VoltageVerdict::Withheld;
+        }
         match self.newest_accepted {
             Some(s) if v.seq == s => return VoltageVerdict::Duplicate,
             Some(s) if v.seq < s => {
@@ -298,7 +396,7 @@ impl Plant {
             flags,
             saturated_mask,
             rt_granted: self.rt_granted,
-            reserved: 0,
+            commands_applied: self.commands_applied,
             q: self.state.q.into(),
             qd: self.state.qd.into(),
             v_applied: self.v_held.into(),
@@ -309,14 +407,15 @@ impl Plant {
 
     /// Integrate from tick `from` to tick `to` with the held voltage.
     fn integrate(&mut self, from: u64, to: u64) -> Result<(), PlantError> {
-        let tau = self
-            .dynamics
-            .model
-            .actuators
-            .gain
-            .component_mul(&self.gain_factor)
-            .component_mul(&self.v_held);
         for j in from..to {
+            self.apply_due_faults(j);
+            let tau = self
+                .dynamics
+                .model
+                .actuators
+                .gain
+                .component_mul(&self.gain_factor)
+                .component_mul(&self.v_held);
             let t = j as f64 * self.dt;
             let next =
                 self.dynamics

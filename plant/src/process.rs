@@ -5,12 +5,11 @@
 use crate::plant::Plant;
 use puma_shared::child::{parent_pid, set_process_name, ChildArgs, Watchdog};
 use puma_shared::clock::monotonic_ns;
-use puma_shared::disturbance::DisturbanceSet;
-use puma_shared::messages::{DisturbanceOp, Tick, TickMode};
+use puma_shared::messages::{Tick, TickMode};
 use puma_shared::rt;
 use puma_shared::scenario::Scenario;
 use puma_shared::topology::{
-    quiet_iceoryx_logs, retry, Role, Topology, TopologyError, Wake, RT_BUFFER,
+    quiet_iceoryx_logs, retry, Role, Topology, TopologyError, Wake, MAX_BUFFER, RT_BUFFER,
 };
 use std::time::Duration;
 
@@ -48,12 +47,14 @@ pub fn run(args: &ChildArgs) -> Result<i32, PlantProcessError> {
     let state_svc = retry(timeout, || topo.state(&node))?;
     let voltage_svc = retry(timeout, || topo.voltage(&node))?;
     let disturbance_svc = retry(timeout, || topo.disturbance(&node))?;
+    let plant_fault_svc = retry(timeout, || topo.plant_fault(&node))?;
     let plant_wake = retry(timeout, || topo.wake(&node, Wake::Plant))?;
     let controller_wake = retry(timeout, || topo.wake(&node, Wake::Controller))?;
     let supervisor_wake = retry(timeout, || topo.wake(&node, Wake::Supervisor))?;
     let ticks = Topology::subscriber(&tick_svc, RT_BUFFER)?;
     let voltages = Topology::subscriber(&voltage_svc, RT_BUFFER)?;
-    let disturbances = Topology::subscriber(&disturbance_svc, RT_BUFFER)?;
+    let disturbances = Topology::subscriber(&disturbance_svc, MAX_BUFFER)?;
+    let plant_faults = Topology::subscriber(&plant_fault_svc, MAX_BUFFER)?;
     let states = Topology::publisher(&state_svc)?;
     let listener = plant_wake.listener_builder().create().map_err(ipc)?;
     let wake_controller = controller_wake.notifier_builder().create().map_err(ipc)?;
@@ -80,6 +81,7 @@ pub fn run(args: &ChildArgs) -> Result<i32, PlantProcessError> {
     );
     let mut newest_tick: Option<Tick> = None;
     let mut last_disturbance_seq = 0u64;
+    let mut last_fault_seq = 0u64;
     loop {
         // Woken by the supervisor (a tick) or the controller (a voltage).
         if listener.blocking_wait(|_| {}).is_err() {
@@ -89,19 +91,20 @@ pub fn run(args: &ChildArgs) -> Result<i32, PlantProcessError> {
         while let Some(v) = voltages.receive().map_err(ipc)? {
             plant.receive_voltage(&v, now);
         }
+        // Commands are numbered 1, 2, ... across both services; each is applied once.
         while let Some(cmd) = disturbances.receive().map_err(ipc)? {
             if cmd.seq > last_disturbance_seq {
                 last_disturbance_seq = cmd.seq;
-                match cmd.op {
-                    op if op == DisturbanceOp::Add as u32 => {
-                        if let Err(e) = plant.add_disturbance(cmd.entry) {
-                            eprintln!("puma-plant: disturbance command {} ignored: {e}", cmd.seq);
-                        }
-                    }
-                    op if op == DisturbanceOp::Clear as u32 => {
-                        plant.set_disturbances(DisturbanceSet::new())
-                    }
-                    _ => eprintln!("puma-plant: unknown disturbance command op {}", cmd.op),
+                if let Err(e) = plant.command_disturbance(&cmd) {
+                    eprintln!("puma-plant: disturbance command {} ignored: {e}", cmd.seq);
+                }
+            }
+        }
+        while let Some(f) = plant_faults.receive().map_err(ipc)? {
+            if f.seq > last_fault_seq {
+                last_fault_seq = f.seq;
+                if let Err(e) = plant.command_fault(&f) {
+                    eprintln!("puma-plant: plant fault {} ignored: {e}", f.seq);
                 }
             }
         }

@@ -13,6 +13,7 @@ pub mod child;
 pub mod clock;
 pub mod disturbance;
 pub mod dynamics;
+pub mod faults;
 pub mod integrator;
 pub mod kinematics;
 pub mod messages;

@@ -152,8 +152,9 @@ pub struct State {
     pub saturated_mask: u32,
     /// The plant's real-time knobs, [`crate::rt::RtGranted::to_bits`].
     pub rt_granted: u32,
-    /// Reserved, 0.
-    pub reserved: u32,
+    /// Disturbance and plant-fault commands applied so far (the supervisor's start-up waits
+    /// for this acknowledgement).
+    pub commands_applied: u32,
     /// Joint positions q, rad.
     pub q: [f64; N_JOINTS],
     /// Joint velocities qd, rad/s.
@@ -195,6 +196,11 @@ impl ControllerKind {
     }
 }
 
+/// [`Voltage::flags`] bit: this tick's command was withheld (a `voltage-drop` fault). The
+/// sample carries no voltage: the plant ignores it (it holds the last one), and in lock-step it
+/// tells the supervisor the controller is done with the tick.
+pub const VOLTAGE_FLAG_WITHHELD: u32 = 1;
+
 /// Controller -> plant, supervisor: the voltage command of tick `seq`, with the controller's
 /// internals for logging.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -213,6 +219,10 @@ pub struct Voltage {
     pub controller: u32,
     /// The controller's real-time knobs, [`crate::rt::RtGranted::to_bits`].
     pub rt_granted: u32,
+    /// Controller-fault commands received so far (the supervisor's start-up waits for it).
+    pub faults_applied: u32,
+    /// Bit set of `VOLTAGE_FLAG_*`.
+    pub flags: u32,
     /// Commanded voltage, V (before the plant's saturation).
     pub v: [f64; N_JOINTS],
     /// Sliding surface sigma = ed + Lambda e, rad/s.
@@ -227,6 +237,16 @@ pub struct Voltage {
 }
 
 impl Voltage {
+    /// The control law that produced it.
+    pub fn controller_kind(&self) -> ControllerKind {
+        ControllerKind::from_wire(self.controller).unwrap_or(ControllerKind::Ansmc)
+    }
+
+    /// Whether it carries a voltage (not the marker of a withheld command).
+    pub fn carries_voltage(&self) -> bool {
+        self.flags & VOLTAGE_FLAG_WITHHELD == 0
+    }
+
     /// A command of zeros for tick `seq`.
     pub fn zeroed(seq: u64, controller: ControllerKind) -> Self {
         Voltage {
@@ -236,6 +256,8 @@ impl Voltage {
             compute_ns: 0,
             controller: controller as u32,
             rt_granted: 0,
+            faults_applied: 0,
+            flags: 0,
             v: [0.0; N_JOINTS],
             sigma: [0.0; N_JOINTS],
             u_eq: [0.0; N_JOINTS],
@@ -255,6 +277,17 @@ pub enum DisturbanceOp {
     Clear = 1,
 }
 
+impl DisturbanceOp {
+    /// Decode a wire value.
+    pub fn from_wire(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(DisturbanceOp::Add),
+            1 => Some(DisturbanceOp::Clear),
+            _ => None,
+        }
+    }
+}
+
 /// Supervisor -> plant: change the disturbance torques acting on the plant, at run time.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("puma::DisturbanceCommand")]
@@ -270,6 +303,40 @@ pub struct DisturbanceCommand {
     pub t_sent_ns: u64,
     /// The profile (for `Add`).
     pub entry: crate::disturbance::DisturbanceEntry,
+}
+
+/// What a [`PlantFault`] changes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum PlantFaultKind {
+    /// A payload on link 6: `mass` kg at `com_z` m along the flange axis, `inertia` kg m^2.
+    Payload = 0,
+    /// Joint `joint`'s motor keeps `factor` of its gain.
+    MotorGain = 1,
+}
+
+/// Supervisor -> plant: a change of the plant's parameters from tick `at_tick` on (plant only;
+/// the controller keeps its nominal model).
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("puma::PlantFault")]
+#[repr(C)]
+pub struct PlantFault {
+    /// Command number (1, 2, ...), shared with the disturbance commands' numbering.
+    pub seq: u64,
+    /// [`PlantFaultKind`] as `u32`.
+    pub kind: u32,
+    /// Joint index 0..6 (motor gain).
+    pub joint: u32,
+    /// First step it applies to (the step that starts at this tick).
+    pub at_tick: u64,
+    /// Payload mass, kg.
+    pub mass: f64,
+    /// Payload centre of mass along link 6's z axis, m.
+    pub com_z: f64,
+    /// Payload inertia about its centre of mass, each axis, kg m^2.
+    pub inertia: f64,
+    /// Remaining share of the motor gain.
+    pub factor: f64,
 }
 
 /// What a [`ControllerFault`] makes the controller do (stack faults driven by the supervisor).
@@ -343,7 +410,8 @@ mod tests {
             8 + 4 + 4 + 3 * 8 + 3 * 48 + 24
         );
         assert_eq!(core::mem::size_of::<State>(), 8 * 8 + 4 * 4 + 5 * 48);
-        assert_eq!(core::mem::size_of::<Voltage>(), 4 * 8 + 4 + 4 + 4 * 48 + 8);
+        assert_eq!(core::mem::size_of::<PlantFault>(), 8 + 4 + 4 + 8 + 4 * 8);
+        assert_eq!(core::mem::size_of::<Voltage>(), 4 * 8 + 4 * 4 + 4 * 48 + 8);
     }
 
     #[test]

@@ -130,9 +130,10 @@ pub fn apply(req: &RtRequest, who: &str) -> (RtGranted, Option<PmQosGuard>, Vec<
             Ok(f) => {
                 guard = Some(PmQosGuard(f));
                 granted.pm_qos = Some(true);
-                let driver = std::fs::read_to_string("/sys/devices/system/cpu/cpuidle/current_driver")
-                    .map(|s| s.trim().to_string())
-                    .unwrap_or_default();
+                let driver =
+                    std::fs::read_to_string("/sys/devices/system/cpu/cpuidle/current_driver")
+                        .map(|s| s.trim().to_string())
+                        .unwrap_or_default();
                 if driver == "none" {
                     warnings.push(format!(
                         "{who}: /dev/cpu_dma_latency is held at 0, but this machine has no cpuidle driver (idle is a plain halt), so it has no effect here"

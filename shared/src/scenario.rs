@@ -5,6 +5,7 @@
 //! ([`ScenarioError`]); nothing falls back silently to a default.
 
 use crate::dynamics::mass_matrix;
+use crate::faults::{self, FaultSpec};
 use crate::integrator::{JointState, PlantDynamics};
 use crate::kinematics::{IkBranch, Sign};
 use crate::messages::ControllerKind;
@@ -14,6 +15,7 @@ use crate::trajectory::{Butterfly, JointElliptic, Reference};
 use crate::{Vec6, N_JOINTS};
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
@@ -509,6 +511,8 @@ struct ScenarioFile {
     controller: ControllerSpec,
     #[serde(default)]
     realtime: RealtimeSpec,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    fault: Vec<BTreeMap<String, toml::Value>>,
 }
 
 fn default_dt() -> f64 {
@@ -543,6 +547,12 @@ pub struct Scenario {
     pub controller: ControllerSpec,
     /// Real-time settings of the process stack.
     pub realtime: RealtimeSpec,
+    /// Faults of the `[[fault]]` tables.
+    #[serde(skip)]
+    pub faults: Vec<FaultSpec>,
+    /// The `[[fault]]` tables as written.
+    #[serde(skip)]
+    fault_tables: Vec<BTreeMap<String, toml::Value>>,
 }
 
 /// Largest step accepted, s.
@@ -601,7 +611,32 @@ impl Scenario {
             model: raw.model,
             controller: raw.controller,
             realtime: raw.realtime,
+            faults: Vec::new(),
+            fault_tables: raw.fault.clone(),
         };
+        let mut scenario = scenario;
+        for (i, table) in raw.fault.iter().enumerate() {
+            let mut map = BTreeMap::new();
+            for (k, v) in table {
+                let text = match v {
+                    toml::Value::String(s) => s.clone(),
+                    toml::Value::Integer(n) => n.to_string(),
+                    toml::Value::Float(x) => x.to_string(),
+                    other => {
+                        return Err(err(
+                            format!("fault[{i}].{k}"),
+                            format!(
+                                "{other} is not accepted: a fault key takes a number or a string"
+                            ),
+                        ))
+                    }
+                };
+                map.insert(k.clone(), text);
+            }
+            let f = faults::parse_table(&map, raw.seed)
+                .map_err(|e| err(format!("fault[{i}].{}", e.key), e.message))?;
+            scenario.faults.push(f);
+        }
         scenario.validate()?;
         Ok(scenario)
     }
@@ -643,6 +678,25 @@ impl Scenario {
         self.validate_model()?;
         self.validate_gains(&model)?;
         self.validate_realtime()?;
+        for (i, f) in self.faults.iter().enumerate() {
+            self.validate_fault_time(f, &format!("fault[{i}]"))?;
+        }
+        Ok(())
+    }
+
+    /// A fault must start within the run.
+    pub fn validate_fault_time(&self, f: &FaultSpec, origin: &str) -> Result<(), ScenarioError> {
+        let (start, _) = f.interval();
+        if start >= self.duration_s {
+            return Err(self.error(
+                origin,
+                format!(
+                    "{} starts at {start} s, after the end of the run; accepted: a start in [0, {}) s",
+                    f.kind(),
+                    self.duration_s
+                ),
+            ));
+        }
         Ok(())
     }
 
@@ -987,6 +1041,7 @@ impl Scenario {
             model: self.model,
             controller: self.controller,
             realtime: self.realtime,
+            fault: self.fault_tables.clone(),
         };
         toml::to_string(&file).unwrap_or_default()
     }
@@ -1082,5 +1137,44 @@ kind = "joint-elliptic"
             }
         }
         assert!(failures.is_empty(), "{}", failures.join("\n"));
+    }
+}
+
+#[cfg(test)]
+mod fault_table_tests {
+    use super::*;
+
+    #[test]
+    fn fault_tables_use_the_inject_grammar() {
+        let text = "duration_s = 4.0\n[reference]\nkind = \"joint-elliptic\"\n\n[[fault]]\nkind = \"disturbance\"\njoint = 2\nprofile = \"step\"\namp = 15\nstart = 2\nend = 3\n\n[[fault]]\nkind = \"voltage-corrupt\"\nvalue = \"nan\"\nat = 1.5\n";
+        let s = Scenario::from_toml(text, Path::new("f.toml")).unwrap();
+        assert_eq!(s.faults.len(), 2);
+        assert_eq!(
+            s.faults[0],
+            faults::parse_inject("disturbance:joint=2,profile=step,amp=15,start=2,end=3", 0)
+                .unwrap()
+        );
+        // The effective configuration keeps them.
+        let again = Scenario::from_toml(&s.effective_toml(), Path::new("g.toml")).unwrap();
+        assert_eq!(again.faults.len(), 2);
+        for (bad, key) in [
+            (
+                "[[fault]]\nkind = \"disturbance\"\njoint = 9\nprofile = \"step\"\n",
+                "fault[0].joint",
+            ),
+            ("[[fault]]\nkind = \"meteor\"\n", "fault[0].kind"),
+            (
+                "[[fault]]\nkind = \"controller-kill\"\nat = 9.0\n",
+                "fault[0]",
+            ),
+            (
+                "[[fault]]\nkind = \"controller-kill\"\nat = true\n",
+                "fault[0].at",
+            ),
+        ] {
+            let t = format!("duration_s = 4.0\n[reference]\nkind = \"joint-elliptic\"\n{bad}");
+            let e = Scenario::from_toml(&t, Path::new("f.toml")).unwrap_err();
+            assert_eq!(e.key, key, "{e}");
+        }
     }
 }

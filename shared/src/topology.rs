@@ -7,6 +7,7 @@
 //! | `puma/<run>/state` | [`State`] | plant -> controller, supervisor, logger |
 //! | `puma/<run>/voltage` | [`Voltage`] | controller -> plant, supervisor, logger |
 //! | `puma/<run>/disturbance` | [`DisturbanceCommand`] | supervisor -> plant, logger |
+//! | `puma/<run>/plant-fault` | [`PlantFault`] | supervisor -> plant |
 //! | `puma/<run>/controller-fault` | [`ControllerFault`] | supervisor -> controller |
 //! | `puma/<run>/plant/wake` (event) | | supervisor, controller -> plant |
 //! | `puma/<run>/controller/wake` (event) | | plant, supervisor -> controller |
@@ -15,7 +16,7 @@
 //! One project prefix (`puma_`) for every run, so start-up cleanup sees nodes of killed runs;
 //! the per-run id goes into the service and node names, so two runs never see each other.
 
-use crate::messages::{ControllerFault, DisturbanceCommand, State, Tick, Voltage};
+use crate::messages::{ControllerFault, DisturbanceCommand, PlantFault, State, Tick, Voltage};
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -220,6 +221,11 @@ impl Topology {
         self.pubsub(node, "disturbance")
     }
 
+    /// `plant-fault`.
+    pub fn plant_fault(&self, node: &Node<Ipc>) -> Result<PubSub<PlantFault>, TopologyError> {
+        self.pubsub(node, "plant-fault")
+    }
+
     /// `controller-fault`.
     pub fn controller_fault(
         &self,
@@ -238,6 +244,9 @@ impl Topology {
         let name = self.service_name(suffix)?;
         node.service_builder(&name)
             .event()
+            // Only the default event id is used; a small id range keeps every wake-up from
+            // scanning 256 counters (measured: ~2 us less per wake on this VM).
+            .event_id_max_value(1)
             .max_notifiers(8)
             .max_listeners(2)
             .max_nodes(8)

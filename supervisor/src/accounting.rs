@@ -96,6 +96,8 @@ pub struct Accountant {
     ticks: Vec<Option<Tick>>,
     states: Vec<Option<State>>,
     voltages: Vec<Option<Voltage>>,
+    /// Whether the controller answered each tick.
+    answered: Vec<bool>,
     /// Release time of each released tick, ns (0: not released).
     releases: Vec<u64>,
     /// Whether each released tick is one of the run's ticks (not safe stop or shutdown).
@@ -124,6 +126,8 @@ pub struct Accountant {
     pub max_consecutive_misses: u32,
     /// Seq of the newest state accounted.
     last_state_seq: Option<u64>,
+    /// Seq of the newest tick released.
+    last_released: Option<u64>,
     /// States whose seq went backwards or repeated (must stay 0).
     pub reordered_states: u64,
     events: Vec<Event>,
@@ -142,6 +146,7 @@ impl Accountant {
             ticks: vec![None; n],
             states: vec![None; n],
             voltages: vec![None; n],
+            answered: vec![false; n],
             releases: vec![0; n],
             counted: vec![false; n],
             wake: LatencyHistogram::new(),
@@ -156,6 +161,7 @@ impl Accountant {
             consecutive_misses: 0,
             max_consecutive_misses: 0,
             last_state_seq: None,
+            last_released: None,
             reordered_states: 0,
             events: Vec::with_capacity(MAX_EVENTS),
             events_dropped: 0,
@@ -189,6 +195,7 @@ impl Accountant {
             if counted {
                 self.released += 1;
             }
+            self.last_released = self.last_released.max(Some(t.seq));
         }
     }
 
@@ -199,15 +206,20 @@ impl Accountant {
         self.event(Event::Skipped { first, count });
     }
 
-    /// A voltage sample arrived.
+    /// A voltage sample arrived (or the marker of a withheld one).
     #[inline]
     pub fn voltage(&mut self, v: &Voltage) {
         let i = v.seq as usize;
         if i < self.voltages.len() {
+            if !v.carries_voltage() {
+                self.answered[i] = true;
+                return;
+            }
             if self.voltages[i].is_none() {
                 self.controller_compute.record_ns(v.compute_ns);
             }
             self.voltages[i] = Some(*v);
+            self.answered[i] = true;
         }
     }
 
@@ -218,6 +230,17 @@ impl Accountant {
             Some(v) => deadline_ns == 0 || v.t_sent_ns <= deadline_ns,
             None => false,
         }
+    }
+
+    /// Whether the controller answered tick `seq` at all (a voltage, or a withheld one's marker).
+    #[inline]
+    pub fn has_answer(&self, seq: u64) -> bool {
+        self.answered.get(seq as usize).copied().unwrap_or(false)
+    }
+
+    /// Voltage `seq`, if received.
+    pub fn voltage_of(&self, seq: u64) -> Option<Voltage> {
+        self.voltages.get(seq as usize).copied().flatten()
     }
 
     /// Whether state `seq` was received.
@@ -235,7 +258,10 @@ impl Accountant {
                 return;
             }
             if s.seq == last {
-                // A repeated hello answer.
+                // A repeated start-up answer: keep the newest (it has seen every command).
+                if let Some(slot) = self.states.get_mut(s.seq as usize) {
+                    *slot = Some(*s);
+                }
                 return;
             }
         }
@@ -281,6 +307,11 @@ impl Accountant {
             }
         }
         self.consecutive_misses
+    }
+
+    /// The seq of the newest tick released.
+    pub fn last_released(&self) -> Option<u64> {
+        self.last_released
     }
 
     /// The seq of the state accounted last.
@@ -335,7 +366,7 @@ mod tests {
             flags: 0,
             saturated_mask: 0,
             rt_granted: 0,
-            reserved: 0,
+            commands_applied: 0,
             q: [0.0; 6],
             qd: [0.0; 6],
             v_applied: [0.0; 6],

@@ -116,6 +116,13 @@ impl ChildProcess {
         self.kill()
     }
 
+    /// Send it SIGKILL without waiting (a fault injection; reaped later by `poll`).
+    pub fn signal_kill(&mut self) {
+        if self.poll().is_none() {
+            let _ = self.child.kill();
+        }
+    }
+
     /// Kill and reap it.
     pub fn kill(&mut self) -> ExitStatus {
         if let Some(s) = self.poll() {

@@ -21,6 +21,28 @@ pub enum Command {
     Run(RunArgs),
     /// Run ANSMC and SMC on the same scenario and print them side by side with the ratios.
     Compare(CompareArgs),
+    /// List every fault kind and key of `--inject` and `[[fault]]`, with an example each.
+    Faults,
+    /// Topics, schemas, message counts, duration and metadata of a recording (`run.mcap`).
+    Info {
+        /// The MCAP file.
+        file: PathBuf,
+    },
+    /// Make a valid recording of a truncated one (a killed run): every complete chunk is kept.
+    Recover {
+        /// The truncated MCAP file.
+        input: PathBuf,
+        /// The new file (must not exist).
+        output: PathBuf,
+    },
+    /// Rebuild the plots and the summary numbers of a run from its recording alone.
+    Review {
+        /// The MCAP file.
+        file: PathBuf,
+        /// Output folder (default: `review/` next to the file).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// (internal) The plant process, started by `run`.
     #[command(name = "__plant", hide = true)]
     Plant(puma_shared::child::ChildArgs),
@@ -151,6 +173,9 @@ pub struct CommonArgs {
     /// Skip writing the PNG plots.
     #[arg(long)]
     pub no_plots: bool,
+    /// Inject a fault, `KIND:key=value,...` (repeatable); `puma-supervisor faults` lists them.
+    #[arg(long, value_name = "KIND:key=value,...")]
+    pub inject: Vec<String>,
     /// Real-time knobs.
     #[command(flatten)]
     pub rt: RtArgs,

@@ -2,8 +2,10 @@
 
 use crate::accounting::TimingSummary;
 use crate::cli::{AttachArg, CommonArgs, CompareArgs, Mode, RunArgs};
+use crate::faults::Schedule;
+use crate::mcap_log::{self, LogInfo, LogRecord, Logger};
 use crate::metrics::{comparison_table, RunSummary};
-use crate::output::{ensure_writable, run_dir, write_atomic};
+use crate::output::{ensure_writable, run_dir, write_atomic, BadInput};
 use crate::record::RunRecord;
 use crate::stack::{self, Outcome, Pids, ProcessMode, RtPlan, StackConfig, StopFlag};
 use crate::{inprocess, plots, scenarios};
@@ -39,6 +41,18 @@ pub struct SummaryFile {
     pub warnings: Vec<String>,
     /// Log events (deadline misses, skips, ...), first 200.
     pub events: Vec<String>,
+    /// The recording of every channel (next to this file).
+    pub mcap: String,
+    /// Records that never reached the recording (its writer fell behind), counted, never silent.
+    pub log_dropped: u64,
+    /// Messages in the recording.
+    pub mcap_messages: u64,
+    /// Every fault of the run with its parameters, ticks and measured effect.
+    pub faults: Vec<crate::faults::FaultReport>,
+    /// Voltage samples the plant rejected as non-finite (it held the last one).
+    pub voltages_rejected: u64,
+    /// Voltage samples the plant ignored as stale or out of order.
+    pub voltages_stale: u64,
 }
 
 /// The result of one run.
@@ -79,37 +93,84 @@ impl RunOutput {
     }
 }
 
-fn load_scenario(arg: Option<&str>, common: &CommonArgs) -> Result<(Scenario, Vec<String>)> {
+/// A scenario with the command line's overrides and faults, checked before anything is
+/// started or written.
+pub struct Prepared {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// Its fault schedule (scenario plus `--inject`).
+    pub schedule: Schedule,
+    /// Warnings so far.
+    pub warnings: Vec<String>,
+}
+
+fn prepare(arg: Option<&str>, common: &CommonArgs) -> Result<Prepared> {
     let mut scenario = scenarios::resolve(arg)?;
     if let Some(d) = common.duration {
         scenario = scenario.with_duration(d, "--duration")?;
+    }
+    let mut injected = Vec::new();
+    for text in &common.inject {
+        let f = puma_shared::faults::parse_inject(text, scenario.seed)
+            .map_err(|e| BadInput(format!("--inject {text:?}: {e}")))?;
+        scenario
+            .validate_fault_time(&f, "--inject")
+            .map_err(|e| BadInput(format!("--inject {text:?}: {}", e.message)))?;
+        injected.push(f);
+    }
+    let schedule = Schedule::build(&scenario, &injected);
+    if common.mode == Mode::Inprocess {
+        if let Some(f) = schedule.needs_processes() {
+            return Err(BadInput(format!(
+                "{}: {} needs the controller to be a process; accepted with --mode realtime or --mode lockstep",
+                f.origin,
+                f.spec.kind()
+            ))
+            .into());
+        }
     }
     let warnings = scenario.warnings();
     for w in &warnings {
         eprintln!("warning: {w}");
     }
-    Ok((scenario, warnings))
+    Ok(Prepared {
+        scenario,
+        schedule,
+        warnings,
+    })
 }
 
 /// Run one scenario with one controller in the mode asked for and write its folder.
 pub fn execute(
-    scenario: &Scenario,
+    prepared: &Prepared,
     controller: ControllerChoice,
     common: &CommonArgs,
     dir: &Path,
     stop: &StopFlag,
-    mut warnings: Vec<String>,
 ) -> Result<RunOutput> {
+    let scenario = &prepared.scenario;
+    let schedule = &prepared.schedule;
+    let mut warnings = prepared.warnings.clone();
     // The scenario's text goes into the run folder first: the children read this copy.
     let scenario_file = dir.join("scenario.toml");
     write_atomic(&scenario_file, scenario.source.as_bytes())
         .with_context(|| format!("writing {}", scenario_file.display()))?;
+    let mcap_path = dir.join("run.mcap");
+    let run_id = puma_shared::topology::Topology::fresh_run_id();
+    let info = log_info(scenario, controller, common, &run_id);
+    let mut logger = None;
     let (record, outcome, timing, processes, run_id, events) = match common.mode {
         Mode::Inprocess => {
-            let record = inprocess::run(scenario, controller).context("in-process run")?;
+            let record =
+                inprocess::run_with(scenario, controller, schedule).context("in-process run")?;
             (record, Outcome::Completed, None, None, None, Vec::new())
         }
         Mode::Realtime | Mode::Lockstep => {
+            // The writer thread first: it must not inherit the supervisor's RT policy.
+            let l = Logger::spawn(&mcap_path, info.clone(), common.mode == Mode::Lockstep)
+                .with_context(|| format!("creating {}", mcap_path.display()))?;
+            let log = l.sender();
+            logger = Some(l);
             let cfg = StackConfig {
                 mode: if common.mode == Mode::Realtime {
                     ProcessMode::Realtime
@@ -137,14 +198,28 @@ pub fn execute(
                     .or_else(|| (common.rt.rt == Some(crate::cli::Switch::Off)).then_some(0))
                     .unwrap_or(scenario.realtime.wake_lead_us),
                 child_exe: None,
+                run_id: Some(run_id.clone()),
             };
-            let run = stack::run(scenario, &cfg, stop).context("process run")?;
+            let run = stack::run(scenario, &cfg, stop, &log, schedule).context("process run")?;
             for w in &run.warnings {
                 eprintln!("warning: {w}");
             }
             warnings.extend(run.warnings.iter().cloned());
             let timing = TimingSummary::of(&run);
             let events = stack::describe_events(run.accountant.events(), scenario.dt_s, 200);
+            let mut end = std::collections::BTreeMap::new();
+            end.insert("outcome".to_string(), serde_json::to_string(&run.outcome)?);
+            end.insert("timing".to_string(), serde_json::to_string(&timing)?);
+            end.insert("processes".to_string(), serde_json::to_string(&run.pids)?);
+            log.send(LogRecord::Metadata("run_result".into(), end));
+            let last = run.record.ticks.last().map(|t| t.tick.seq).unwrap_or(0);
+            log.send(LogRecord::Message {
+                tick: last,
+                level: mcap_log::Level::Info,
+                text: format!("run stop: {}", outcome_text(&run.outcome)),
+                flush: false,
+            });
+            drop(log);
             (
                 run.record,
                 run.outcome,
@@ -155,10 +230,29 @@ pub fn execute(
             )
         }
     };
+    let stats = match logger.take() {
+        Some(l) => l
+            .finish()
+            .with_context(|| format!("finishing {}", mcap_path.display()))?,
+        None => {
+            let mut end = std::collections::BTreeMap::new();
+            end.insert(
+                "outcome".to_string(),
+                "{\"status\":\"completed\"}".to_string(),
+            );
+            let messages = mcap_log::write_record(&record, &mcap_path, &info, end, &schedule.log)
+                .with_context(|| format!("writing {}", mcap_path.display()))?;
+            mcap_log::LogStats {
+                messages,
+                log_dropped: 0,
+            }
+        }
+    };
     let summary = RunSummary {
         mode: common.mode.name().to_string(),
         ..RunSummary::of(&record, &scenario.nominal_model())
     };
+    let faults = crate::faults::effects(&record, schedule, outcome == Outcome::Completed);
     let (status, stop_reason) = match &outcome {
         Outcome::Completed => ("completed", None),
         Outcome::SafeStop { reason, .. } => ("safe-stop", Some(reason.clone())),
@@ -178,6 +272,20 @@ pub fn execute(
         run_id,
         warnings,
         events,
+        mcap: mcap_path.display().to_string(),
+        log_dropped: stats.log_dropped,
+        mcap_messages: stats.messages,
+        faults,
+        voltages_rejected: record
+            .ticks
+            .last()
+            .map(|t| t.state.rejected_voltages)
+            .unwrap_or(0),
+        voltages_stale: record
+            .ticks
+            .last()
+            .map(|t| t.state.stale_voltages)
+            .unwrap_or(0),
     };
     let json = serde_json::to_vec_pretty(&file)?;
     write_atomic(&dir.join("summary.json"), &json)
@@ -191,6 +299,70 @@ pub fn execute(
         outcome,
         file,
     })
+}
+
+fn outcome_text(o: &Outcome) -> String {
+    match o {
+        Outcome::Completed => "completed".into(),
+        Outcome::SafeStop { reason, .. } => format!("safe stop ({reason})"),
+        Outcome::Interrupted { signal, .. } => format!("interrupted by signal {signal}"),
+    }
+}
+
+/// The `run` metadata of the recording.
+fn log_info(
+    scenario: &Scenario,
+    controller: ControllerChoice,
+    common: &CommonArgs,
+    run_id: &str,
+) -> LogInfo {
+    let machine = puma_shared::system::machine();
+    let mut m = std::collections::BTreeMap::new();
+    let mut put = |k: &str, v: String| {
+        m.insert(k.to_string(), v);
+    };
+    put("scenario", scenario.name.clone());
+    put("scenario_file", scenario.path.display().to_string());
+    put("scenario_toml", scenario.source.clone());
+    put("effective_config", scenario.effective_toml());
+    put("controller", controller.kind().name().to_string());
+    put("mode", common.mode.name().to_string());
+    put("dt_s", format!("{}", scenario.dt_s));
+    put("seed", scenario.seed.to_string());
+    put("ticks_scheduled", scenario.ticks().to_string());
+    put("cartesian", scenario.reference().is_cartesian().to_string());
+    put("run_id", run_id.to_string());
+    put("git_revision", puma_shared::GIT_REVISION.to_string());
+    put(
+        "crate_versions",
+        format!(
+            "{{\"puma-rt\":\"{}\",\"iceoryx2\":\"0.10.0\",\"mcap\":\"0.26.0\",\"nalgebra\":\"0.35\"}}",
+            env!("CARGO_PKG_VERSION")
+        ),
+    );
+    put("host", machine.host.clone());
+    put("kernel", machine.kernel.clone());
+    put("cpu", machine.cpu_model.clone());
+    put("cpuidle_driver", machine.cpuidle_driver.clone());
+    put("started_utc", crate::output::utc_stamp());
+    if common.mode != Mode::Inprocess {
+        let plan = RtPlan::from_scenario(scenario, &common.rt.overrides());
+        put(
+            "rt_requested",
+            format!(
+                "{{\"supervisor\":{},\"plant\":{},\"controller\":{}}}",
+                serde_json::to_string(&plan.supervisor).unwrap_or_default(),
+                serde_json::to_string(&plan.plant).unwrap_or_default(),
+                serde_json::to_string(&plan.controller).unwrap_or_default()
+            ),
+        );
+    }
+    LogInfo {
+        metadata: m,
+        dt_s: scenario.dt_s,
+        controller: controller.kind(),
+        wall_offset_ns: mcap_log::wall_offset_ns(),
+    }
 }
 
 fn print_run(out: &RunOutput, dt_s: f64) {
@@ -215,7 +387,8 @@ fn print_run(out: &RunOutput, dt_s: f64) {
 /// `puma-supervisor run`.
 pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let stop = StopFlag::install().context("installing the signal handlers")?;
-    let (scenario, warnings) = load_scenario(args.scenario.as_deref(), &args.common)?;
+    let prepared = prepare(args.scenario.as_deref(), &args.common)?;
+    let scenario = &prepared.scenario;
     let controller = args
         .controller
         .map(ControllerChoice::from)
@@ -225,7 +398,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         &scenario.name,
         controller.kind().name(),
     )?;
-    let out = execute(&scenario, controller, &args.common, &dir, &stop, warnings)?;
+    let out = execute(&prepared, controller, &args.common, &dir, &stop)?;
     print_run(&out, scenario.dt_s);
     println!("wrote {}", dir.join("summary.json").display());
     if let Some(line) = out.stop_line(scenario.dt_s) {
@@ -254,13 +427,14 @@ struct Ratios {
 /// `puma-supervisor compare`.
 pub fn compare(args: &CompareArgs) -> Result<ExitCode> {
     let stop = StopFlag::install().context("installing the signal handlers")?;
-    let (scenario, warnings) = load_scenario(Some(&args.scenario), &args.common)?;
+    let prepared = prepare(Some(&args.scenario), &args.common)?;
+    let scenario = &prepared.scenario;
     let dir = run_dir(args.common.out.as_deref(), &scenario.name, "compare")?;
     let mut results = Vec::new();
     for c in [ControllerChoice::Ansmc, ControllerChoice::Smc] {
         let sub = dir.join(c.kind().name());
         ensure_writable(&sub, "--out")?;
-        let out = execute(&scenario, c, &args.common, &sub, &stop, warnings.clone())?;
+        let out = execute(&prepared, c, &args.common, &sub, &stop)?;
         if let Some(line) = out.stop_line(scenario.dt_s) {
             eprintln!("{}: {line}", c.kind().name());
             return Ok(out.exit_code());
@@ -300,4 +474,239 @@ pub fn compare(args: &CompareArgs) -> Result<ExitCode> {
         dir.display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// `puma-supervisor info`.
+pub fn info(file: &Path) -> Result<ExitCode> {
+    let i = crate::mcap_read::info(file).map_err(input_error)?;
+    print!("{}", i.text(file));
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Read errors of a file the user named are bad input (exit status 2).
+fn input_error(e: crate::mcap_read::ReadError) -> anyhow::Error {
+    anyhow::Error::new(crate::output::BadInput(e.to_string()))
+}
+
+/// `puma-supervisor recover`.
+pub fn recover(input: &Path, output: &Path) -> Result<ExitCode> {
+    if output.exists() {
+        return Err(crate::output::BadInput(format!(
+            "recover: the output {} already exists; accepted: a path that does not exist yet",
+            output.display()
+        ))
+        .into());
+    }
+    let r = crate::mcap_read::recover(input, output).map_err(input_error)?;
+    println!(
+        "{}: {} messages and {} metadata records copied into {}{}",
+        input.display(),
+        r.messages,
+        r.metadata,
+        output.display(),
+        if r.input_was_complete {
+            " (the input was already a complete file)"
+        } else {
+            " (the input was truncated: everything up to its last complete chunk is kept)"
+        }
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `review.json`: the numbers rebuilt from the recording.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReviewFile {
+    /// Tracking and control metrics (the keys of summary.json).
+    #[serde(flatten)]
+    pub run: RunSummary,
+    /// The recording.
+    pub mcap: String,
+    /// Whether the recording was truncated.
+    pub truncated: bool,
+    /// Timing percentiles from `/timing` (process runs).
+    pub timing: Option<ReviewTiming>,
+}
+
+/// Percentiles from `/timing`.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReviewTiming {
+    /// Wake latency.
+    pub wake_latency_us: crate::accounting::Percentiles,
+    /// State latency.
+    pub state_latency_us: crate::accounting::Percentiles,
+    /// Loop latency.
+    pub loop_latency_us: crate::accounting::Percentiles,
+    /// Plant compute.
+    pub plant_compute_us: crate::accounting::Percentiles,
+    /// Controller compute.
+    pub controller_compute_us: crate::accounting::Percentiles,
+    /// Deadline misses.
+    pub deadline_misses: u64,
+    /// Skipped ticks.
+    pub skipped_ticks: u64,
+}
+
+fn review_timing(rows: &[crate::mcap_read::TimingIn]) -> Option<ReviewTiming> {
+    use crate::accounting::LatencyHistogram;
+    if rows.is_empty() {
+        return None;
+    }
+    let hist = |f: &dyn Fn(&crate::mcap_read::TimingIn) -> Option<f64>| {
+        let mut h = LatencyHistogram::new();
+        for r in rows {
+            if let Some(v) = f(r) {
+                h.record_ns((v * 1000.0).round() as u64);
+            }
+        }
+        h.percentiles()
+    };
+    Some(ReviewTiming {
+        wake_latency_us: hist(&|r| r.wake_latency_us),
+        state_latency_us: hist(&|r| r.state_latency_us),
+        loop_latency_us: hist(&|r| r.loop_latency_us),
+        plant_compute_us: hist(&|r| r.plant_compute_us),
+        controller_compute_us: hist(&|r| r.controller_compute_us),
+        deadline_misses: rows.iter().filter(|r| r.miss).count() as u64,
+        skipped_ticks: rows.iter().map(|r| r.skipped_ticks).sum(),
+    })
+}
+
+/// `puma-supervisor review`.
+pub fn review(file: &Path, out: Option<&Path>) -> Result<ExitCode> {
+    let run = crate::mcap_read::load_run(file).map_err(input_error)?;
+    let dir = match out {
+        Some(d) => d.to_path_buf(),
+        None => file.parent().unwrap_or(Path::new(".")).join("review"),
+    };
+    ensure_writable(
+        &dir,
+        if out.is_some() {
+            "--out"
+        } else {
+            "the default review folder"
+        },
+    )?;
+    let summary = RunSummary::of(
+        &run.record,
+        &puma_shared::Puma560::plant_with_motors(&model_motors(&run.metadata)),
+    );
+    let timing = review_timing(&run.timing);
+    if run.record.ticks.len() > 1 {
+        plots::plot_run(&run.record, &dir).context("writing the plots")?;
+    }
+    let file_json = ReviewFile {
+        run: summary.clone(),
+        mcap: file.display().to_string(),
+        truncated: run.truncated,
+        timing: timing.clone(),
+    };
+    write_atomic(
+        &dir.join("review.json"),
+        &serde_json::to_vec_pretty(&file_json)?,
+    )?;
+    let report = review_report(file, &run, &summary, timing.as_ref());
+    write_atomic(&dir.join("report.md"), report.as_bytes())?;
+    print!("{}", summary.table());
+    if let Some(t) = &timing {
+        println!("timing from /timing: loop latency p50 {:.1} us, p99 {:.1} us; {} deadline misses, {} skipped ticks", t.loop_latency_us.p50, t.loop_latency_us.p99, t.deadline_misses, t.skipped_ticks);
+    }
+    if run.truncated {
+        println!("note: the recording is truncated (a killed run); the review covers its {} complete ticks", run.record.ticks.len());
+    }
+    println!("wrote {} (report.md, review.json, plots)", dir.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The motor constants a recording's effective configuration names (the wrist-centre error
+/// only needs the kinematics, which they do not change; kept for completeness).
+fn model_motors(
+    meta: &std::collections::BTreeMap<String, String>,
+) -> puma_shared::params::MotorParams {
+    meta.get("effective_config")
+        .and_then(|t| Scenario::from_toml(t, Path::new("recording")).ok())
+        .map(|s| s.model.motors())
+        .unwrap_or(puma_shared::params::PUMA560_MOTORS)
+}
+
+fn review_report(
+    file: &Path,
+    run: &crate::mcap_read::LoadedRun,
+    s: &RunSummary,
+    t: Option<&ReviewTiming>,
+) -> String {
+    use std::fmt::Write as _;
+    let m = &run.metadata;
+    let g = |k: &str| m.get(k).map(String::as_str).unwrap_or("?");
+    let mut r = String::new();
+    let _ = writeln!(r, "# Review of `{}`\n", file.display());
+    let _ = writeln!(
+        r,
+        "Rebuilt from the recording alone{}.\n",
+        if run.truncated {
+            " (truncated: a killed run; up to its last complete chunk)"
+        } else {
+            ""
+        }
+    );
+    let _ = writeln!(r, "| | |\n|---|---|");
+    for (k, label) in [
+        ("scenario", "scenario"),
+        ("controller", "controller"),
+        ("mode", "mode"),
+        ("dt_s", "step (s)"),
+        ("seed", "seed"),
+        ("git_revision", "git revision"),
+        ("host", "host"),
+        ("kernel", "kernel"),
+        ("started_utc", "started (UTC)"),
+        ("run_id", "run id"),
+    ] {
+        let _ = writeln!(r, "| {label} | `{}` |", g(k));
+    }
+    let _ = writeln!(r, "| ticks | {} ({:.3} s) |\n", s.ticks, s.duration_s);
+    let _ = writeln!(r, "## Tracking and control\n\n```\n{}```\n", s.table());
+    if let Some(t) = t {
+        let _ = writeln!(r, "## Timing (from `/timing`)\n\n| latency (us) | p50 | p90 | p99 | p99.9 | max | count |\n|---|---|---|---|---|---|---|");
+        for (n, p) in [
+            ("wake", &t.wake_latency_us),
+            ("state", &t.state_latency_us),
+            ("loop", &t.loop_latency_us),
+            ("plant compute", &t.plant_compute_us),
+            ("controller compute", &t.controller_compute_us),
+        ] {
+            let _ = writeln!(
+                r,
+                "| {n} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} |",
+                p.p50, p.p90, p.p99, p.p999, p.max, p.count
+            );
+        }
+        let _ = writeln!(
+            r,
+            "\nDeadline misses: {}; skipped ticks: {}.\n",
+            t.deadline_misses, t.skipped_ticks
+        );
+    }
+    let _ = writeln!(r, "## Log\n");
+    for (tick, level, text) in run.log.iter().take(60) {
+        let lvl = match level {
+            2 => "INFO",
+            3 => "WARNING",
+            4 => "ERROR",
+            5 => "FATAL",
+            _ => "DEBUG",
+        };
+        let _ = writeln!(r, "- tick {tick}: **{lvl}** {text}");
+    }
+    if run.log.len() > 60 {
+        let _ = writeln!(r, "- ... {} more lines in `/log`", run.log.len() - 60);
+    }
+    let _ = writeln!(r, "\n## Plots\n");
+    let mut plots = vec!["joints", "errors", "voltages"];
+    if s.tracking.cartesian_rms_mm.is_some() {
+        plots.extend(["butterfly", "cartesian_error"]);
+    }
+    for p in plots {
+        let _ = writeln!(r, "![{p}]({p}.png)\n");
+    }
+    r
 }

@@ -1,6 +1,7 @@
 //! The in-process runner: reference -> controller -> plant, tick by tick, with exactly the code
 //! the separate processes run (`Plant::on_tick`, `ControllerNode::on_state`), deterministic.
 
+use crate::faults::Schedule;
 use crate::record::{RunMeta, RunRecord, TickRecord};
 use puma_controller::ControllerNode;
 use puma_plant::{Plant, PlantError};
@@ -17,6 +18,9 @@ pub enum InprocessError {
     /// The plant failed.
     #[error("plant: {0}")]
     Plant(#[from] PlantError),
+    /// A fault could not be scheduled.
+    #[error("fault: {0}")]
+    Fault(String),
 }
 
 /// Simulated time of tick `k`, ns.
@@ -45,12 +49,41 @@ pub fn make_tick(
     Ok(Tick::new(k, mode, sim_time_ns(k, scenario.dt_s), &r))
 }
 
-/// Run a scenario in one process with `controller`; returns every tick's samples.
+/// Run a scenario in one process with `controller` and the scenario's own faults; returns every
+/// tick's samples.
 pub fn run(scenario: &Scenario, controller: ControllerChoice) -> Result<RunRecord, InprocessError> {
+    run_with(scenario, controller, &Schedule::build(scenario, &[]))
+}
+
+/// Run a scenario in one process with a fault schedule. The plant and the controller get the
+/// schedule's commands before the first tick, as the processes do during the start-up
+/// handshake. (Killing or stalling a controller needs processes: a kill cannot be scheduled
+/// here, a stall has no effect.)
+pub fn run_with(
+    scenario: &Scenario,
+    controller: ControllerChoice,
+    schedule: &Schedule,
+) -> Result<RunRecord, InprocessError> {
     let model = scenario.nominal_model();
     let reference = scenario.reference();
     let mut plant = Plant::from_scenario(scenario);
     let mut node = ControllerNode::from_scenario(scenario, Some(controller));
+    for c in &schedule.disturbances {
+        plant
+            .command_disturbance(c)
+            .map_err(|e| InprocessError::Fault(e.to_string()))?;
+    }
+    for f in &schedule.plant_faults {
+        plant.command_fault(f)?;
+    }
+    for f in &schedule.controller_faults {
+        if !node.add_fault(f) {
+            return Err(InprocessError::Fault(format!(
+                "controller fault {} rejected",
+                f.seq
+            )));
+        }
+    }
     let ticks = scenario.ticks();
     let meta = RunMeta {
         scenario: scenario.name.clone(),

@@ -24,6 +24,13 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Run(a) => commands::run(a),
         Command::Compare(a) => commands::compare(a),
+        Command::Faults => {
+            print!("{}", puma_shared::faults::describe_kinds());
+            return ExitCode::SUCCESS;
+        }
+        Command::Info { file } => commands::info(file),
+        Command::Recover { input, output } => commands::recover(input, output),
+        Command::Review { file, out } => commands::review(file, out.as_deref()),
         Command::Plant(a) => return child(puma_plant::process::run(a), "puma-plant"),
         Command::Controller(a) => {
             return child(puma_controller::process::run(a), "puma-controller")

@@ -18,6 +18,8 @@
 
 use crate::accounting::{Accountant, Event};
 use crate::children::{child_executable, describe, manual_command, ChildProcess};
+use crate::faults::Schedule;
+use crate::mcap_log::{Level, LogRecord, LogSender};
 use crate::record::{RunMeta, RunRecord};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -143,6 +145,8 @@ pub struct StackConfig {
     /// The executable whose `__plant`/`__controller` subcommands run the children (default:
     /// this process's own).
     pub child_exe: Option<PathBuf>,
+    /// The run id (service names); `None`: a fresh one.
+    pub run_id: Option<String>,
 }
 
 /// How a run ended.
@@ -280,15 +284,22 @@ struct Ports {
 
 impl Ports {
     #[inline]
-    fn drain(&self, acc: &mut Accountant, latest: &mut Option<State>) -> Result<(), StackError> {
+    fn drain(
+        &self,
+        acc: &mut Accountant,
+        latest: &mut Option<State>,
+        log: &LogSender,
+    ) -> Result<(), StackError> {
         while let Some(s) = self.states.receive().map_err(ipc)? {
             acc.state(&s);
+            log.send(LogRecord::State(*s));
             if latest.is_none_or(|l| s.seq >= l.seq) {
                 *latest = Some(*s);
             }
         }
         while let Some(v) = self.voltages.receive().map_err(ipc)? {
             acc.voltage(&v);
+            log.send(LogRecord::Voltage(*v));
         }
         Ok(())
     }
@@ -312,6 +323,8 @@ pub fn run(
     scenario: &Scenario,
     cfg: &StackConfig,
     stop: &StopFlag,
+    log: &LogSender,
+    schedule: &Schedule,
 ) -> Result<StackRun, StackError> {
     quiet_iceoryx_logs();
     let mut warnings = Vec::new();
@@ -324,14 +337,18 @@ pub fn run(
         );
     }
 
-    let run_id = Topology::fresh_run_id();
+    let run_id = cfg.run_id.clone().unwrap_or_else(Topology::fresh_run_id);
     let topo = Topology::new(&run_id);
     let node = topo.node(Role::Supervisor)?;
     let tick_svc = topo.tick(&node)?;
     let state_svc = topo.state(&node)?;
     let voltage_svc = topo.voltage(&node)?;
-    let _disturbance_svc = topo.disturbance(&node)?;
-    let _fault_svc = topo.controller_fault(&node)?;
+    let disturbance_svc = topo.disturbance(&node)?;
+    let plant_fault_svc = topo.plant_fault(&node)?;
+    let controller_fault_svc = topo.controller_fault(&node)?;
+    let disturbance_pub = Topology::publisher(&disturbance_svc)?;
+    let plant_fault_pub = Topology::publisher(&plant_fault_svc)?;
+    let controller_fault_pub = Topology::publisher(&controller_fault_svc)?;
     let plant_wake = topo.wake(&node, Wake::Plant)?;
     let controller_wake = topo.wake(&node, Wake::Controller)?;
     let supervisor_wake = topo.wake(&node, Wake::Supervisor)?;
@@ -361,7 +378,17 @@ pub fn run(
         mlockall: req.mlockall,
         timer_slack: req.timer_slack,
         pm_qos: req.pm_qos,
-        watchdog_ms: 1000,
+        // A stall fault must not look like a hung supervisor to the other child.
+        watchdog_ms: schedule
+            .faults
+            .iter()
+            .filter_map(|f| match f.spec {
+                puma_shared::faults::FaultSpec::ControllerStall { ms, .. } => {
+                    Some(2 * ms as u64 + 1000)
+                }
+                _ => None,
+            })
+            .fold(1000, u64::max),
         parent_pid: Some(std::process::id()),
         connect_timeout_ms: cfg.connect_timeout.as_millis() as u64,
     };
@@ -423,11 +450,35 @@ pub fn run(
     let mut latest: Option<State> = None;
     let start = Instant::now();
     let connect_timeout = cfg.connect_timeout;
+    // Once the plant answers, the fault schedule goes out (disturbances and plant faults over
+    // their own services, stack faults to the controller); the plant acknowledges the count.
+    let mut commands_sent = false;
+    let acked =
+        |l: &Option<State>| l.is_some_and(|s| s.commands_applied >= schedule.plant_commands());
     loop {
         ports.publish(&hello, true)?;
         std::thread::sleep(Duration::from_millis(10));
-        ports.drain(&mut acc, &mut latest)?;
-        if acc.has_state(0) && acc.has_voltage(0, 0) {
+        ports.drain(&mut acc, &mut latest, log)?;
+        // Both children are connected once state 0 and voltage 0 are back.
+        if !commands_sent && acc.has_state(0) && acc.has_voltage(0, 0) {
+            for c in &schedule.disturbances {
+                let mut c = *c;
+                c.t_sent_ns = monotonic_ns();
+                disturbance_pub.send_copy(c).map_err(ipc)?;
+            }
+            for f in &schedule.plant_faults {
+                plant_fault_pub.send_copy(*f).map_err(ipc)?;
+            }
+            for f in &schedule.controller_faults {
+                controller_fault_pub.send_copy(*f).map_err(ipc)?;
+            }
+            commands_sent = true;
+            continue;
+        }
+        let controller_acked = acc
+            .voltage_of(0)
+            .is_some_and(|v| v.faults_applied as usize >= schedule.controller_faults.len());
+        if commands_sent && acked(&latest) && controller_acked {
             break;
         }
         for c in children.iter_mut() {
@@ -444,9 +495,11 @@ pub fn run(
             return Err(StackError::Startup(format!("interrupted by signal {sig}")));
         }
         if start.elapsed() > connect_timeout {
-            let missing = match (acc.has_state(0), acc.has_voltage(0, 0)) {
-                (false, _) => "the plant never answered the hello tick",
-                _ => "the controller never answered the first state",
+            let missing = match (acc.has_state(0), acc.has_voltage(0, 0), acked(&latest)) {
+                (false, _, _) => "the plant never answered the hello tick",
+                (true, false, _) => "the controller never answered the first state",
+                (true, true, false) => "the plant never acknowledged the fault schedule",
+                _ => "the controller never acknowledged the fault schedule",
             };
             return Err(StackError::Startup(format!(
                 "{missing} within {:.1} s",
@@ -455,11 +508,41 @@ pub fn run(
         }
     }
     acc.released(&hello, 0, true);
+    log.send(LogRecord::Tick(hello));
     if cfg.rt.supervisor.mlockall {
         let (ok, w) = rt::lock_memory(Role::Supervisor.name());
         rt_by.supervisor.mlockall = Some(ok);
         warnings.extend(w);
     }
+    if let Some(s) = latest {
+        rt_by.plant = RtGranted::from_bits(s.rt_granted);
+    }
+    if let Some(v) = acc.voltage_of(0) {
+        rt_by.controller = RtGranted::from_bits(v.rt_granted);
+    }
+    log.send(LogRecord::Granted(rt_by));
+    for w in &warnings {
+        log.send(LogRecord::Message {
+            tick: 0,
+            level: Level::Warning,
+            text: w.clone(),
+            flush: false,
+        });
+    }
+    log.send(LogRecord::Message {
+        tick: 0,
+        level: Level::Info,
+        text: format!(
+            "run start: {} with {} ({}), run id {run_id}, supervisor pid {}, plant pid {}, controller pid {}",
+            scenario.name,
+            cfg.controller.kind().name(),
+            cfg.mode.name(),
+            pids.supervisor,
+            pids.plant,
+            pids.controller
+        ),
+        flush: false,
+    });
 
     let mut ctx = Loop {
         scenario,
@@ -473,6 +556,10 @@ pub fn run(
         make: &make,
         scanned_at_run: 0,
         wake_lead_ns: cfg.wake_lead_us * 1000,
+        log,
+        fault_log: schedule.log.iter().cloned().collect(),
+        kills: &schedule.kills,
+        killed: 0,
     };
     let loop_start = Instant::now();
     let stopped = match cfg.mode {
@@ -533,6 +620,14 @@ struct Loop<'a, F: Fn(u64, TickMode) -> Result<Tick, StackError>> {
     scanned_at_run: u32,
     /// Early wake before each release, spun off (realtime).
     wake_lead_ns: u64,
+    /// The recorder.
+    log: &'a LogSender,
+    /// Fault log lines still to send, in tick order.
+    fault_log: std::collections::VecDeque<(u64, LogRecord)>,
+    /// Ticks at which to kill the controller, in order.
+    kills: &'a [u64],
+    /// Kills done.
+    killed: usize,
 }
 
 impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
@@ -574,6 +669,29 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
             }
         }
         None
+    }
+
+    /// The schedule's actions due at tick `k`: `/log` lines of faults starting or ending, and
+    /// killing the controller. (The log lines were built before the loop; they are moved, not
+    /// copied.)
+    #[inline]
+    fn scheduled(&mut self, k: u64) {
+        while self.fault_log.front().is_some_and(|(t, _)| *t <= k) {
+            if let Some((_, r)) = self.fault_log.pop_front() {
+                self.log.send(r);
+            }
+        }
+        while self.killed < self.kills.len() && self.kills[self.killed] <= k {
+            self.killed += 1;
+            for c in self
+                .children
+                .iter_mut()
+                .filter(|c| c.role() == Role::Controller)
+            {
+                // SIGKILL, without reaping: the next release must notice it like any death.
+                c.signal_kill();
+            }
+        }
     }
 
     /// Checks at each release: signals, dead peers, misses, plant faults.
@@ -631,25 +749,49 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
                 // More than a period late: no catch-up burst, go to the first future release.
                 let next = ((woke - t0) / period + 2).min(n);
                 self.acc.skip(k, next - k);
+                self.log.send(LogRecord::Skipped {
+                    first: k,
+                    count: next - k,
+                });
                 k = next;
                 continue;
             }
-            self.ports.drain(&mut self.acc, &mut self.latest)?;
+            self.ports
+                .drain(&mut self.acc, &mut self.latest, self.log)?;
             let misses = self.acc.check_deadline(prev, r);
+            if misses > 0 {
+                self.log.send(LogRecord::Miss {
+                    seq: prev,
+                    run: misses,
+                });
+            }
             if let Some(o) = self.check(k, misses) {
                 return Ok(Some(o));
             }
+            self.scheduled(k);
             let mut tick = (self.make)(k, TickMode::Run)?;
             tick.t_release_ns = r;
             let sent = self.ports.publish(&tick, false)?;
             self.acc.released(&sent, r, true);
+            self.log.send(LogRecord::Tick(sent));
+            self.log.send(LogRecord::Woke {
+                seq: k,
+                woke_ns: woke,
+            });
             prev = k;
             k += 1;
         }
         // The last voltage gets its full period too.
         sleep_until_ns(release(n));
-        self.ports.drain(&mut self.acc, &mut self.latest)?;
-        self.acc.check_deadline(prev, release(n));
+        self.ports
+            .drain(&mut self.acc, &mut self.latest, self.log)?;
+        let misses = self.acc.check_deadline(prev, release(n));
+        if misses > 0 {
+            self.log.send(LogRecord::Miss {
+                seq: prev,
+                run: misses,
+            });
+        }
         Ok(None)
     }
 
@@ -657,9 +799,11 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
         let n = self.acc_ticks();
         let watchdog = Duration::from_millis(100);
         for k in 1..n {
+            self.scheduled(k);
             let tick = (self.make)(k, TickMode::Run)?;
             let sent = self.ports.publish(&tick, false)?;
             self.acc.released(&sent, 0, true);
+            self.log.send(LogRecord::Tick(sent));
             let mut silent = 0u32;
             loop {
                 let woke = self
@@ -667,8 +811,9 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
                     .listener
                     .timed_wait(|_| {}, watchdog)
                     .map_err(ipc)?;
-                self.ports.drain(&mut self.acc, &mut self.latest)?;
-                if self.acc.has_voltage(k, 0) && self.acc.has_state(k) {
+                self.ports
+                    .drain(&mut self.acc, &mut self.latest, self.log)?;
+                if self.acc.has_answer(k) && self.acc.has_state(k) {
                     break;
                 }
                 if woke == 0 {
@@ -693,17 +838,26 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
     /// (the accounting of the last voltage) and the children.
     fn shutdown(&mut self, outcome: &Option<Outcome>) -> Result<(), StackError> {
         let n = self.acc_ticks();
-        let next = self.latest.map(|s| s.seq + 1).unwrap_or(1).max(1);
-        if let Some(Outcome::SafeStop { .. }) | Some(Outcome::Interrupted { .. }) = outcome {
-            if matches!(outcome, Some(Outcome::SafeStop { .. })) {
+        // After every tick released so far (whether or not its state came back).
+        let next = self.acc.last_released().max(self.latest.map(|s| s.seq)).map_or(1, |s| s + 1);
+        match outcome {
+            Some(Outcome::SafeStop { tick, reason }) => {
+                self.log.send(LogRecord::Message {
+                    tick: *tick,
+                    level: Level::Error,
+                    text: format!("safe stop: {reason}; V = 0, brakes engaged"),
+                    flush: true,
+                });
                 let t = (self.make)(next, TickMode::SafeStop)?;
-                self.ports.publish(&t, true)?;
-                self.acc.released(&t, 0, false);
+                let sent = self.ports.publish(&t, true)?;
+                self.acc.released(&sent, 0, false);
+                self.log.send(LogRecord::Tick(sent));
                 // Wait (briefly) for the plant to confirm the brakes.
                 let until = Instant::now() + Duration::from_millis(100);
                 while Instant::now() < until {
                     std::thread::sleep(Duration::from_millis(1));
-                    self.ports.drain(&mut self.acc, &mut self.latest)?;
+                    self.ports
+                        .drain(&mut self.acc, &mut self.latest, self.log)?;
                     if self
                         .latest
                         .is_some_and(|s| s.flags & STATE_FLAG_BRAKED != 0)
@@ -712,6 +866,15 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
                     }
                 }
             }
+            Some(Outcome::Interrupted { tick, signal }) => self.log.send(LogRecord::Message {
+                tick: *tick,
+                level: Level::Warning,
+                text: format!(
+                    "interrupted by signal {signal}: stopping plant and controller in order"
+                ),
+                flush: true,
+            }),
+            _ => {}
         }
         let final_seq = match outcome {
             None => n,
@@ -719,22 +882,36 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
             Some(_) => next,
         };
         let t = (self.make)(final_seq, TickMode::Shutdown)?;
-        self.ports.publish(&t, true)?;
+        let sent = self.ports.publish(&t, true)?;
         // The final state accounts for the last voltage; the shutdown tick itself is not one
         // of the run's ticks.
-        self.acc.released(&t, 0, false);
+        self.acc.released(&sent, 0, false);
+        self.log.send(LogRecord::Tick(sent));
         let until = Instant::now() + Duration::from_millis(500);
         while Instant::now() < until {
-            self.ports.drain(&mut self.acc, &mut self.latest)?;
+            self.ports
+                .drain(&mut self.acc, &mut self.latest, self.log)?;
             if self.acc.last_state_seq() == Some(final_seq) {
                 break;
             }
             std::thread::sleep(Duration::from_millis(1));
         }
         for c in self.children.iter_mut() {
-            c.finish(Duration::from_millis(500));
+            let status = c.finish(Duration::from_millis(500));
+            self.log.send(LogRecord::Message {
+                tick: final_seq,
+                level: Level::Info,
+                text: format!(
+                    "{} (pid {}) {}",
+                    c.role().name(),
+                    c.pid(),
+                    describe(&status)
+                ),
+                flush: false,
+            });
         }
-        self.ports.drain(&mut self.acc, &mut self.latest)?;
+        self.ports
+            .drain(&mut self.acc, &mut self.latest, self.log)?;
         Ok(())
     }
 }

@@ -2,7 +2,9 @@
 //! point 11). No timing assertions: counts, invariants, `seq` integrity, exit statuses.
 
 use puma_shared::scenario::{ControllerChoice, Scenario};
+use puma_supervisor::faults::Schedule;
 use puma_supervisor::inprocess;
+use puma_supervisor::mcap_log::LogSender;
 use puma_supervisor::record::{RunRecord, TickRecord};
 use puma_supervisor::stack::{
     self, Outcome, ProcessMode, RtOverrides, RtPlan, StackConfig, StopFlag,
@@ -52,6 +54,7 @@ fn config(s: &Scenario, mode: ProcessMode, controller: ControllerChoice) -> Stac
         verbose: false,
         wake_lead_us: s.realtime.wake_lead_us,
         child_exe: Some(PathBuf::from(EXE)),
+        run_id: None,
     }
 }
 
@@ -115,6 +118,8 @@ fn lockstep_reproduces_the_in_process_run_bit_for_bit() {
             &s,
             &config(&s, ProcessMode::Lockstep, c),
             &StopFlag::default(),
+            &LogSender::disabled(),
+            &Schedule::build(&s, &[]),
         )
         .unwrap();
         assert_eq!(run.outcome, Outcome::Completed);
@@ -136,6 +141,8 @@ fn a_realtime_run_accounts_for_every_tick() {
         &s,
         &config(&s, ProcessMode::Realtime, ControllerChoice::Ansmc),
         &StopFlag::default(),
+        &LogSender::disabled(),
+        &Schedule::build(&s, &[]),
     )
     .unwrap();
     assert_eq!(run.outcome, Outcome::Completed);
@@ -281,7 +288,11 @@ fn killing_the_controller_ends_in_a_safe_stop_naming_it() {
     assert_eq!(s["brakes_engaged"], true);
     let t = &s["timing"];
     let n = |k: &str| t[k].as_u64().unwrap();
-    assert_eq!(n("voltages_received") + n("deadline_misses"), n("ticks_released"), "{t}");
+    assert_eq!(
+        n("voltages_received") + n("deadline_misses"),
+        n("ticks_released"),
+        "{t}"
+    );
     assert!(n("deadline_misses") >= 1);
     assert!(!alive(plant), "the plant must be stopped and reaped");
 }
@@ -312,6 +323,12 @@ fn sigterm_stops_all_three_in_order() {
     let s = summary(&dir);
     assert_eq!(s["status"], "interrupted");
     assert!(!alive(plant) && !alive(controller));
+    // SIGTERM finishes the recording: it has its summary section.
+    let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
+    assert!(
+        mcap::Summary::read(&bytes).unwrap().is_some(),
+        "run.mcap was not finished"
+    );
 }
 
 #[test]

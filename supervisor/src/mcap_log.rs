@@ -1,0 +1,1071 @@
+//! `run.mcap`: every channel of a run, Foxglove-ready, written so that a crash loses at most the
+//! last second.
+//!
+//! - Messages are JSON with `jsonschema` schemas; Foxglove's well-known schemas are registered
+//!   under their exact names (`foxglove.JointStates`, `foxglove.FrameTransforms`,
+//!   `foxglove.Log`), ours are `puma.Control`, `puma.Tracking`, `puma.Disturbance`,
+//!   `puma.Timing` (`supervisor/schemas/`).
+//! - `log_time` is the simulated time of the tick (`seq * dt`, ns); every message of a tick shares
+//!   it. `publish_time` is the wall clock (CLOCK_REALTIME ns) at which the sample was published.
+//! - In a process run the writer is a thread of its own (SCHED_OTHER), fed by the supervisor's
+//!   loop through a bounded queue of records ([`LogSender::send`] never blocks and never
+//!   allocates; what does not fit is counted as `log_dropped`). zstd compresses on the writer
+//!   thread itself (no worker pool); a chunk is closed at least once a second and right after a
+//!   fault or a safe stop, so a SIGKILL loses at most about a second; the normal end,
+//!   SIGINT/SIGTERM and a panic that unwinds all finish the file.
+
+use crate::record::{RunRecord, TickRecord};
+use crate::stack::RtByProcess;
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Compression, WriteOptions, Writer};
+use puma_shared::kinematics::{urdf_chain, wrist_centre, TF_FRAMES};
+use puma_shared::messages::{ControllerKind, State, Tick, TickMode, Voltage, TICK_FLAG_CARTESIAN};
+use puma_shared::{Puma560, Vec6, N_JOINTS};
+use serde::Serialize;
+use std::collections::{BTreeMap, VecDeque};
+use std::fs::File;
+use std::io::{BufWriter, Seek, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TryRecvError};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// Per-tick topics: one message per tick each.
+pub const PER_TICK_TOPICS: [&str; 5] = [
+    "/joint_states",
+    "/joint_states/desired",
+    "/control",
+    "/tracking",
+    "/plant/disturbance",
+];
+/// Per-tick topic of process runs only.
+pub const TIMING_TOPIC: &str = "/timing";
+/// Every `TF_DECIMATION`-th tick gets a `/tf` message (100 Hz at 1 ms).
+pub const TF_DECIMATION: u64 = 10;
+
+/// The schemas, by name: (name, JSON text).
+pub const SCHEMAS: [(&str, &str); 7] = [
+    (
+        "foxglove.JointStates",
+        include_str!("../schemas/foxglove/JointStates.json"),
+    ),
+    (
+        "foxglove.FrameTransforms",
+        include_str!("../schemas/foxglove/FrameTransforms.json"),
+    ),
+    ("foxglove.Log", include_str!("../schemas/foxglove/Log.json")),
+    ("puma.Control", include_str!("../schemas/puma.Control.json")),
+    (
+        "puma.Tracking",
+        include_str!("../schemas/puma.Tracking.json"),
+    ),
+    (
+        "puma.Disturbance",
+        include_str!("../schemas/puma.Disturbance.json"),
+    ),
+    ("puma.Timing", include_str!("../schemas/puma.Timing.json")),
+];
+
+/// Topic -> schema name.
+pub const TOPIC_SCHEMAS: [(&str, &str); 8] = [
+    ("/joint_states", "foxglove.JointStates"),
+    ("/joint_states/desired", "foxglove.JointStates"),
+    ("/control", "puma.Control"),
+    ("/tracking", "puma.Tracking"),
+    ("/plant/disturbance", "puma.Disturbance"),
+    ("/timing", "puma.Timing"),
+    ("/tf", "foxglove.FrameTransforms"),
+    ("/log", "foxglove.Log"),
+];
+
+/// Joint names (as in the URDF).
+pub const JOINT_NAMES: [&str; N_JOINTS] =
+    ["joint1", "joint2", "joint3", "joint4", "joint5", "joint6"];
+
+/// Why the log could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The file could not be created or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The MCAP writer failed.
+    #[error("{}: {source}", path.display())]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: mcap::McapError,
+    },
+    /// A message could not be encoded.
+    #[error("encoding a message: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+/// `foxglove.Log` levels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Level {
+    /// Info.
+    Info = 2,
+    /// Warning.
+    Warning = 3,
+    /// Error.
+    Error = 4,
+    /// Fatal.
+    Fatal = 5,
+}
+
+/// What the supervisor's loop hands to the writer thread. Per-tick records are `Copy` samples;
+/// text only travels on rare paths (start, faults, the end).
+#[derive(Debug, Clone)]
+pub enum LogRecord {
+    /// A tick as released.
+    Tick(Tick),
+    /// A state sample.
+    State(State),
+    /// A voltage sample.
+    Voltage(Voltage),
+    /// When the supervisor woke for the release of `seq` (CLOCK_MONOTONIC ns).
+    Woke {
+        /// The tick.
+        seq: u64,
+        /// Wake time.
+        woke_ns: u64,
+    },
+    /// Voltage `seq` missed its deadline (`run` in a row).
+    Miss {
+        /// The tick.
+        seq: u64,
+        /// Consecutive misses.
+        run: u32,
+    },
+    /// `count` ticks from `first` were skipped.
+    Skipped {
+        /// First skipped tick.
+        first: u64,
+        /// How many.
+        count: u64,
+    },
+    /// A line for `/log`.
+    Message {
+        /// The tick it refers to.
+        tick: u64,
+        /// Level.
+        level: Level,
+        /// Text.
+        text: String,
+        /// Close the chunk right after it (faults, safe stop).
+        flush: bool,
+    },
+    /// The RT knobs every process got (once the children reported them).
+    Granted(RtByProcess),
+    /// A metadata record.
+    Metadata(String, BTreeMap<String, String>),
+}
+
+/// Identification written into the file.
+#[derive(Debug, Clone)]
+pub struct LogInfo {
+    /// `run` metadata (scenario text, configuration, versions, host, ...).
+    pub metadata: BTreeMap<String, String>,
+    /// Step, s.
+    pub dt_s: f64,
+    /// Control law.
+    pub controller: ControllerKind,
+    /// `CLOCK_MONOTONIC` -> wall clock offset: wall = mono + offset (ns).
+    pub wall_offset_ns: i128,
+}
+
+/// The offset that turns CLOCK_MONOTONIC ns into wall-clock ns.
+pub fn wall_offset_ns() -> i128 {
+    let mono = puma_shared::clock::monotonic_ns() as i128;
+    let wall = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as i128)
+        .unwrap_or(0);
+    wall - mono
+}
+
+fn wall_now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+#[derive(Serialize, Clone, Copy)]
+struct Time {
+    sec: u64,
+    nsec: u32,
+}
+
+impl Time {
+    fn of_ns(ns: u64) -> Self {
+        Time {
+            sec: ns / 1_000_000_000,
+            nsec: (ns % 1_000_000_000) as u32,
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct JointMsg {
+    name: &'static str,
+    position: f64,
+    velocity: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    acceleration: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    effort: Option<f64>,
+}
+
+#[derive(Serialize)]
+struct JointStatesMsg {
+    timestamp: Time,
+    joints: [JointMsg; N_JOINTS],
+}
+
+/// A non-finite number is written as `null` (JSON has no NaN); the schema allows it for v_cmd.
+fn finite_or_null(v: &[f64; N_JOINTS]) -> [Option<f64>; N_JOINTS] {
+    v.map(|x| x.is_finite().then_some(x))
+}
+
+#[derive(Serialize)]
+struct ControlMsg<'a> {
+    timestamp: Time,
+    seq: u64,
+    controller: &'a str,
+    voltage_received: bool,
+    v_cmd: [Option<f64>; N_JOINTS],
+    v_applied: [f64; N_JOINTS],
+    saturated: [bool; N_JOINTS],
+    sigma: [f64; N_JOINTS],
+    u_eq: [f64; N_JOINTS],
+    corrective: [f64; N_JOINTS],
+    weight_norm: f64,
+}
+
+#[derive(Serialize)]
+struct TrackingMsg {
+    timestamp: Time,
+    seq: u64,
+    e: [f64; N_JOINTS],
+    ed: [f64; N_JOINTS],
+    #[serde(skip_serializing_if = "Option::is_none")]
+    x_d: Option<[f64; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    x: Option<[f64; 3]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    distance_mm: Option<f64>,
+}
+
+#[derive(Serialize)]
+struct DisturbanceMsg {
+    timestamp: Time,
+    seq: u64,
+    d: [f64; N_JOINTS],
+}
+
+/// One tick's timing (process runs).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TimingRow {
+    /// Actual - scheduled release, µs.
+    pub wake_latency_us: Option<f64>,
+    /// Release -> state published, µs.
+    pub state_latency_us: Option<f64>,
+    /// Release -> voltage received at the plant, µs.
+    pub loop_latency_us: Option<f64>,
+    /// Plant step, µs.
+    pub plant_compute_us: Option<f64>,
+    /// Control law, µs.
+    pub controller_compute_us: Option<f64>,
+    /// The voltage missed its deadline.
+    pub miss: bool,
+    /// Ticks skipped right before this one.
+    pub skipped_ticks: u64,
+}
+
+#[derive(Serialize)]
+struct TimingMsg {
+    timestamp: Time,
+    seq: u64,
+    #[serde(flatten)]
+    row: TimingRow,
+}
+
+#[derive(Serialize)]
+struct Vec3Msg {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+#[derive(Serialize)]
+struct QuatMsg {
+    x: f64,
+    y: f64,
+    z: f64,
+    w: f64,
+}
+
+#[derive(Serialize)]
+struct TransformMsg {
+    timestamp: Time,
+    parent_frame_id: &'static str,
+    child_frame_id: &'static str,
+    translation: Vec3Msg,
+    rotation: QuatMsg,
+}
+
+#[derive(Serialize)]
+struct TransformsMsg {
+    transforms: Vec<TransformMsg>,
+}
+
+#[derive(Serialize)]
+struct LogMsg<'a> {
+    timestamp: Time,
+    level: u8,
+    message: &'a str,
+    name: &'a str,
+    file: &'a str,
+    line: u32,
+}
+
+/// One tick ready to be written.
+#[derive(Debug, Clone, Copy)]
+pub struct Bundle {
+    /// Tick `k`.
+    pub tick: Tick,
+    /// State `k`.
+    pub state: State,
+    /// Voltage `k`, if it came.
+    pub voltage: Option<Voltage>,
+    /// Timing (process runs).
+    pub timing: Option<TimingRow>,
+}
+
+/// The MCAP writer with the run's channels.
+pub struct McapSink<W: Write + Seek> {
+    w: Writer<W>,
+    path: PathBuf,
+    channels: BTreeMap<&'static str, u16>,
+    buf: Vec<u8>,
+    dt_ns: u64,
+    controller: ControllerKind,
+    wall_offset_ns: i128,
+    model: Puma560,
+    last_cmd: Voltage,
+    last_flush: Instant,
+    /// Messages written.
+    pub messages: u64,
+    /// Non-finite values that reached the logger (written as null).
+    pub non_finite: u64,
+    /// The `run` metadata until it is written.
+    run_metadata: Option<BTreeMap<String, String>>,
+}
+
+impl McapSink<BufWriter<File>> {
+    /// Create `path` and register the schemas and channels.
+    pub fn create(path: &Path, info: &LogInfo) -> Result<Self, LogError> {
+        let file = File::create(path).map_err(|source| LogError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::new(BufWriter::new(file), path, info)
+    }
+}
+
+impl<W: Write + Seek> McapSink<W> {
+    /// A sink on `w` (named `path` in errors).
+    pub fn new(w: W, path: &Path, info: &LogInfo) -> Result<Self, LogError> {
+        let mcap_err = |source| LogError::Mcap {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut writer = WriteOptions::new()
+            .compression(Some(Compression::Zstd))
+            .compression_threads(0)
+            .chunk_size(Some(256 * 1024))
+            .library(concat!("puma-rt ", env!("CARGO_PKG_VERSION")))
+            .create(w)
+            .map_err(mcap_err)?;
+        let mut schema_ids = BTreeMap::new();
+        for (name, text) in SCHEMAS {
+            let id = writer
+                .add_schema(name, "jsonschema", text.as_bytes())
+                .map_err(mcap_err)?;
+            schema_ids.insert(name, id);
+        }
+        let mut channels = BTreeMap::new();
+        for (topic, schema) in TOPIC_SCHEMAS {
+            let id = writer
+                .add_channel(schema_ids[schema], topic, "json", &BTreeMap::new())
+                .map_err(mcap_err)?;
+            channels.insert(topic, id);
+        }
+        Ok(McapSink {
+            w: writer,
+            path: path.to_path_buf(),
+            channels,
+            buf: Vec::with_capacity(4096),
+            dt_ns: (info.dt_s * 1e9).round() as u64,
+            controller: info.controller,
+            wall_offset_ns: info.wall_offset_ns,
+            model: Puma560::plant(),
+            last_cmd: Voltage::zeroed(0, info.controller),
+            last_flush: Instant::now(),
+            messages: 0,
+            non_finite: 0,
+            run_metadata: Some(info.metadata.clone()),
+        })
+    }
+
+    /// Write the `run` metadata record (once), with `rt_granted` (JSON) added.
+    pub fn write_run_metadata(&mut self, rt_granted: String) -> Result<(), LogError> {
+        if let Some(mut m) = self.run_metadata.take() {
+            m.insert("rt_granted".into(), rt_granted);
+            self.write_metadata("run", m)?;
+        }
+        Ok(())
+    }
+
+    fn mcap_err(&self) -> impl Fn(mcap::McapError) -> LogError + '_ {
+        |source| LogError::Mcap {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    fn wall(&self, mono_ns: u64) -> u64 {
+        if mono_ns == 0 {
+            wall_now_ns()
+        } else {
+            (mono_ns as i128 + self.wall_offset_ns).max(0) as u64
+        }
+    }
+
+    fn put<T: Serialize>(
+        &mut self,
+        topic: &str,
+        seq: u64,
+        log_time: u64,
+        publish_time: u64,
+        msg: &T,
+    ) -> Result<(), LogError> {
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, msg)?;
+        let channel_id = self.channels[topic];
+        let header = MessageHeader {
+            channel_id,
+            sequence: seq as u32,
+            log_time,
+            publish_time,
+        };
+        self.w
+            .write_to_known_channel(&header, &self.buf)
+            .map_err(|source| LogError::Mcap {
+                path: self.path.clone(),
+                source,
+            })?;
+        self.messages += 1;
+        Ok(())
+    }
+
+    /// Write every per-tick message of one tick (and `/tf` every tenth).
+    pub fn write_bundle(&mut self, b: &Bundle) -> Result<(), LogError> {
+        let (t, s) = (&b.tick, &b.state);
+        let k = t.seq;
+        let log_time = t.sim_time_ns.max(k * self.dt_ns);
+        let ts = Time::of_ns(log_time);
+        let state_wall = self.wall(s.t_sent_ns);
+        let joints =
+            |pos: &[f64; 6], vel: &[f64; 6], acc: Option<&[f64; 6]>, eff: Option<&[f64; 6]>| {
+                core::array::from_fn(|i| JointMsg {
+                    name: JOINT_NAMES[i],
+                    position: pos[i],
+                    velocity: vel[i],
+                    acceleration: acc.map(|a| a[i]),
+                    effort: eff.map(|e| e[i]),
+                })
+            };
+        self.put(
+            "/joint_states",
+            k,
+            log_time,
+            state_wall,
+            &JointStatesMsg {
+                timestamp: ts,
+                joints: joints(&s.q, &s.qd, None, Some(&s.tau_motor)),
+            },
+        )?;
+        let tick_wall = self.wall(t.t_sent_ns);
+        self.put(
+            "/joint_states/desired",
+            k,
+            log_time,
+            tick_wall,
+            &JointStatesMsg {
+                timestamp: ts,
+                joints: joints(&t.q_d, &t.qd_d, Some(&t.qdd_d), None),
+            },
+        )?;
+        let received = b.voltage.is_some();
+        if let Some(v) = b.voltage {
+            self.last_cmd = v;
+        }
+        let cmd = self.last_cmd;
+        if !cmd.v.iter().all(|x| x.is_finite()) {
+            self.non_finite += 1;
+        }
+        let control = ControlMsg {
+            timestamp: ts,
+            seq: k,
+            controller: self.controller.name(),
+            voltage_received: received,
+            v_cmd: finite_or_null(&cmd.v),
+            v_applied: s.v_applied,
+            saturated: core::array::from_fn(|i| s.saturated_mask & (1 << i) != 0),
+            sigma: cmd.sigma,
+            u_eq: cmd.u_eq,
+            corrective: cmd.corrective,
+            weight_norm: cmd.weight_norm,
+        };
+        let control_wall = b
+            .voltage
+            .map(|v| self.wall(v.t_sent_ns))
+            .unwrap_or(state_wall);
+        self.put("/control", k, log_time, control_wall, &control)?;
+        let e: [f64; 6] = core::array::from_fn(|i| t.q_d[i] - s.q[i]);
+        let ed: [f64; 6] = core::array::from_fn(|i| t.qd_d[i] - s.qd[i]);
+        let (x_d, x, distance_mm) = if t.flags & TICK_FLAG_CARTESIAN != 0 {
+            let x = wrist_centre(&self.model, &Vec6::from(s.q));
+            let xd = puma_shared::Vec3::from(t.x_d);
+            (
+                Some(t.x_d),
+                Some([x.x, x.y, x.z]),
+                Some((xd - x).norm() * 1e3),
+            )
+        } else {
+            (None, None, None)
+        };
+        self.put(
+            "/tracking",
+            k,
+            log_time,
+            state_wall,
+            &TrackingMsg {
+                timestamp: ts,
+                seq: k,
+                e,
+                ed,
+                x_d,
+                x,
+                distance_mm,
+            },
+        )?;
+        self.put(
+            "/plant/disturbance",
+            k,
+            log_time,
+            state_wall,
+            &DisturbanceMsg {
+                timestamp: ts,
+                seq: k,
+                d: s.disturbance,
+            },
+        )?;
+        if let Some(row) = b.timing {
+            self.put(
+                TIMING_TOPIC,
+                k,
+                log_time,
+                state_wall,
+                &TimingMsg {
+                    timestamp: ts,
+                    seq: k,
+                    row,
+                },
+            )?;
+        }
+        if k % TF_DECIMATION == 0 {
+            self.write_tf(k, log_time, state_wall, &s.q)?;
+        }
+        Ok(())
+    }
+
+    fn write_tf(&mut self, k: u64, log_time: u64, wall: u64, q: &[f64; 6]) -> Result<(), LogError> {
+        let ts = Time::of_ns(log_time);
+        let chain = urdf_chain(&self.model, &Vec6::from(*q));
+        let mut transforms = Vec::with_capacity(chain.len() + 1);
+        transforms.push(TransformMsg {
+            timestamp: ts,
+            parent_frame_id: TF_FRAMES[0],
+            child_frame_id: TF_FRAMES[1],
+            translation: Vec3Msg {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+            },
+            rotation: QuatMsg {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            },
+        });
+        for (j, f) in chain.iter().enumerate() {
+            let r = nalgebra::Rotation3::from_matrix_unchecked(f.rotation);
+            let uq = nalgebra::UnitQuaternion::from_rotation_matrix(&r);
+            transforms.push(TransformMsg {
+                timestamp: ts,
+                parent_frame_id: TF_FRAMES[j + 1],
+                child_frame_id: TF_FRAMES[j + 2],
+                translation: Vec3Msg {
+                    x: f.translation.x,
+                    y: f.translation.y,
+                    z: f.translation.z,
+                },
+                // nalgebra's quaternion is (w, i, j, k); Foxglove's rotation is {x, y, z, w}.
+                rotation: QuatMsg {
+                    x: uq.i,
+                    y: uq.j,
+                    z: uq.k,
+                    w: uq.w,
+                },
+            });
+        }
+        self.put("/tf", k, log_time, wall, &TransformsMsg { transforms })
+    }
+
+    /// Write a `/log` line about `tick`.
+    pub fn write_log(&mut self, tick: u64, level: Level, text: &str) -> Result<(), LogError> {
+        let log_time = tick * self.dt_ns;
+        let msg = LogMsg {
+            timestamp: Time::of_ns(log_time),
+            level: level as u8,
+            message: text,
+            name: "puma-supervisor",
+            file: "",
+            line: 0,
+        };
+        self.put("/log", tick, log_time, wall_now_ns(), &msg)
+    }
+
+    /// A metadata record (closes the current chunk).
+    pub fn write_metadata(
+        &mut self,
+        name: &str,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<(), LogError> {
+        let r = self.w.write_metadata(&Metadata {
+            name: name.into(),
+            metadata,
+        });
+        r.map_err(self.mcap_err())
+    }
+
+    /// Close the open chunk and hand the bytes to the kernel.
+    pub fn flush(&mut self) -> Result<(), LogError> {
+        self.last_flush = Instant::now();
+        let r = self.w.flush();
+        r.map_err(self.mcap_err())
+    }
+
+    /// Flush if a second has passed since the last flush.
+    pub fn maybe_flush(&mut self) -> Result<(), LogError> {
+        if self.last_flush.elapsed() >= Duration::from_secs(1) {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Write the summary section and the footer.
+    pub fn finish(mut self) -> Result<u64, LogError> {
+        let r = self.w.finish();
+        r.map_err(self.mcap_err())?;
+        Ok(self.messages)
+    }
+}
+
+/// Write the MCAP of an in-process run from its record, with the fault log lines at their ticks.
+pub fn write_record(
+    record: &RunRecord,
+    path: &Path,
+    info: &LogInfo,
+    end: BTreeMap<String, String>,
+    log: &[(u64, LogRecord)],
+) -> Result<u64, LogError> {
+    let mut sink = McapSink::create(path, info)?;
+    sink.write_run_metadata("\"none: in-process run, no real-time knobs\"".into())?;
+    sink.write_log(
+        0,
+        Level::Info,
+        &format!(
+            "run start: {} with {} ({})",
+            record.meta.scenario,
+            record.meta.controller.name(),
+            record.meta.mode
+        ),
+    )?;
+    let mut lines = log.iter().peekable();
+    let mut rejected = 0;
+    for TickRecord {
+        tick,
+        state,
+        voltage,
+    } in &record.ticks
+    {
+        while let Some((
+            _,
+            LogRecord::Message {
+                tick: t,
+                level,
+                text,
+                ..
+            },
+        )) = lines.next_if(|(t, _)| *t <= tick.seq)
+        {
+            sink.write_log(*t, *level, text)?;
+        }
+        if state.rejected_voltages > rejected {
+            sink.write_log(
+                tick.seq,
+                Level::Warning,
+                &format!(
+                    "the plant rejected {} non-finite voltage sample(s); it held the last voltage",
+                    state.rejected_voltages - rejected
+                ),
+            )?;
+            rejected = state.rejected_voltages;
+        }
+        sink.write_bundle(&Bundle {
+            tick: *tick,
+            state: *state,
+            voltage: *voltage,
+            timing: None,
+        })?;
+    }
+    let last = record.ticks.last().map(|t| t.tick.seq).unwrap_or(0);
+    sink.write_log(last, Level::Info, "run stop: completed")?;
+    sink.write_metadata("run_result", end)?;
+    sink.finish()
+}
+
+/// The sending side of the writer thread's queue: never blocks, never allocates for `Copy`
+/// records; a full queue drops the record and counts it.
+#[derive(Clone)]
+pub struct LogSender {
+    tx: Option<SyncSender<LogRecord>>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl LogSender {
+    /// A sender that discards everything (no log).
+    pub fn disabled() -> Self {
+        LogSender {
+            tx: None,
+            dropped: Arc::new(AtomicU64::new(0)),
+        }
+    }
+
+    /// Hand a record to the writer thread.
+    #[inline]
+    pub fn send(&self, r: LogRecord) {
+        if let Some(tx) = &self.tx {
+            if tx.try_send(r).is_err() {
+                self.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Records dropped so far because the queue was full.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+}
+
+/// What the writer thread reports at the end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LogStats {
+    /// Messages written.
+    pub messages: u64,
+    /// Records lost on the way (queue full) or ticks whose samples never arrived.
+    pub log_dropped: u64,
+}
+
+/// The writer thread of a process run; finishes the file when dropped (normal end, error paths,
+/// and a panic that unwinds).
+pub struct Logger {
+    sender: LogSender,
+    thread: Option<JoinHandle<Result<LogStats, LogError>>>,
+}
+
+/// Queue capacity, records (about two seconds of a 1 ms run).
+pub const QUEUE_CAPACITY: usize = 8192;
+
+impl Logger {
+    /// Create the file and start the writer thread (call before raising the calling thread's
+    /// scheduling policy: threads inherit it).
+    pub fn spawn(path: &Path, info: LogInfo, lockstep: bool) -> Result<Self, LogError> {
+        let sink = McapSink::create(path, &info)?;
+        let (tx, rx) = sync_channel(QUEUE_CAPACITY);
+        let dropped = Arc::new(AtomicU64::new(0));
+        let d = dropped.clone();
+        let thread = std::thread::Builder::new()
+            .name("mcap-writer".into())
+            .spawn(move || writer_thread(sink, rx, d, lockstep))
+            .map_err(|source| LogError::Io {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        Ok(Logger {
+            sender: LogSender {
+                tx: Some(tx),
+                dropped,
+            },
+            thread: Some(thread),
+        })
+    }
+
+    /// A sender for the supervisor's loop.
+    pub fn sender(&self) -> LogSender {
+        self.sender.clone()
+    }
+
+    /// Stop the thread after it wrote everything queued, and finish the file.
+    pub fn finish(mut self) -> Result<LogStats, LogError> {
+        self.join()
+    }
+
+    fn join(&mut self) -> Result<LogStats, LogError> {
+        self.sender.tx = None;
+        match self.thread.take() {
+            Some(t) => t.join().unwrap_or(Ok(LogStats::default())),
+            None => Ok(LogStats::default()),
+        }
+    }
+}
+
+impl Drop for Logger {
+    fn drop(&mut self) {
+        let _ = self.join();
+    }
+}
+
+/// The samples of one tick as they come in.
+#[derive(Debug, Clone, Copy, Default)]
+struct Partial {
+    tick: Option<Tick>,
+    state: Option<State>,
+    voltage: Option<Voltage>,
+    woke_ns: Option<u64>,
+}
+
+/// Joins the samples of each tick and decides when a tick is complete: when its tick and state
+/// are in and a later state tells whether its voltage made it (or at the end).
+#[derive(Debug, Default)]
+struct Joiner {
+    pending: BTreeMap<u64, Partial>,
+    last_emitted: Option<u64>,
+    lockstep: bool,
+    /// Ticks never completed (a sample was lost).
+    lost: u64,
+}
+
+impl Joiner {
+    fn entry(&mut self, seq: u64) -> &mut Partial {
+        self.pending.entry(seq).or_default()
+    }
+
+    /// Complete bundles, in order; `all`: the run is over, emit what can be.
+    fn ready(&mut self, all: bool, out: &mut VecDeque<Bundle>) {
+        loop {
+            let Some((&k, p)) = self.pending.iter().next() else {
+                return;
+            };
+            let p = *p;
+            let next_state = self.pending.range(k + 1..).find_map(|(_, q)| q.state);
+            match (p.tick, p.state) {
+                (Some(tick), Some(state)) if next_state.is_some() || all => {
+                    self.pending.remove(&k);
+                    if tick.mode() == Some(TickMode::Shutdown) {
+                        continue;
+                    }
+                    let skipped = self
+                        .last_emitted
+                        .map(|l| k.saturating_sub(l + 1))
+                        .unwrap_or(0);
+                    self.last_emitted = Some(k);
+                    out.push_back(Bundle {
+                        tick,
+                        state,
+                        voltage: p.voltage,
+                        timing: Some(timing_row(
+                            &tick,
+                            &state,
+                            p.voltage.as_ref(),
+                            next_state.as_ref(),
+                            p.woke_ns,
+                            skipped,
+                            self.lockstep,
+                        )),
+                    });
+                }
+                _ if all || self.pending.len() > 4 * QUEUE_CAPACITY => {
+                    // Never completed: a sample was lost on the way.
+                    self.pending.remove(&k);
+                    if p.tick.is_some_and(|t| t.mode() != Some(TickMode::Shutdown)) {
+                        self.lost += 1;
+                    }
+                }
+                _ => return,
+            }
+        }
+    }
+}
+
+fn us(ns: u64) -> f64 {
+    ns as f64 / 1000.0
+}
+
+fn timing_row(
+    tick: &Tick,
+    state: &State,
+    voltage: Option<&Voltage>,
+    next: Option<&State>,
+    woke_ns: Option<u64>,
+    skipped: u64,
+    lockstep: bool,
+) -> TimingRow {
+    let r = tick.t_release_ns;
+    let clocked = r != 0 && !lockstep;
+    let applied = next.is_some_and(|n| n.applied_voltage_seq == tick.seq);
+    TimingRow {
+        wake_latency_us: woke_ns.filter(|_| clocked).map(|w| us(w.saturating_sub(r))),
+        state_latency_us: clocked.then(|| us(state.t_sent_ns.saturating_sub(r))),
+        loop_latency_us: next
+            .filter(|n| clocked && applied && n.t_voltage_received_ns != 0)
+            .map(|n| us(n.t_voltage_received_ns.saturating_sub(r))),
+        plant_compute_us: Some(us(state.compute_ns)),
+        controller_compute_us: voltage.map(|v| us(v.compute_ns)),
+        miss: next.is_some() && !applied,
+        skipped_ticks: skipped,
+    }
+}
+
+fn writer_thread(
+    mut sink: McapSink<BufWriter<File>>,
+    rx: Receiver<LogRecord>,
+    dropped: Arc<AtomicU64>,
+    lockstep: bool,
+) -> Result<LogStats, LogError> {
+    let mut joiner = Joiner {
+        lockstep,
+        ..Default::default()
+    };
+    let mut out = VecDeque::new();
+    let mut last_miss_flush = Instant::now();
+    let mut finished = false;
+    let mut rejected = 0u64;
+    while !finished {
+        let mut important = false;
+        loop {
+            match rx.try_recv() {
+                Ok(r) => match r {
+                    LogRecord::Tick(t) => joiner.entry(t.seq).tick = Some(t),
+                    LogRecord::State(s) => joiner.entry(s.seq).state = Some(s),
+                    LogRecord::Voltage(v) if !v.carries_voltage() => {}
+                    LogRecord::Voltage(v) => {
+                        let e = joiner.entry(v.seq);
+                        if e.voltage.is_none() {
+                            e.voltage = Some(v);
+                        }
+                    }
+                    LogRecord::Woke { seq, woke_ns } => joiner.entry(seq).woke_ns = Some(woke_ns),
+                    LogRecord::Miss { seq, run } => {
+                        sink.write_log(seq, Level::Warning, &format!("deadline miss: voltage {seq} did not reach the plant before the next release ({run} in a row); the last voltage is held"))?;
+                        if last_miss_flush.elapsed() >= Duration::from_millis(100) {
+                            important = true;
+                            last_miss_flush = Instant::now();
+                        }
+                    }
+                    LogRecord::Skipped { first, count } => {
+                        sink.write_log(first, Level::Warning, &format!("release more than a period late: {count} tick(s) skipped from tick {first}"))?;
+                    }
+                    LogRecord::Message {
+                        tick,
+                        level,
+                        text,
+                        flush,
+                    } => {
+                        sink.write_log(tick, level, &text)?;
+                        important |= flush;
+                    }
+                    LogRecord::Granted(rt) => {
+                        sink.write_run_metadata(serde_json::to_string(
+                            &crate::accounting::RtSummary::of(&rt),
+                        )?)?;
+                    }
+                    LogRecord::Metadata(name, m) => sink.write_metadata(&name, m)?,
+                },
+                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Disconnected) => {
+                    finished = true;
+                    break;
+                }
+            }
+        }
+        joiner.ready(finished, &mut out);
+        while let Some(b) = out.pop_front() {
+            if b.state.rejected_voltages > rejected {
+                sink.write_log(b.tick.seq, Level::Warning, &format!("the plant rejected {} non-finite voltage sample(s); it held the last voltage", b.state.rejected_voltages - rejected))?;
+                rejected = b.state.rejected_voltages;
+                important = true;
+            }
+            sink.write_bundle(&b)?;
+        }
+        if important {
+            sink.flush()?;
+        } else {
+            sink.maybe_flush()?;
+        }
+        if !finished {
+            // Poll rather than park: a parked receiver makes every send a futex wake.
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+    sink.write_run_metadata("\"unknown: the run ended before the children reported\"".into())?;
+    let log_dropped = dropped.load(Ordering::Relaxed) + joiner.lost;
+    if log_dropped > 0 {
+        sink.write_log(
+            joiner.last_emitted.unwrap_or(0),
+            Level::Warning,
+            &format!("log_dropped: {log_dropped} record(s) never reached the log"),
+        )?;
+    }
+    if sink.non_finite > 0 {
+        sink.write_log(
+            joiner.last_emitted.unwrap_or(0),
+            Level::Warning,
+            &format!(
+                "{} voltage command(s) with non-finite values were logged as null",
+                sink.non_finite
+            ),
+        )?;
+    }
+    let mut m = BTreeMap::new();
+    m.insert("log_dropped".into(), log_dropped.to_string());
+    sink.write_metadata("log", m)?;
+    let messages = sink.finish()?;
+    Ok(LogStats {
+        messages,
+        log_dropped,
+    })
+}
