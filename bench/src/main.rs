@@ -73,6 +73,16 @@ enum Cmd {
         #[arg(long, default_value_t = 2_000)]
         warmup: usize,
     },
+    /// Everything above in one invocation (dynamics, sim, ipc, loop with its timer), as one
+    /// table: the README's Performance table.
+    All {
+        /// Length of each part of `loop`, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Round trips per IPC transport and placement.
+        #[arg(long, default_value_t = 20_000)]
+        iterations: usize,
+    },
     /// (internal) The plant process of `loop` and `sim`.
     #[command(name = "__plant", hide = true)]
     Plant(ChildArgs),
@@ -148,6 +158,97 @@ fn pct_header() -> String {
         "{:<28}{:>9}{:>9}{:>9}{:>9}{:>10}{:>9}\n",
         "latency (us)", "p50", "p90", "p99", "p99.9", "max", "count"
     )
+}
+
+/// The README's Performance table (markdown).
+fn performance_table(
+    dynamics: &std::collections::BTreeMap<&'static str, f64>,
+    sim: &stackbench::SimReport,
+    ipc: &[puma_bench::ipc::IpcEntry],
+    lp: &stackbench::LoopReport,
+    machine: &puma_shared::system::Machine,
+    seconds: f64,
+) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "machine: {} ({} cores, kernel {}, cpuidle {}), git {}\n",
+        machine.cpu_model,
+        machine.cores,
+        machine.kernel,
+        machine.cpuidle_driver,
+        puma_shared::GIT_REVISION
+    );
+    let _ = writeln!(
+        s,
+        "| measurement | p50 | p99 | p99.9 | max | baseline in the same run | ratio |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    let t = &lp.timer.wake_latency_us;
+    let row = |s: &mut String,
+               name: &str,
+               p: &puma_supervisor::accounting::Percentiles,
+               base: &str,
+               ratio: &str| {
+        let _ = writeln!(
+            s,
+            "| {name} | {:.1} us | {:.1} us | {:.1} us | {:.1} us | {base} | {ratio} |",
+            p.p50, p.p99, p.p999, p.max
+        );
+    };
+    row(
+        &mut s,
+        &format!("bare 1 ms timer: wake latency ({seconds} s)"),
+        t,
+        "-",
+        "-",
+    );
+    let st = &lp.stack;
+    row(
+        &mut s,
+        &format!("stack: wake latency (lead {} us)", st.wake_lead_us),
+        &st.wake_latency_us,
+        &format!("timer p99 {:.1} us", t.p99),
+        &format!("{:.2}x", lp.wake_p99_ratio),
+    );
+    row(
+        &mut s,
+        "stack: release -> state published",
+        &st.state_latency_us,
+        "",
+        "",
+    );
+    row(
+        &mut s,
+        "stack: loop latency (release -> voltage at plant)",
+        &st.loop_latency_us,
+        &format!("timer p50 {:.1} us", t.p50),
+        &format!("{:.1}x", st.loop_latency_us.p50 / t.p50.max(1e-9)),
+    );
+    let _ = writeln!(
+        s,
+        "| stack: deadline misses / skipped / ticks | {} / {} / {} | | | | timer over 1 ms: {} | |",
+        st.deadline_misses, st.skipped_ticks, st.ticks, lp.timer.over_1ms
+    );
+    for e in ipc {
+        let _ = writeln!(
+            s,
+            "| ipc {} {}: one way | {:.2} us | {:.2} us | {:.1} us | {:.1} us | round trip p50 {:.2} us | |",
+            e.transport, e.placement, e.one_way_us.p50, e.one_way_us.p99, e.one_way_us.p999, e.one_way_us.max, e.round_trip_us.p50
+        );
+    }
+    for (k, v) in &sim.runs {
+        let _ = writeln!(
+            s,
+            "| {k}: {} ticks of {} | {:.0} ticks/s | | | | {:.1}x real time | |",
+            sim.ticks, sim.scenario, v.ticks_per_s, v.x_real_time
+        );
+    }
+    for (k, v) in dynamics {
+        let _ = writeln!(s, "| {k} (per call, median) | {v:.0} ns | | | | | |");
+    }
+    s
 }
 
 fn run(cli: &Cli) -> Result<()> {
@@ -312,6 +413,69 @@ fn run(cli: &Cli) -> Result<()> {
                 },
                 |r| ipc::table(&r.entries),
             )
+        }
+        Cmd::All {
+            seconds,
+            iterations,
+        } => {
+            use puma_bench::ipc::{self, IpcOptions, Placement, Transport};
+            #[derive(Serialize)]
+            struct All {
+                dynamics: std::collections::BTreeMap<&'static str, f64>,
+                sim: stackbench::SimReport,
+                ipc: Vec<ipc::IpcEntry>,
+                #[serde(rename = "loop")]
+                loop_: stackbench::LoopReport,
+            }
+            let pb = progress_bar(2.0 * seconds + 30.0);
+            let set = |f: f64| {
+                if let Some(pb) = &pb {
+                    pb.set_position((f * 1000.0) as u64)
+                }
+            };
+            let dynamics = dynamics::run(&|f| set(0.05 * f));
+            let opts = StackOptions {
+                scenario: "joint-uncertain".into(),
+                seconds: *seconds,
+                rt: Some(cli.rt == Rt::On),
+                wake_lead_us: None,
+            };
+            let sim = stackbench::run_sim(
+                &StackOptions {
+                    seconds: 10.0,
+                    ..opts.clone()
+                },
+                5,
+                &|f| set(0.05 + 0.05 * f),
+            )?;
+            let entries = ipc::run(
+                &IpcOptions {
+                    iterations: *iterations,
+                    warmup: iterations / 10,
+                    rt: cli.rt == Rt::On,
+                    transports: vec![
+                        Transport::Iceoryx2BusyPoll,
+                        Transport::Iceoryx2Event,
+                        Transport::UnixSocket,
+                        Transport::Pipe,
+                    ],
+                    placements: vec![Placement::SameCore, Placement::CrossCore],
+                },
+                &mut |d, t| set(0.1 + 0.3 * d as f64 / t.max(1) as f64),
+            )?;
+            let lp = stackbench::run_loop(&opts, &|f| set(0.4 + 0.6 * f))?;
+            if let Some(pb) = pb {
+                pb.finish_and_clear();
+            }
+            let all = All {
+                dynamics,
+                sim,
+                ipc: entries,
+                loop_: lp,
+            };
+            emit(cli.json, "all", cli.rt, all, |a| {
+                performance_table(&a.dynamics, &a.sim, &a.ipc, &a.loop_, &machine, *seconds)
+            })
         }
         Cmd::Plant(_) | Cmd::Controller(_) => bail!("internal subcommand"),
     }

@@ -92,6 +92,7 @@ fn config(
         wake_lead_us: lead,
         child_exe: Some(std::env::current_exe()?),
         run_id: None,
+        progress: None,
     })
 }
 
@@ -129,13 +130,19 @@ pub fn run_loop(
                 std::thread::sleep(Duration::from_millis(200));
             }
         });
-        let r = stack::run(
-            &scenario,
-            &cfg,
-            &stop,
-            &puma_supervisor::mcap_log::LogSender::disabled(),
-            &puma_supervisor::faults::Schedule::build(&scenario, &[]),
-        );
+        // On its own thread, so the supervisor's RT knobs do not stay on the caller's.
+        let r = s
+            .spawn(|| {
+                stack::run(
+                    &scenario,
+                    &cfg,
+                    &stop,
+                    &puma_supervisor::mcap_log::LogSender::disabled(),
+                    &puma_supervisor::faults::Schedule::build(&scenario, &[]),
+                )
+            })
+            .join()
+            .expect("the stack thread");
         done.store(true, std::sync::atomic::Ordering::Relaxed);
         r
     })?;
@@ -206,13 +213,21 @@ pub fn run_sim(
     walls.sort_by(|a, b| a.total_cmp(b));
     let inproc = walls[walls.len() / 2];
     let cfg = config(&scenario, file, ProcessMode::Lockstep, opts)?;
-    let run = stack::run(
-        &scenario,
-        &cfg,
-        &StopFlag::default(),
-        &puma_supervisor::mcap_log::LogSender::disabled(),
-        &puma_supervisor::faults::Schedule::build(&scenario, &[]),
-    )?;
+    // On its own thread: the supervisor's RT knobs (priority, pinning) stay there, they must not
+    // leak into the benchmarks that follow.
+    let run = std::thread::scope(|s| {
+        s.spawn(|| {
+            stack::run(
+                &scenario,
+                &cfg,
+                &StopFlag::default(),
+                &puma_supervisor::mcap_log::LogSender::disabled(),
+                &puma_supervisor::faults::Schedule::build(&scenario, &[]),
+            )
+        })
+        .join()
+        .expect("the stack thread")
+    })?;
     progress(1.0);
     let lock = run.loop_wall_s;
     let sim_s = ticks as f64 * scenario.dt_s;

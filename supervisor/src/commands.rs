@@ -199,8 +199,18 @@ pub fn execute(
                     .unwrap_or(scenario.realtime.wake_lead_us),
                 child_exe: None,
                 run_id: Some(run_id.clone()),
+                progress: None,
             };
-            let run = stack::run(scenario, &cfg, stop, &log, schedule).context("process run")?;
+            let mut cfg = cfg;
+            let expected_s = match cfg.mode {
+                ProcessMode::Realtime => scenario.duration_s,
+                ProcessMode::Lockstep => scenario.ticks() as f64 / 25_000.0,
+            };
+            let progress = Progress::start(expected_s, scenario.ticks());
+            cfg.progress = progress.as_ref().map(|p| p.tick.clone());
+            let run = stack::run(scenario, &cfg, stop, &log, schedule);
+            drop(progress);
+            let run = run.context("process run")?;
             for w in &run.warnings {
                 eprintln!("warning: {w}");
             }
@@ -709,4 +719,56 @@ fn review_report(
         let _ = writeln!(r, "![{p}]({p}.png)\n");
     }
     r
+}
+
+/// A progress bar on stderr for runs longer than two seconds when stdout is a terminal; fed
+/// from the tick loop through an atomic (the loop never touches the terminal).
+struct Progress {
+    tick: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    done: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Progress {
+    fn start(expected_s: f64, ticks: u64) -> Option<Self> {
+        use std::io::IsTerminal;
+        use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+        if !(std::io::stdout().is_terminal() && expected_s > 2.0) {
+            return None;
+        }
+        let tick = std::sync::Arc::new(AtomicU64::new(0));
+        let done = std::sync::Arc::new(AtomicBool::new(false));
+        let (t, d) = (tick.clone(), done.clone());
+        let thread = std::thread::Builder::new()
+            .name("progress".into())
+            .spawn(move || {
+                let pb = indicatif::ProgressBar::new(ticks);
+                pb.set_style(
+                    indicatif::ProgressStyle::with_template(
+                        "{spinner} [{elapsed_precise}] {bar:40} tick {pos}/{len} ({eta} left)",
+                    )
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+                );
+                while !d.load(Ordering::Relaxed) {
+                    pb.set_position(t.load(Ordering::Relaxed));
+                    std::thread::sleep(Duration::from_millis(100));
+                }
+                pb.finish_and_clear();
+            })
+            .ok()?;
+        Some(Progress {
+            tick,
+            done,
+            thread: Some(thread),
+        })
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        self.done.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
 }

@@ -147,6 +147,8 @@ pub struct StackConfig {
     pub child_exe: Option<PathBuf>,
     /// The run id (service names); `None`: a fresh one.
     pub run_id: Option<String>,
+    /// Where the loop stores the tick it is at (for a progress indicator on another thread).
+    pub progress: Option<Arc<std::sync::atomic::AtomicU64>>,
 }
 
 /// How a run ended.
@@ -560,6 +562,7 @@ pub fn run(
         fault_log: schedule.log.iter().cloned().collect(),
         kills: &schedule.kills,
         killed: 0,
+        progress: cfg.progress.as_deref(),
     };
     let loop_start = Instant::now();
     let stopped = match cfg.mode {
@@ -626,6 +629,8 @@ struct Loop<'a, F: Fn(u64, TickMode) -> Result<Tick, StackError>> {
     fault_log: std::collections::VecDeque<(u64, LogRecord)>,
     /// Ticks at which to kill the controller, in order.
     kills: &'a [u64],
+    /// The tick the loop is at, for a progress indicator.
+    progress: Option<&'a std::sync::atomic::AtomicU64>,
     /// Kills done.
     killed: usize,
 }
@@ -676,6 +681,9 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
     /// copied.)
     #[inline]
     fn scheduled(&mut self, k: u64) {
+        if let Some(p) = self.progress {
+            p.store(k, Ordering::Relaxed);
+        }
         while self.fault_log.front().is_some_and(|(t, _)| *t <= k) {
             if let Some((_, r)) = self.fault_log.pop_front() {
                 self.log.send(r);
@@ -839,7 +847,11 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
     fn shutdown(&mut self, outcome: &Option<Outcome>) -> Result<(), StackError> {
         let n = self.acc_ticks();
         // After every tick released so far (whether or not its state came back).
-        let next = self.acc.last_released().max(self.latest.map(|s| s.seq)).map_or(1, |s| s + 1);
+        let next = self
+            .acc
+            .last_released()
+            .max(self.latest.map(|s| s.seq))
+            .map_or(1, |s| s + 1);
         match outcome {
             Some(Outcome::SafeStop { tick, reason }) => {
                 self.log.send(LogRecord::Message {

@@ -55,6 +55,7 @@ fn config(s: &Scenario, mode: ProcessMode, controller: ControllerChoice) -> Stac
         wake_lead_us: s.realtime.wake_lead_us,
         child_exe: Some(PathBuf::from(EXE)),
         run_id: None,
+        progress: None,
     }
 }
 
