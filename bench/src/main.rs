@@ -376,6 +376,7 @@ fn run(cli: &Cli) -> Result<()> {
                 payload_bytes: usize,
                 iterations: usize,
                 entries: Vec<ipc::IpcEntry>,
+                rt_granted: Vec<ipc::RtReport>,
             }
             let opts = IpcOptions {
                 iterations: *iterations,
@@ -410,6 +411,7 @@ fn run(cli: &Cli) -> Result<()> {
                     payload_bytes: std::mem::size_of::<puma_shared::messages::State>(),
                     iterations: *iterations,
                     entries,
+                    rt_granted: ipc::last_rt_granted(),
                 },
                 |r| ipc::table(&r.entries),
             )
@@ -424,6 +426,7 @@ fn run(cli: &Cli) -> Result<()> {
                 dynamics: std::collections::BTreeMap<&'static str, f64>,
                 sim: stackbench::SimReport,
                 ipc: Vec<ipc::IpcEntry>,
+                ipc_rt_granted: Vec<ipc::RtReport>,
                 #[serde(rename = "loop")]
                 loop_: stackbench::LoopReport,
             }
@@ -471,6 +474,7 @@ fn run(cli: &Cli) -> Result<()> {
                 dynamics,
                 sim,
                 ipc: entries,
+                ipc_rt_granted: ipc::last_rt_granted(),
                 loop_: lp,
             };
             emit(cli.json, "all", cli.rt, all, |a| {

@@ -192,6 +192,8 @@ pub struct SimReport {
     pub ticks_per_s: std::collections::BTreeMap<&'static str, f64>,
     /// Details.
     pub runs: std::collections::BTreeMap<&'static str, Throughput>,
+    /// The RT knobs the lock-step processes got.
+    pub rt: puma_supervisor::accounting::RtSummary,
 }
 
 /// In-process and lock-step throughput on a scenario (median of `repeats` in-process runs).
@@ -244,5 +246,6 @@ pub fn run_sim(
         ticks,
         ticks_per_s: runs.iter().map(|(k, v)| (*k, v.ticks_per_s)).collect(),
         runs,
+        rt: puma_supervisor::accounting::RtSummary::of(&run.rt),
     })
 }

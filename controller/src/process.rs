@@ -8,7 +8,7 @@ use puma_shared::messages::{State, Tick, TickMode, TICK_FLAG_LOCKSTEP};
 use puma_shared::rt;
 use puma_shared::scenario::{ControllerChoice, Scenario};
 use puma_shared::topology::{
-    quiet_iceoryx_logs, retry, Role, Topology, TopologyError, Wake, MAX_BUFFER, RT_BUFFER,
+    drain, quiet_iceoryx_logs, retry, Role, Topology, TopologyError, Wake, MAX_BUFFER, RT_BUFFER,
 };
 use std::time::Duration;
 
@@ -94,7 +94,8 @@ pub fn run(args: &ChildArgs) -> Result<i32, ControllerProcessError> {
         if listener.blocking_wait(|_| {}).is_err() {
             continue;
         }
-        while let Some(f) = faults.receive().map_err(ipc)? {
+        // A receive error (a dead publisher cleaned up) just ends that drain.
+        drain(&faults, |f| {
             if f.seq > last_fault_seq {
                 last_fault_seq = f.seq;
                 if !node_state.add_fault(&f) {
@@ -104,18 +105,18 @@ pub fn run(args: &ChildArgs) -> Result<i32, ControllerProcessError> {
                     );
                 }
             }
-        }
-        while let Some(t) = ticks.receive().map_err(ipc)? {
+        });
+        drain(&ticks, |t| {
             if tick.is_none_or(|old| t.seq >= old.seq) {
-                tick = Some(*t);
+                tick = Some(t);
             }
-        }
+        });
         let now = monotonic_ns();
-        while let Some(s) = states.receive().map_err(ipc)? {
+        drain(&states, |s| {
             if state.is_none_or(|(old, _)| s.seq >= old.seq) {
-                state = Some((*s, now));
+                state = Some((s, now));
             }
-        }
+        });
         let Some(t) = tick else { continue };
         watchdog.feed(now);
         match t.mode() {
@@ -135,10 +136,10 @@ pub fn run(args: &ChildArgs) -> Result<i32, ControllerProcessError> {
             v.rt_granted = rt_bits;
             v.faults_applied = node_state.faults_received();
             v.t_sent_ns = monotonic_ns();
-            voltages.send_copy(v).map_err(ipc)?;
-            wake_plant.notify().map_err(ipc)?;
+            // A failed send or wake-up (the plant died) is the supervisor's to handle.
+            let _ = voltages.send_copy(v).is_ok() & wake_plant.notify().is_ok();
             if t.flags & TICK_FLAG_LOCKSTEP != 0 {
-                wake_supervisor.notify().map_err(ipc)?;
+                let _ = wake_supervisor.notify();
             }
         }
     }

@@ -9,7 +9,7 @@ use puma_shared::messages::{Tick, TickMode};
 use puma_shared::rt;
 use puma_shared::scenario::Scenario;
 use puma_shared::topology::{
-    quiet_iceoryx_logs, retry, Role, Topology, TopologyError, Wake, MAX_BUFFER, RT_BUFFER,
+    drain, quiet_iceoryx_logs, retry, Role, Topology, TopologyError, Wake, MAX_BUFFER, RT_BUFFER,
 };
 use std::time::Duration;
 
@@ -82,40 +82,40 @@ pub fn run(args: &ChildArgs) -> Result<i32, PlantProcessError> {
     let mut newest_tick: Option<Tick> = None;
     let mut last_disturbance_seq = 0u64;
     let mut last_fault_seq = 0u64;
+    let mut send_warned = false;
     loop {
         // Woken by the supervisor (a tick) or the controller (a voltage).
         if listener.blocking_wait(|_| {}).is_err() {
             continue;
         }
         let now = monotonic_ns();
-        while let Some(v) = voltages.receive().map_err(ipc)? {
+        drain(&voltages, |v| {
             plant.receive_voltage(&v, now);
-        }
+        });
         // Commands are numbered 1, 2, ... across both services; each is applied once.
-        while let Some(cmd) = disturbances.receive().map_err(ipc)? {
+        drain(&disturbances, |cmd| {
             if cmd.seq > last_disturbance_seq {
                 last_disturbance_seq = cmd.seq;
                 if let Err(e) = plant.command_disturbance(&cmd) {
                     eprintln!("puma-plant: disturbance command {} ignored: {e}", cmd.seq);
                 }
             }
-        }
-        while let Some(f) = plant_faults.receive().map_err(ipc)? {
+        });
+        drain(&plant_faults, |f| {
             if f.seq > last_fault_seq {
                 last_fault_seq = f.seq;
                 if let Err(e) = plant.command_fault(&f) {
                     eprintln!("puma-plant: plant fault {} ignored: {e}", f.seq);
                 }
             }
-        }
+        });
         let mut fresh = None;
-        while let Some(t) = ticks.receive().map_err(ipc)? {
-            let t = *t;
+        drain(&ticks, |t| {
             // Keep the newest; an older or repeated seq is only answered again for the hello.
             if fresh.is_none_or(|f: Tick| t.seq >= f.seq) {
                 fresh = Some(t);
             }
-        }
+        });
         let Some(tick) = fresh else { continue };
         if newest_tick.is_some_and(|n| tick.seq < n.seq) {
             continue;
@@ -129,10 +129,18 @@ pub fn run(args: &ChildArgs) -> Result<i32, PlantProcessError> {
             eprintln!("puma-plant: {e}");
         }
         state.t_sent_ns = monotonic_ns();
-        states.send_copy(state).map_err(ipc)?;
-        wake_controller.notify().map_err(ipc)?;
+        // A send or wake-up that fails (a peer died mid-run) is not the plant's reason to stop:
+        // it keeps answering the supervisor, which runs the safe stop.
+        let sent = states.send_copy(state).is_ok() & wake_controller.notify().is_ok();
+        if !sent && !send_warned {
+            send_warned = true;
+            eprintln!(
+                "puma-plant: publishing state {} or waking the controller failed; going on",
+                state.seq
+            );
+        }
         if mode == Some(TickMode::Shutdown) {
-            wake_supervisor.notify().map_err(ipc)?;
+            let _ = wake_supervisor.notify();
         }
         if mode == Some(TickMode::Shutdown) {
             return Ok(0);

@@ -557,8 +557,9 @@ pub struct Scenario {
 
 /// Largest step accepted, s.
 pub const MAX_DT_S: f64 = 0.01;
-/// Longest run accepted, s.
-pub const MAX_DURATION_S: f64 = 24.0 * 3600.0;
+/// Longest run accepted, s: a run's samples are kept in memory (about 1 KB per tick) for the
+/// summary and the plots.
+pub const MAX_DURATION_S: f64 = 3600.0;
 
 impl Scenario {
     /// Read and validate a scenario file.

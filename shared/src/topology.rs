@@ -319,3 +319,21 @@ pub fn scan_dead_nodes() -> Vec<DeadNode> {
     });
     dead
 }
+
+/// Drain a subscriber to empty, calling `f` with each sample (copied). A receive error (e.g. the
+/// publisher's process died and its resources were cleaned up) ends the drain and is reported
+/// as `false`, never as a failure of the receiving process: a dead peer is the liveness checks'
+/// business, not a reason to stop.
+#[inline]
+pub fn drain<T: core::fmt::Debug + Copy + ZeroCopySend + 'static>(
+    sub: &Sub<T>,
+    mut f: impl FnMut(T),
+) -> bool {
+    loop {
+        match sub.receive() {
+            Ok(Some(s)) => f(*s),
+            Ok(None) => return true,
+            Err(_) => return false,
+        }
+    }
+}

@@ -288,6 +288,16 @@ impl Accountant {
                 self.deadline_misses += 1;
             }
         }
+        if let Some(prev) = self.last_state_seq {
+            // Released ticks the plant never answered (it found a newer tick waiting and merged
+            // them into this step): their voltages were never applied.
+            for t in prev + 1..s.seq {
+                let t = t as usize;
+                if t < self.counted.len() && self.counted[t] {
+                    self.deadline_misses += 1;
+                }
+            }
+        }
         self.last_state_seq = Some(s.seq);
     }
 
@@ -399,6 +409,18 @@ mod tests {
         assert_eq!(a.deadline_misses, 1);
         assert_eq!(a.max_consecutive_misses, 1);
         assert_eq!(a.events(), &[Event::DeadlineMiss { seq: 4, run: 1 }]);
+        // A released tick the plant merged into the next step counts as a miss.
+        let mut b = Accountant::new(10);
+        for k in 0..4u64 {
+            b.released(&tick(k), 0, true);
+        }
+        b.state(&state(0, NO_SEQ));
+        b.state(&state(1, 0));
+        b.state(&state(3, 1)); // tick 2 was never answered
+        b.released(&tick(4), 0, false);
+        b.state(&state(4, 3));
+        assert_eq!(b.voltages_applied + b.deadline_misses, b.released);
+        assert_eq!(b.deadline_misses, 1);
         // The counter really counts in this test binary.
         let (_, n) = count_allocations(|| std::hint::black_box(vec![0u8; 8]));
         assert_eq!(n, 1);

@@ -31,7 +31,7 @@ use puma_shared::messages::{
 use puma_shared::rt::{self, RtGranted, RtRequest};
 use puma_shared::scenario::{ControllerChoice, Scenario};
 use puma_shared::topology::{
-    quiet_iceoryx_logs, scan_dead_nodes, Ipc, Pub, Role, Sub, Topology, TopologyError, Wake,
+    drain, quiet_iceoryx_logs, scan_dead_nodes, Ipc, Pub, Role, Sub, Topology, TopologyError, Wake,
     MAX_BUFFER,
 };
 use serde::Serialize;
@@ -292,17 +292,19 @@ impl Ports {
         latest: &mut Option<State>,
         log: &LogSender,
     ) -> Result<(), StackError> {
-        while let Some(s) = self.states.receive().map_err(ipc)? {
+        // A receive error means a dead publisher whose resources were cleaned up: the liveness
+        // checks report it and the run goes on to its safe stop.
+        drain(&self.states, |s| {
             acc.state(&s);
-            log.send(LogRecord::State(*s));
+            log.send(LogRecord::State(s));
             if latest.is_none_or(|l| s.seq >= l.seq) {
-                *latest = Some(*s);
+                *latest = Some(s);
             }
-        }
-        while let Some(v) = self.voltages.receive().map_err(ipc)? {
+        });
+        drain(&self.voltages, |v| {
             acc.voltage(&v);
-            log.send(LogRecord::Voltage(*v));
-        }
+            log.send(LogRecord::Voltage(v));
+        });
         Ok(())
     }
 
