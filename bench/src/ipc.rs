@@ -171,22 +171,8 @@ impl std::fmt::Display for Placement {
     }
 }
 
-/// Latency percentiles in microseconds, and the number of samples.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, Default)]
-pub struct Percentiles {
-    /// Median, µs.
-    pub p50: f64,
-    /// 90th percentile, µs.
-    pub p90: f64,
-    /// 99th percentile, µs.
-    pub p99: f64,
-    /// 99.9th percentile, µs.
-    pub p999: f64,
-    /// Largest sample, µs.
-    pub max: f64,
-    /// Number of samples.
-    pub count: u64,
-}
+/// Latency percentiles in microseconds (the same type every report of the project uses).
+pub use puma_supervisor::accounting::Percentiles;
 
 /// The result of one transport in one placement.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]

@@ -11,23 +11,10 @@ static ALLOCATOR: CountingAllocator = CountingAllocator;
 
 fn state(seq: u64, q: [f64; 6]) -> State {
     State {
-        seq,
         applied_voltage_seq: seq.wrapping_sub(1),
-        t_voltage_received_ns: 0,
-        t_tick_received_ns: 0,
-        t_sent_ns: 0,
-        compute_ns: 0,
-        rejected_voltages: 0,
-        stale_voltages: 0,
-        flags: 0,
-        saturated_mask: 0,
-        rt_granted: 0,
-        commands_applied: 0,
         q,
         qd: [0.1; 6],
-        v_applied: [0.0; 6],
-        tau_motor: [0.0; 6],
-        disturbance: [0.0; 6],
+        ..State::zeroed(seq)
     }
 }
 

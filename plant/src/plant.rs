@@ -372,13 +372,7 @@ impl Plant {
         }
         let held_seq = self.seq.unwrap_or(k);
         let t = held_seq as f64 * self.dt;
-        let tau_motor = self
-            .dynamics
-            .model
-            .actuators
-            .gain
-            .component_mul(&self.gain_factor)
-            .component_mul(&self.v_held);
+        let tau_motor = self.motor_torque();
         let saturated_mask =
             self.saturated
                 .iter()
@@ -405,17 +399,22 @@ impl Plant {
         }
     }
 
+    /// The motor torque `K V` of the held voltage, with any motor-gain fault.
+    #[inline]
+    fn motor_torque(&self) -> Vec6 {
+        self.dynamics
+            .model
+            .actuators
+            .gain
+            .component_mul(&self.gain_factor)
+            .component_mul(&self.v_held)
+    }
+
     /// Integrate from tick `from` to tick `to` with the held voltage.
     fn integrate(&mut self, from: u64, to: u64) -> Result<(), PlantError> {
         for j in from..to {
             self.apply_due_faults(j);
-            let tau = self
-                .dynamics
-                .model
-                .actuators
-                .gain
-                .component_mul(&self.gain_factor)
-                .component_mul(&self.v_held);
+            let tau = self.motor_torque();
             let t = j as f64 * self.dt;
             let next =
                 self.dynamics

@@ -167,6 +167,31 @@ pub struct State {
     pub disturbance: [f64; N_JOINTS],
 }
 
+impl State {
+    /// A state of zeros for tick `seq` (no voltage applied yet).
+    pub fn zeroed(seq: u64) -> Self {
+        State {
+            seq,
+            applied_voltage_seq: NO_SEQ,
+            t_voltage_received_ns: 0,
+            t_tick_received_ns: 0,
+            t_sent_ns: 0,
+            compute_ns: 0,
+            rejected_voltages: 0,
+            stale_voltages: 0,
+            flags: 0,
+            saturated_mask: 0,
+            rt_granted: 0,
+            commands_applied: 0,
+            q: [0.0; N_JOINTS],
+            qd: [0.0; N_JOINTS],
+            v_applied: [0.0; N_JOINTS],
+            tau_motor: [0.0; N_JOINTS],
+            disturbance: [0.0; N_JOINTS],
+        }
+    }
+}
+
 /// Which control law produced a [`Voltage`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u32)]

@@ -365,23 +365,9 @@ mod tests {
 
     fn state(k: u64, applied: u64) -> State {
         State {
-            seq: k,
             applied_voltage_seq: applied,
-            t_voltage_received_ns: 0,
-            t_tick_received_ns: 0,
-            t_sent_ns: 0,
             compute_ns: 10,
-            rejected_voltages: 0,
-            stale_voltages: 0,
-            flags: 0,
-            saturated_mask: 0,
-            rt_granted: 0,
-            commands_applied: 0,
-            q: [0.0; 6],
-            qd: [0.0; 6],
-            v_applied: [0.0; 6],
-            tau_motor: [0.0; 6],
-            disturbance: [0.0; 6],
+            ..State::zeroed(k)
         }
     }
 

@@ -272,8 +272,8 @@ struct DisturbanceMsg {
     d: [f64; N_JOINTS],
 }
 
-/// One tick's timing (process runs).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+/// One tick's timing (process runs): `/timing`, written and read back.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct TimingRow {
     /// Actual - scheduled release, µs.
     pub wake_latency_us: Option<f64>,

@@ -382,24 +382,8 @@ struct DisturbanceIn {
     d: [f64; N_JOINTS],
 }
 
-/// A `/timing` row (process runs).
-#[derive(Debug, Clone, Copy, Deserialize)]
-pub struct TimingIn {
-    /// Wake latency, µs.
-    pub wake_latency_us: Option<f64>,
-    /// State latency, µs.
-    pub state_latency_us: Option<f64>,
-    /// Loop latency, µs.
-    pub loop_latency_us: Option<f64>,
-    /// Plant compute, µs.
-    pub plant_compute_us: Option<f64>,
-    /// Controller compute, µs.
-    pub controller_compute_us: Option<f64>,
-    /// Deadline miss.
-    pub miss: bool,
-    /// Ticks skipped before this one.
-    pub skipped_ticks: u64,
-}
+/// A `/timing` row (process runs), as the recorder wrote it.
+pub type TimingIn = crate::mcap_log::TimingRow;
 
 /// A run rebuilt from its recording.
 #[derive(Debug, Clone)]
@@ -469,25 +453,7 @@ pub fn load_run(path: &Path) -> Result<LoadedRun, ReadError> {
         voltage: Option<Voltage>,
         have: u8,
     }
-    let blank_state = |seq: u64| State {
-        seq,
-        applied_voltage_seq: puma_shared::messages::NO_SEQ,
-        t_voltage_received_ns: 0,
-        t_tick_received_ns: 0,
-        t_sent_ns: 0,
-        compute_ns: 0,
-        rejected_voltages: 0,
-        stale_voltages: 0,
-        flags: 0,
-        saturated_mask: 0,
-        rt_granted: 0,
-        commands_applied: 0,
-        q: [0.0; 6],
-        qd: [0.0; 6],
-        v_applied: [0.0; 6],
-        tau_motor: [0.0; 6],
-        disturbance: [0.0; 6],
-    };
+
     let reference = puma_shared::trajectory::ReferenceSample {
         q: puma_shared::Vec6::zeros(),
         qd: puma_shared::Vec6::zeros(),
@@ -500,7 +466,7 @@ pub fn load_run(path: &Path) -> Result<LoadedRun, ReadError> {
     for m in &msgs {
         let seq = m.log_time.checked_div(dt_ns).unwrap_or(0);
         let p = by.entry(seq).or_default();
-        let state = p.state.get_or_insert_with(|| blank_state(seq));
+        let state = p.state.get_or_insert_with(|| State::zeroed(seq));
         let tick = p
             .tick
             .get_or_insert_with(|| Tick::new(seq, TickMode::Run, m.log_time, &reference));

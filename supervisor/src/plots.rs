@@ -694,6 +694,8 @@ fn padded_range(bounds: Option<(f64, f64)>) -> (f64, f64) {
 /// large or very small magnitudes.
 fn tick_label(v: f64, range: (f64, f64), n_labels: usize) -> String {
     let span = range.1 - range.0;
+    // A tick a rounding error away from zero is zero (not "-1e-20").
+    let v = if v.abs() <= span.abs() * 1e-9 { 0.0 } else { v };
     let mag = range.0.abs().max(range.1.abs());
     let scientific = mag >= 1e6 || (mag > 0.0 && mag < 1e-3);
     let format = |x: f64, d: usize| {
@@ -717,6 +719,7 @@ fn tick_label(v: f64, range: (f64, f64), n_labels: usize) -> String {
         .key_points(n_labels)
         .into_iter()
         .chain(std::iter::once(v))
+        .map(|x| if x.abs() <= span.abs() * 1e-9 { 0.0 } else { x })
         .map(needed)
         .max()
         .unwrap_or(0);
@@ -1386,6 +1389,8 @@ mod tests {
         assert_eq!(tick_label(2.5e7, (0.0, 1e8), 12), "2.5e7");
         assert_eq!(tick_label(0.0, (-1e150, 1e150), 6), "0");
         assert_eq!(tick_label(1e6 + 0.5, (1e6, 1e6 + 1.0), 3), "1.0000005e6");
+        // Rounding noise around zero on a small symmetric axis is zero.
+        assert_eq!(tick_label(-1e-20, (-2e-4, 2e-4), 5), "0");
     }
 
     #[test]
