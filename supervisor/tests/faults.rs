@@ -3,33 +3,33 @@
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::sync::Mutex;
 
-static SERIAL: Mutex<()> = Mutex::new(());
-const EXE: &str = env!("CARGO_BIN_EXE_puma-supervisor");
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
+mod common;
+use common::{serial, summary, supervisor};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("puma-faults-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+    common::tmp("faults", name)
 }
 
-fn supervisor(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(EXE).args(args).output().unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn summary(dir: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+/// Run `scenario` in `mode` for 2 s with `injects`, into `dir`; the run must complete.
+fn run_with(scenario: &str, mode: &str, dir: &Path, injects: &[&str]) {
+    let out = dir.to_str().unwrap().to_string();
+    let mut args = vec![
+        "run",
+        scenario,
+        "--mode",
+        mode,
+        "--duration",
+        "2",
+        "--no-plots",
+        "--out",
+        &out,
+    ];
+    for inj in injects {
+        args.extend(["--inject", inj]);
+    }
+    let (code, o, e) = supervisor(&args);
+    assert_eq!(code, 0, "{o}\n{e}");
 }
 
 /// (log_time, payload) of every message on `topic`.
@@ -239,24 +239,7 @@ fn the_same_faults_and_seed_reproduce_bit_for_bit() {
     let mut runs = Vec::new();
     for i in 0..2 {
         let dir = tmp(&format!("repeat-{i}"));
-        let mut args = vec![
-            "run",
-            "butterfly-uncertain",
-            "--mode",
-            "lockstep",
-            "--duration",
-            "2",
-            "--no-plots",
-            "--out",
-        ];
-        let out = dir.to_str().unwrap().to_string();
-        args.push(&out);
-        for inj in &injects {
-            args.push("--inject");
-            args.push(inj);
-        }
-        let (code, o, e) = supervisor(&args);
-        assert_eq!(code, 0, "{o}\n{e}");
+        run_with("butterfly-uncertain", "lockstep", &dir, &injects);
         runs.push(dir);
     }
     let (a, b) = (summary(&runs[0]), summary(&runs[1]));
@@ -272,24 +255,7 @@ fn the_same_faults_and_seed_reproduce_bit_for_bit() {
     }
     // And the in-process runner, with the same schedule, gives the same numbers.
     let dir = tmp("repeat-inprocess");
-    let mut args = vec![
-        "run",
-        "butterfly-uncertain",
-        "--mode",
-        "inprocess",
-        "--duration",
-        "2",
-        "--no-plots",
-        "--out",
-    ];
-    let out = dir.to_str().unwrap().to_string();
-    args.push(&out);
-    for inj in &injects {
-        args.push("--inject");
-        args.push(inj);
-    }
-    let (code, o, e) = supervisor(&args);
-    assert_eq!(code, 0, "{o}\n{e}");
+    run_with("butterfly-uncertain", "inprocess", &dir, &injects);
     let c = summary(&dir);
     assert_eq!(a["tracking"], c["tracking"]);
     assert_eq!(a["control"], c["control"]);

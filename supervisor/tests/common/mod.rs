@@ -1,0 +1,40 @@
+//! Helpers the multi-process test files share.
+// Each test binary uses a different subset of them.
+#![allow(dead_code)]
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::{Mutex, MutexGuard};
+
+/// The supervisor binary under test.
+pub const EXE: &str = env!("CARGO_BIN_EXE_puma-supervisor");
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+/// The process tests of one binary share the cores: run them one at a time.
+pub fn serial() -> MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A fresh, empty-named temporary folder `puma-<group>-<pid>-<name>` (not created).
+pub fn tmp(group: &str, name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("puma-{group}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// Run the supervisor to completion: exit status, stdout, stderr.
+pub fn supervisor(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(EXE).args(args).output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// The `summary.json` of a run folder.
+pub fn summary(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
+}
