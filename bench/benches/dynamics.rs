@@ -3,10 +3,10 @@
 //! `cargo bench -p puma-bench --bench dynamics`
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use puma_shared::dynamics::{forward_dynamics, inverse_dynamics, mass_matrix};
-use puma_shared::integrator::{JointState, NoDisturbance, PlantDynamics};
-use puma_shared::kinematics::{fkine, jacobian};
-use puma_shared::{Puma560, Vec6};
+use puma_model::dynamics::{forward_dynamics, inverse_dynamics, mass_matrix};
+use puma_model::integrator::{JointState, NoDisturbance, PlantDynamics};
+use puma_model::kinematics::{fkine, jacobian};
+use puma_model::{Puma560, Vec6};
 
 fn state() -> (Vec6, Vec6, Vec6) {
     (
@@ -22,7 +22,7 @@ fn bench_model(c: &mut Criterion) {
     let (q, qd, qdd) = state();
     let tau = inverse_dynamics(&full, &q, &qd, &qdd);
     c.bench_function("trig", |b| {
-        b.iter(|| puma_shared::kinematics::JointTrig::new(black_box(&full), black_box(&q)))
+        b.iter(|| puma_model::kinematics::JointTrig::new(black_box(&full), black_box(&q)))
     });
     c.bench_function("fkine", |b| {
         b.iter(|| fkine(black_box(&full), black_box(&q)))

@@ -4,7 +4,7 @@
 //! `cargo bench -p puma-bench --bench inprocess`
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use puma_shared::scenario::{ControllerChoice, Scenario};
+use puma_runtime::scenario::{ControllerChoice, Scenario};
 use puma_supervisor::inprocess;
 use std::path::Path;
 

@@ -1,9 +1,9 @@
 //! Per-call time of the model's hot functions: the median over batches of many calls.
 
-use puma_shared::dynamics::{forward_dynamics, inverse_dynamics, mass_matrix};
-use puma_shared::integrator::{JointState, NoDisturbance, PlantDynamics};
-use puma_shared::kinematics::{fkine, jacobian};
-use puma_shared::{Puma560, Vec6};
+use puma_model::dynamics::{forward_dynamics, inverse_dynamics, mass_matrix};
+use puma_model::integrator::{JointState, NoDisturbance, PlantDynamics};
+use puma_model::kinematics::{fkine, jacobian};
+use puma_model::{Puma560, Vec6};
 use std::collections::BTreeMap;
 use std::hint::black_box;
 use std::time::Instant;

@@ -6,8 +6,8 @@ use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use puma_bench::stackbench::{self, StackOptions};
 use puma_bench::{dynamics, timer};
-use puma_shared::child::ChildArgs;
-use puma_shared::rt::RtRequest;
+use puma_runtime::child::ChildArgs;
+use puma_runtime::rt::RtRequest;
 use serde::Serialize;
 use std::io::IsTerminal;
 use std::process::ExitCode;
@@ -95,7 +95,7 @@ enum Cmd {
 #[derive(Serialize)]
 struct Envelope<T: Serialize> {
     command: &'static str,
-    machine: puma_shared::system::Machine,
+    machine: puma_runtime::system::Machine,
     git: &'static str,
     rt: &'static str,
     #[serde(flatten)]
@@ -123,8 +123,8 @@ fn emit<T: Serialize>(
     if json {
         let env = Envelope {
             command,
-            machine: puma_shared::system::machine(),
-            git: puma_shared::GIT_REVISION,
+            machine: puma_runtime::system::machine(),
+            git: puma_runtime::GIT_REVISION,
             rt: if rt == Rt::On { "on" } else { "off" },
             result,
         };
@@ -166,7 +166,7 @@ fn performance_table(
     sim: &stackbench::SimReport,
     ipc: &[puma_bench::ipc::IpcEntry],
     lp: &stackbench::LoopReport,
-    machine: &puma_shared::system::Machine,
+    machine: &puma_runtime::system::Machine,
     seconds: f64,
 ) -> String {
     use std::fmt::Write as _;
@@ -178,7 +178,7 @@ fn performance_table(
         machine.cores,
         machine.kernel,
         machine.cpuidle_driver,
-        puma_shared::GIT_REVISION
+        puma_runtime::GIT_REVISION
     );
     let _ = writeln!(
         s,
@@ -252,7 +252,7 @@ fn performance_table(
 }
 
 fn run(cli: &Cli) -> Result<()> {
-    let machine = puma_shared::system::machine();
+    let machine = puma_runtime::system::machine();
     match &cli.command {
         Cmd::Timer { seconds } => {
             let pb = progress_bar(*seconds);
@@ -408,7 +408,7 @@ fn run(cli: &Cli) -> Result<()> {
                 "ipc",
                 cli.rt,
                 I {
-                    payload_bytes: std::mem::size_of::<puma_shared::messages::State>(),
+                    payload_bytes: std::mem::size_of::<puma_runtime::messages::State>(),
                     iterations: *iterations,
                     entries,
                     rt_granted: ipc::last_rt_granted(),

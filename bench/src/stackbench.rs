@@ -2,7 +2,7 @@
 //! and the throughput of the in-process runner and the lock-step stack (`sim`).
 
 use crate::timer::{self, TimerOptions, TimerReport};
-use puma_shared::scenario::{ControllerChoice, Scenario};
+use puma_runtime::scenario::{ControllerChoice, Scenario};
 use puma_supervisor::accounting::{Percentiles, TimingSummary};
 use puma_supervisor::stack::{
     self, Outcome, ProcessMode, RtOverrides, RtPlan, StackConfig, StopFlag,

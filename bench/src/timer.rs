@@ -2,8 +2,8 @@
 //! cyclictest equivalent, with the same RT knobs as the supervisor. Its wake latency is the
 //! floor the stack's own wake latency is compared with.
 
-use puma_shared::clock::{monotonic_ns, sleep_until_ns};
-use puma_shared::rt::{self, RtGranted, RtRequest};
+use puma_runtime::clock::{monotonic_ns, sleep_until_ns};
+use puma_runtime::rt::{self, RtGranted, RtRequest};
 use puma_supervisor::accounting::{LatencyHistogram, Percentiles};
 use serde::Serialize;
 

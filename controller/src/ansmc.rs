@@ -12,12 +12,12 @@
 
 use crate::law::{sliding_surface, ControlLaw, ControlOutput};
 use nalgebra::{Cholesky, SMatrix, SVector};
-use puma_shared::dynamics::mass_matrix;
-use puma_shared::integrator::JointState;
-use puma_shared::messages::ControllerKind;
-use puma_shared::scenario::AnsmcGains;
-use puma_shared::trajectory::ReferenceSample;
-use puma_shared::{Puma560, Vec6, N_JOINTS};
+use puma_model::dynamics::mass_matrix;
+use puma_model::integrator::JointState;
+use puma_model::trajectory::ReferenceSample;
+use puma_model::{Puma560, Vec6, N_JOINTS};
+use puma_runtime::messages::ControllerKind;
+use puma_runtime::scenario::AnsmcGains;
 
 /// Number of ADALINE inputs: `e_t = [e1, ed1, ..., e6, ed6]`.
 pub const N_INPUTS: usize = 2 * N_JOINTS;

@@ -2,7 +2,7 @@
 //! `puma-supervisor`; `puma-controller --help` shows how to start it by hand.
 
 use clap::Parser;
-use puma_shared::child::ChildArgs;
+use puma_runtime::child::ChildArgs;
 
 fn main() -> std::process::ExitCode {
     let args = ChildArgs::parse();

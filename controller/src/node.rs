@@ -4,14 +4,14 @@
 use crate::ansmc::Ansmc;
 use crate::law::{ControlLaw, Controller};
 use crate::smc::Smc;
-use puma_shared::disturbance::unit_uniform;
-use puma_shared::integrator::JointState;
-use puma_shared::messages::{
+use puma_model::disturbance::unit_uniform;
+use puma_model::integrator::JointState;
+use puma_model::Vec6;
+use puma_runtime::messages::{
     ControllerFault, ControllerFaultKind, ControllerKind, State, Tick, TickMode, Voltage,
     VOLTAGE_FLAG_WITHHELD,
 };
-use puma_shared::scenario::{ControllerChoice, Scenario};
-use puma_shared::Vec6;
+use puma_runtime::scenario::{ControllerChoice, Scenario};
 
 /// What the controller did with a (tick, state) pair.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -118,7 +118,7 @@ impl ControllerNode {
             let active = f.start_tick <= k && k < f.end_tick;
             match ControllerFaultKind::from_wire(f.kind) {
                 Some(ControllerFaultKind::Corrupt) if f.start_tick == k => {
-                    v.v = [f.value; puma_shared::N_JOINTS]
+                    v.v = [f.value; puma_model::N_JOINTS]
                 }
                 Some(ControllerFaultKind::Drop) if active => {
                     let mut s = f.seed ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15);

@@ -2,12 +2,12 @@
 //! drains ticks and states, and answers state `k` with voltage `k` (nothing for an older state).
 
 use crate::node::{ControllerNode, Decision};
-use puma_shared::child::{parent_pid, set_process_name, ChildArgs, Watchdog};
-use puma_shared::clock::monotonic_ns;
-use puma_shared::messages::{State, Tick, TickMode, TICK_FLAG_LOCKSTEP};
-use puma_shared::rt;
-use puma_shared::scenario::{ControllerChoice, Scenario};
-use puma_shared::topology::{
+use puma_runtime::child::{parent_pid, set_process_name, ChildArgs, Watchdog};
+use puma_runtime::clock::monotonic_ns;
+use puma_runtime::messages::{State, Tick, TickMode, TICK_FLAG_LOCKSTEP};
+use puma_runtime::rt;
+use puma_runtime::scenario::{ControllerChoice, Scenario};
+use puma_runtime::topology::{
     drain, quiet_iceoryx_logs, retry, Role, Topology, TopologyError, Wake, MAX_BUFFER, RT_BUFFER,
 };
 use std::time::Duration;
@@ -17,7 +17,7 @@ use std::time::Duration;
 pub enum ControllerProcessError {
     /// The scenario file could not be used.
     #[error(transparent)]
-    Scenario(#[from] puma_shared::scenario::ScenarioError),
+    Scenario(#[from] puma_runtime::scenario::ScenarioError),
     /// The services could not be opened.
     #[error(transparent)]
     Topology(#[from] TopologyError),

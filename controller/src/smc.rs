@@ -4,12 +4,12 @@
 //! (NOTES.md: the printed minus sign goes with `e = q - q_d`).
 
 use crate::law::{sliding_surface, ControlLaw, ControlOutput};
-use puma_shared::dynamics::dynamics_terms;
-use puma_shared::integrator::JointState;
-use puma_shared::messages::ControllerKind;
-use puma_shared::scenario::SmcGains;
-use puma_shared::trajectory::ReferenceSample;
-use puma_shared::{Puma560, Vec6};
+use puma_model::dynamics::dynamics_terms;
+use puma_model::integrator::JointState;
+use puma_model::trajectory::ReferenceSample;
+use puma_model::{Puma560, Vec6};
+use puma_runtime::messages::ControllerKind;
+use puma_runtime::scenario::SmcGains;
 
 /// The classical SMC.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,9 +1,9 @@
 //! The controller's per-tick path allocates nothing after start-up, for both laws.
 
 use puma_controller::{ControllerNode, Decision};
-use puma_shared::alloc_counter::{count_allocations, CountingAllocator};
-use puma_shared::messages::{State, Tick, TickMode};
-use puma_shared::scenario::{ControllerChoice, Scenario};
+use puma_runtime::alloc_counter::{count_allocations, CountingAllocator};
+use puma_runtime::messages::{State, Tick, TickMode};
+use puma_runtime::scenario::{ControllerChoice, Scenario};
 use std::path::Path;
 
 #[global_allocator]

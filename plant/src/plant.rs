@@ -8,14 +8,14 @@
 //! rejected (the last voltage is held), an out-of-range one saturates, a stale or out-of-order
 //! one is ignored. No NaN or inf reaches the state.
 
-use puma_shared::disturbance::{DisturbanceEntry, DisturbanceError, DisturbanceSet};
-use puma_shared::integrator::{Disturbance, JointState, PlantDynamics};
-use puma_shared::messages::{
+use puma_model::disturbance::{DisturbanceEntry, DisturbanceError, DisturbanceSet};
+use puma_model::integrator::{Disturbance, JointState, PlantDynamics};
+use puma_model::{Vec6, N_JOINTS};
+use puma_runtime::messages::{
     DisturbanceCommand, DisturbanceOp, PlantFault, PlantFaultKind, State, Tick, TickMode, Voltage,
     NO_SEQ, STATE_FLAG_BRAKED, STATE_FLAG_FAULT, STATE_FLAG_VOLTAGE_HELD, VOLTAGE_FLAG_WITHHELD,
 };
-use puma_shared::scenario::{DisturbanceChoice, Scenario};
-use puma_shared::{Vec6, N_JOINTS};
+use puma_runtime::scenario::{DisturbanceChoice, Scenario};
 
 /// What the plant made of a received voltage sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -105,8 +105,8 @@ pub const MAX_PLANT_FAULTS: usize = 16;
 
 /// Add a payload to link 6 of `model`: `mass` kg at `com_z` m along link 6's z axis, a uniform
 /// inertia `inertia` kg m^2 about its own centre of mass.
-pub fn add_payload(model: &mut puma_shared::Puma560, mass: f64, com_z: f64, inertia: f64) {
-    use puma_shared::{Mat3, Vec3};
+pub fn add_payload(model: &mut puma_model::Puma560, mass: f64, com_z: f64, inertia: f64) {
+    use puma_model::{Mat3, Vec3};
     let l = &mut model.links[N_JOINTS - 1];
     let rp = Vec3::new(0.0, 0.0, com_z);
     let origin_p = Mat3::identity() * inertia
@@ -161,7 +161,7 @@ impl Plant {
     ) -> Result<(), DisturbanceError> {
         self.commands_applied += 1;
         match DisturbanceOp::from_wire(cmd.op) {
-            Some(DisturbanceOp::Add) => self.disturbances.push(cmd.entry),
+            Some(DisturbanceOp::Add) => self.disturbances.push(cmd.entry.0),
             Some(DisturbanceOp::Clear) => {
                 self.disturbances.clear();
                 Ok(())
@@ -433,7 +433,7 @@ impl Plant {
 
 /// The disturbance a scenario's `[plant] disturbance` names, as a profile for the whole run.
 pub fn scenario_disturbance(scenario: &Scenario) -> Option<DisturbanceEntry> {
-    use puma_shared::disturbance::ProfileKind;
+    use puma_model::disturbance::ProfileKind;
     let kind = match scenario.plant.disturbance {
         DisturbanceChoice::None => return None,
         DisturbanceChoice::Paper => ProfileKind::Paper,

@@ -3,12 +3,12 @@
 //! Simulated time is `seq * dt`; no wall-clock interval ever reaches the physics.
 
 use crate::plant::Plant;
-use puma_shared::child::{parent_pid, set_process_name, ChildArgs, Watchdog};
-use puma_shared::clock::monotonic_ns;
-use puma_shared::messages::{Tick, TickMode};
-use puma_shared::rt;
-use puma_shared::scenario::Scenario;
-use puma_shared::topology::{
+use puma_runtime::child::{parent_pid, set_process_name, ChildArgs, Watchdog};
+use puma_runtime::clock::monotonic_ns;
+use puma_runtime::messages::{Tick, TickMode};
+use puma_runtime::rt;
+use puma_runtime::scenario::Scenario;
+use puma_runtime::topology::{
     drain, quiet_iceoryx_logs, retry, Role, Topology, TopologyError, Wake, MAX_BUFFER, RT_BUFFER,
 };
 use std::time::Duration;
@@ -18,7 +18,7 @@ use std::time::Duration;
 pub enum PlantProcessError {
     /// The scenario file could not be used.
     #[error(transparent)]
-    Scenario(#[from] puma_shared::scenario::ScenarioError),
+    Scenario(#[from] puma_runtime::scenario::ScenarioError),
     /// The services could not be opened.
     #[error(transparent)]
     Topology(#[from] TopologyError),

@@ -1,11 +1,11 @@
 //! The plant's per-tick path allocates nothing after start-up: receiving voltages (valid,
 //! non-finite, stale), handling ticks (normal, skipped, safe stop) and disturbances.
 
+use puma_model::disturbance::DisturbanceEntry;
 use puma_plant::{Plant, VoltageVerdict};
-use puma_shared::alloc_counter::{count_allocations, CountingAllocator};
-use puma_shared::disturbance::DisturbanceEntry;
-use puma_shared::messages::{ControllerKind, Tick, TickMode, Voltage};
-use puma_shared::scenario::Scenario;
+use puma_runtime::alloc_counter::{count_allocations, CountingAllocator};
+use puma_runtime::messages::{ControllerKind, Tick, TickMode, Voltage};
+use puma_runtime::scenario::Scenario;
 use std::path::Path;
 
 #[global_allocator]

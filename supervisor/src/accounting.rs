@@ -3,69 +3,9 @@
 //! allocated before the loop; the per-tick methods never allocate.
 
 use crate::record::{RunMeta, RunRecord, TickRecord};
-use hdrhistogram::Histogram;
-use puma_shared::messages::{State, Tick, Voltage, NO_SEQ};
+use puma_runtime::messages::{State, Tick, Voltage, NO_SEQ};
+pub use puma_runtime::stats::{LatencyHistogram, Percentiles};
 use serde::Serialize;
-
-/// Highest value a histogram holds, ns (100 s; larger values saturate).
-const HIST_MAX_NS: u64 = 100_000_000_000;
-
-/// Percentiles of one latency, microseconds.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize, Default)]
-pub struct Percentiles {
-    /// Median.
-    pub p50: f64,
-    /// 90th percentile.
-    pub p90: f64,
-    /// 99th percentile.
-    pub p99: f64,
-    /// 99.9th percentile.
-    pub p999: f64,
-    /// Largest value.
-    pub max: f64,
-    /// Number of values.
-    pub count: u64,
-}
-
-/// A latency histogram in ns with µs percentiles.
-#[derive(Debug, Clone)]
-pub struct LatencyHistogram(Histogram<u64>);
-
-impl Default for LatencyHistogram {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-impl LatencyHistogram {
-    /// An empty histogram (1 ns .. 100 s, 3 significant digits).
-    pub fn new() -> Self {
-        LatencyHistogram(Histogram::new_with_bounds(1, HIST_MAX_NS, 3).expect("valid bounds"))
-    }
-
-    /// Record a value in ns (saturating; never allocates).
-    #[inline]
-    pub fn record_ns(&mut self, ns: u64) {
-        self.0.saturating_record(ns.max(1));
-    }
-
-    /// The percentiles, µs.
-    pub fn percentiles(&self) -> Percentiles {
-        let h = &self.0;
-        let us = |v: u64| v as f64 / 1000.0;
-        if h.is_empty() {
-            return Percentiles::default();
-        }
-        Percentiles {
-            p50: us(h.value_at_quantile(0.5)),
-            p90: us(h.value_at_quantile(0.9)),
-            p99: us(h.value_at_quantile(0.99)),
-            p999: us(h.value_at_quantile(0.999)),
-            max: us(h.max()),
-            count: h.len(),
-        }
-    }
-}
 
 /// Something the log must say, recorded in the loop as a fixed-size value.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -348,10 +288,10 @@ impl Accountant {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use puma_shared::alloc_counter::count_allocations;
-    use puma_shared::messages::{ControllerKind, TickMode};
-    use puma_shared::trajectory::ReferenceSample;
-    use puma_shared::Vec6;
+    use puma_model::trajectory::ReferenceSample;
+    use puma_model::Vec6;
+    use puma_runtime::alloc_counter::count_allocations;
+    use puma_runtime::messages::{ControllerKind, TickMode};
 
     fn tick(k: u64) -> Tick {
         let r = ReferenceSample {
@@ -434,7 +374,7 @@ pub struct RtSummary {
 impl RtSummary {
     /// Combine the knobs of the three processes.
     pub fn of(rt: &crate::stack::RtByProcess) -> Self {
-        use puma_shared::rt::RtGranted;
+        use puma_runtime::rt::RtGranted;
         let all = |f: fn(&RtGranted) -> Option<bool>| {
             let v: Vec<bool> = [&rt.supervisor, &rt.plant, &rt.controller]
                 .iter()

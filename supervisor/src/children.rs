@@ -9,8 +9,8 @@
 //! leaves one behind; `PR_SET_PDEATHSIG` kills it if the supervisor dies, and the child checks
 //! its parent at start-up (closing the race before the signal is armed).
 
-use puma_shared::child::ChildArgs;
-use puma_shared::topology::Role;
+use puma_runtime::child::ChildArgs;
+use puma_runtime::topology::Role;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};

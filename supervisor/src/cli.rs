@@ -1,7 +1,7 @@
 //! The command line of `puma-supervisor` (clap).
 
 use clap::{Parser, Subcommand, ValueEnum};
-use puma_shared::scenario::ControllerChoice;
+use puma_runtime::scenario::ControllerChoice;
 use std::path::PathBuf;
 
 /// puma-rt supervisor: runs the PUMA 560 under the ANSMC or the classical SMC.
@@ -45,10 +45,10 @@ pub enum Command {
     },
     /// (internal) The plant process, started by `run`.
     #[command(name = "__plant", hide = true)]
-    Plant(puma_shared::child::ChildArgs),
+    Plant(puma_runtime::child::ChildArgs),
     /// (internal) The controller process, started by `run`.
     #[command(name = "__controller", hide = true)]
-    Controller(puma_shared::child::ChildArgs),
+    Controller(puma_runtime::child::ChildArgs),
 }
 
 /// How plant and controller run.

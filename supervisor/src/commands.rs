@@ -10,8 +10,8 @@ use crate::record::RunRecord;
 use crate::stack::{self, Outcome, Pids, ProcessMode, RtPlan, StackConfig, StopFlag};
 use crate::{inprocess, plots, scenarios};
 use anyhow::{Context, Result};
-use puma_shared::scenario::{ControllerChoice, Scenario};
-use puma_shared::topology::Role;
+use puma_runtime::scenario::{ControllerChoice, Scenario};
+use puma_runtime::topology::Role;
 use serde::Serialize;
 use std::path::Path;
 use std::process::ExitCode;
@@ -111,7 +111,7 @@ fn prepare(arg: Option<&str>, common: &CommonArgs) -> Result<Prepared> {
     }
     let mut injected = Vec::new();
     for text in &common.inject {
-        let f = puma_shared::faults::parse_inject(text, scenario.seed)
+        let f = puma_runtime::faults::parse_inject(text, scenario.seed)
             .map_err(|e| BadInput(format!("--inject {text:?}: {e}")))?;
         scenario
             .validate_fault_time(&f, "--inject")
@@ -156,7 +156,7 @@ pub fn execute(
     write_atomic(&scenario_file, scenario.source.as_bytes())
         .with_context(|| format!("writing {}", scenario_file.display()))?;
     let mcap_path = dir.join("run.mcap");
-    let run_id = puma_shared::topology::Topology::fresh_run_id();
+    let run_id = puma_runtime::topology::Topology::fresh_run_id();
     let info = log_info(scenario, controller, common, &run_id);
     let mut logger = None;
     let (record, outcome, timing, processes, run_id, events) = match common.mode {
@@ -276,7 +276,7 @@ pub fn execute(
         brakes_engaged: record
             .ticks
             .last()
-            .is_some_and(|t| t.state.flags & puma_shared::messages::STATE_FLAG_BRAKED != 0),
+            .is_some_and(|t| t.state.flags & puma_runtime::messages::STATE_FLAG_BRAKED != 0),
         timing,
         processes,
         run_id,
@@ -326,7 +326,7 @@ fn log_info(
     common: &CommonArgs,
     run_id: &str,
 ) -> LogInfo {
-    let machine = puma_shared::system::machine();
+    let machine = puma_runtime::system::machine();
     let mut m = std::collections::BTreeMap::new();
     let mut put = |k: &str, v: String| {
         m.insert(k.to_string(), v);
@@ -342,7 +342,7 @@ fn log_info(
     put("ticks_scheduled", scenario.ticks().to_string());
     put("cartesian", scenario.reference().is_cartesian().to_string());
     put("run_id", run_id.to_string());
-    put("git_revision", puma_shared::GIT_REVISION.to_string());
+    put("git_revision", puma_runtime::GIT_REVISION.to_string());
     put(
         "crate_versions",
         format!(
@@ -598,7 +598,7 @@ pub fn review(file: &Path, out: Option<&Path>) -> Result<ExitCode> {
     )?;
     let summary = RunSummary::of(
         &run.record,
-        &puma_shared::Puma560::plant_with_motors(&model_motors(&run.metadata)),
+        &puma_model::Puma560::plant_with_motors(&model_motors(&run.metadata)),
     );
     let timing = review_timing(&run.timing);
     if run.record.ticks.len() > 1 {
@@ -631,11 +631,11 @@ pub fn review(file: &Path, out: Option<&Path>) -> Result<ExitCode> {
 /// only needs the kinematics, which they do not change; kept for completeness).
 fn model_motors(
     meta: &std::collections::BTreeMap<String, String>,
-) -> puma_shared::params::MotorParams {
+) -> puma_model::params::MotorParams {
     meta.get("effective_config")
         .and_then(|t| Scenario::from_toml(t, Path::new("recording")).ok())
         .map(|s| s.model.motors())
-        .unwrap_or(puma_shared::params::PUMA560_MOTORS)
+        .unwrap_or(puma_model::params::PUMA560_MOTORS)
 }
 
 fn review_report(

@@ -5,13 +5,13 @@
 
 use crate::mcap_log::{Level, LogRecord};
 use crate::record::RunRecord;
-use puma_shared::disturbance::DisturbanceEntry;
-use puma_shared::faults::FaultSpec;
-use puma_shared::messages::{
+use puma_model::disturbance::DisturbanceEntry;
+use puma_runtime::faults::FaultSpec;
+use puma_runtime::messages::{
     ControllerFault, ControllerFaultKind, DisturbanceCommand, DisturbanceOp, PlantFault,
     PlantFaultKind,
 };
-use puma_shared::scenario::{DisturbanceChoice, Scenario};
+use puma_runtime::scenario::{DisturbanceChoice, Scenario};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -55,9 +55,9 @@ impl Schedule {
         let mut faults = Vec::new();
         let paper = match scenario.plant.disturbance {
             DisturbanceChoice::None => None,
-            DisturbanceChoice::Paper => Some(puma_shared::disturbance::ProfileKind::Paper),
+            DisturbanceChoice::Paper => Some(puma_model::disturbance::ProfileKind::Paper),
             DisturbanceChoice::PaperLiteral => {
-                Some(puma_shared::disturbance::ProfileKind::PaperLiteral)
+                Some(puma_model::disturbance::ProfileKind::PaperLiteral)
             }
         };
         if let Some(kind) = paper {
@@ -102,7 +102,7 @@ impl Schedule {
                     op: DisturbanceOp::Add as u32,
                     reserved: 0,
                     t_sent_ns: 0,
-                    entry,
+                    entry: entry.into(),
                 }),
                 FaultSpec::Payload {
                     mass,

@@ -4,10 +4,10 @@
 use crate::faults::Schedule;
 use crate::record::{RunMeta, RunRecord, TickRecord};
 use puma_controller::ControllerNode;
+use puma_model::trajectory::TrajectoryError;
 use puma_plant::{Plant, PlantError};
-use puma_shared::messages::{Tick, TickMode};
-use puma_shared::scenario::{ControllerChoice, Scenario};
-use puma_shared::trajectory::TrajectoryError;
+use puma_runtime::messages::{Tick, TickMode};
+use puma_runtime::scenario::{ControllerChoice, Scenario};
 
 /// Why an in-process run stopped early.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -36,8 +36,8 @@ pub fn dt_ns(dt_s: f64) -> u64 {
 /// The tick `k` of a scenario: the reference at `k * dt`, mode `Hello` for the first tick.
 pub fn make_tick(
     scenario: &Scenario,
-    model: &puma_shared::Puma560,
-    reference: &puma_shared::trajectory::Reference,
+    model: &puma_model::Puma560,
+    reference: &puma_model::trajectory::Reference,
     k: u64,
 ) -> Result<Tick, TrajectoryError> {
     let r = reference.sample(model, k as f64 * scenario.dt_s)?;

@@ -21,5 +21,5 @@ pub mod stack;
 /// Unit tests count allocations (the per-tick paths must not allocate).
 #[cfg(test)]
 #[global_allocator]
-static ALLOCATOR: puma_shared::alloc_counter::CountingAllocator =
-    puma_shared::alloc_counter::CountingAllocator;
+static ALLOCATOR: puma_runtime::alloc_counter::CountingAllocator =
+    puma_runtime::alloc_counter::CountingAllocator;

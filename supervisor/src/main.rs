@@ -3,7 +3,7 @@
 //! stopped it.
 
 use clap::Parser;
-use puma_shared::scenario::ScenarioError;
+use puma_runtime::scenario::ScenarioError;
 use puma_supervisor::cli::{Cli, Command};
 use puma_supervisor::commands;
 use puma_supervisor::output::BadInput;
@@ -25,7 +25,7 @@ fn main() -> ExitCode {
         Command::Run(a) => commands::run(a),
         Command::Compare(a) => commands::compare(a),
         Command::Faults => {
-            print!("{}", puma_shared::faults::describe_kinds());
+            print!("{}", puma_runtime::faults::describe_kinds());
             return ExitCode::SUCCESS;
         }
         Command::Info { file } => commands::info(file),

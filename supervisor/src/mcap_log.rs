@@ -18,9 +18,9 @@ use crate::record::{RunRecord, TickRecord};
 use crate::stack::RtByProcess;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions, Writer};
-use puma_shared::kinematics::{urdf_chain, wrist_centre, TF_FRAMES};
-use puma_shared::messages::{ControllerKind, State, Tick, TickMode, Voltage, TICK_FLAG_CARTESIAN};
-use puma_shared::{Puma560, Vec6, N_JOINTS};
+use puma_model::kinematics::{urdf_chain, wrist_centre, TF_FRAMES};
+use puma_model::{Puma560, Vec6, N_JOINTS};
+use puma_runtime::messages::{ControllerKind, State, Tick, TickMode, Voltage, TICK_FLAG_CARTESIAN};
 use serde::Serialize;
 use std::collections::{BTreeMap, VecDeque};
 use std::fs::File;
@@ -184,7 +184,7 @@ pub struct LogInfo {
 
 /// The offset that turns CLOCK_MONOTONIC ns into wall-clock ns.
 pub fn wall_offset_ns() -> i128 {
-    let mono = puma_shared::clock::monotonic_ns() as i128;
+    let mono = puma_runtime::clock::monotonic_ns() as i128;
     let wall = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map(|d| d.as_nanos() as i128)
@@ -546,7 +546,7 @@ impl<W: Write + Seek> McapSink<W> {
         let ed: [f64; 6] = core::array::from_fn(|i| t.qd_d[i] - s.qd[i]);
         let (x_d, x, distance_mm) = if t.flags & TICK_FLAG_CARTESIAN != 0 {
             let x = wrist_centre(&self.model, &Vec6::from(s.q));
-            let xd = puma_shared::Vec3::from(t.x_d);
+            let xd = puma_model::Vec3::from(t.x_d);
             (
                 Some(t.x_d),
                 Some([x.x, x.y, x.z]),

@@ -7,8 +7,8 @@ use crate::record::{RunMeta, RunRecord, TickRecord};
 use mcap::read::Options;
 use mcap::records::{Metadata, Record};
 use mcap::Writer;
-use puma_shared::messages::{ControllerKind, State, Tick, TickMode, Voltage, TICK_FLAG_CARTESIAN};
-use puma_shared::N_JOINTS;
+use puma_model::N_JOINTS;
+use puma_runtime::messages::{ControllerKind, State, Tick, TickMode, Voltage, TICK_FLAG_CARTESIAN};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::io::BufWriter;
@@ -454,10 +454,10 @@ pub fn load_run(path: &Path) -> Result<LoadedRun, ReadError> {
         have: u8,
     }
 
-    let reference = puma_shared::trajectory::ReferenceSample {
-        q: puma_shared::Vec6::zeros(),
-        qd: puma_shared::Vec6::zeros(),
-        qdd: puma_shared::Vec6::zeros(),
+    let reference = puma_model::trajectory::ReferenceSample {
+        q: puma_model::Vec6::zeros(),
+        qd: puma_model::Vec6::zeros(),
+        qdd: puma_model::Vec6::zeros(),
         cartesian: None,
     };
     let mut by: BTreeMap<u64, Parts> = BTreeMap::new();

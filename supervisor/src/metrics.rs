@@ -9,7 +9,7 @@
 //!   (rustfft, Parseval).
 
 use crate::record::RunRecord;
-use puma_shared::{Puma560, N_JOINTS};
+use puma_model::{Puma560, N_JOINTS};
 use rustfft::num_complex::Complex;
 use rustfft::FftPlanner;
 use serde::{Deserialize, Serialize};

@@ -19,8 +19,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::{register_font, FontStyle};
-use puma_shared::messages::ControllerKind;
-use puma_shared::{Puma560, N_JOINTS};
+use puma_model::{Puma560, N_JOINTS};
+use puma_runtime::messages::ControllerKind;
 
 use crate::record::RunRecord;
 
@@ -1179,9 +1179,9 @@ fn path_figure(
 mod tests {
     use super::*;
     use crate::record::{RunMeta, TickRecord};
-    use puma_shared::messages::{State, Tick, TickMode, Voltage, NO_SEQ};
-    use puma_shared::trajectory::ReferenceSample;
-    use puma_shared::{Vec3, Vec6};
+    use puma_model::trajectory::ReferenceSample;
+    use puma_model::{Vec3, Vec6};
+    use puma_runtime::messages::{State, Tick, TickMode, Voltage, NO_SEQ};
     use std::sync::atomic::{AtomicUsize, Ordering};
 
     /// A fresh, empty directory under the system temp dir.

@@ -2,9 +2,9 @@
 //! the plots and the offline review all read this one structure, whichever way it was filled
 //! (in-process runner, the processes' channels, or an MCAP file).
 
-use puma_shared::kinematics::wrist_centre;
-use puma_shared::messages::{ControllerKind, State, Tick, Voltage};
-use puma_shared::{Puma560, Vec3, Vec6, N_JOINTS};
+use puma_model::kinematics::wrist_centre;
+use puma_model::{Puma560, Vec3, Vec6, N_JOINTS};
+use puma_runtime::messages::{ControllerKind, State, Tick, Voltage};
 
 /// Identification of a run.
 #[derive(Debug, Clone, PartialEq)]

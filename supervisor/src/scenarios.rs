@@ -1,7 +1,7 @@
 //! Where a scenario comes from: a file, or one of the four built-in scenarios of the paper
 //! (the files of `scenarios/`, compiled in, so `puma-supervisor run` works from anywhere).
 
-use puma_shared::scenario::{Scenario, ScenarioError};
+use puma_runtime::scenario::{Scenario, ScenarioError};
 use std::path::{Path, PathBuf};
 
 /// The scenario `run` uses when none is named.

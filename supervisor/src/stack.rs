@@ -23,14 +23,14 @@ use crate::mcap_log::{Level, LogRecord, LogSender};
 use crate::record::{RunMeta, RunRecord};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use puma_shared::child::ChildArgs;
-use puma_shared::clock::{monotonic_ns, sleep_until_ns};
-use puma_shared::messages::{
+use puma_runtime::child::ChildArgs;
+use puma_runtime::clock::{monotonic_ns, sleep_until_ns};
+use puma_runtime::messages::{
     State, Tick, TickMode, STATE_FLAG_BRAKED, STATE_FLAG_FAULT, TICK_FLAG_LOCKSTEP,
 };
-use puma_shared::rt::{self, RtGranted, RtRequest};
-use puma_shared::scenario::{ControllerChoice, Scenario};
-use puma_shared::topology::{
+use puma_runtime::rt::{self, RtGranted, RtRequest};
+use puma_runtime::scenario::{ControllerChoice, Scenario};
+use puma_runtime::topology::{
     drain, quiet_iceoryx_logs, scan_dead_nodes, Ipc, Pub, Role, Sub, Topology, TopologyError, Wake,
     MAX_BUFFER,
 };
@@ -236,7 +236,7 @@ pub enum StackError {
     Startup(String),
     /// The reference could not be evaluated.
     #[error("reference: {0}")]
-    Reference(#[from] puma_shared::trajectory::TrajectoryError),
+    Reference(#[from] puma_model::trajectory::TrajectoryError),
     /// iceoryx2 failed while running.
     #[error("iceoryx2 while running: {0}")]
     Ipc(String),
@@ -278,7 +278,7 @@ impl StopFlag {
 struct Ports {
     ticks: Pub<Tick>,
     states: Sub<State>,
-    voltages: Sub<puma_shared::messages::Voltage>,
+    voltages: Sub<puma_runtime::messages::Voltage>,
     wake_plant: Notifier<Ipc>,
     wake_controller: Notifier<Ipc>,
     listener: Listener<Ipc>,
@@ -387,7 +387,7 @@ pub fn run(
             .faults
             .iter()
             .filter_map(|f| match f.spec {
-                puma_shared::faults::FaultSpec::ControllerStall { ms, .. } => {
+                puma_runtime::faults::FaultSpec::ControllerStall { ms, .. } => {
                     Some(2 * ms as u64 + 1000)
                 }
                 _ => None,

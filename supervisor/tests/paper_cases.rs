@@ -1,7 +1,7 @@
 //! The paper's four test cases, run in-process with the default gains (controllers issue,
 //! point 7). Results only: no wall-time assertion.
 
-use puma_shared::scenario::{ControllerChoice, Scenario};
+use puma_runtime::scenario::{ControllerChoice, Scenario};
 use puma_supervisor::inprocess;
 use puma_supervisor::metrics::RunSummary;
 use puma_supervisor::scenarios::BUILTIN;

@@ -1,7 +1,7 @@
 //! The three-process stack on real processes and real iceoryx2 shared memory (processes issue,
 //! point 11). No timing assertions: counts, invariants, `seq` integrity, exit statuses.
 
-use puma_shared::scenario::{ControllerChoice, Scenario};
+use puma_runtime::scenario::{ControllerChoice, Scenario};
 use puma_supervisor::faults::Schedule;
 use puma_supervisor::inprocess;
 use puma_supervisor::mcap_log::LogSender;

@@ -1,12 +1,15 @@
 //! Every physics, kinematics and trajectory function is allocation-free.
 
-use puma_shared::alloc_counter::{count_allocations, CountingAllocator};
-use puma_shared::dynamics::*;
-use puma_shared::integrator::{JointState, PlantDynamics};
-use puma_shared::kinematics::*;
-use puma_shared::messages::{Tick, TickMode};
-use puma_shared::trajectory::{Butterfly, JointElliptic, Reference};
-use puma_shared::{Puma560, Vec3, Vec6};
+// The runtime's counting allocator, compiled into this test from its one source: the model
+// crate takes no dependency on the runtime, not even for its tests.
+#[path = "../../runtime/src/alloc_counter.rs"]
+mod alloc_counter;
+use alloc_counter::{count_allocations, CountingAllocator};
+use puma_model::dynamics::*;
+use puma_model::integrator::{JointState, PlantDynamics};
+use puma_model::kinematics::*;
+use puma_model::trajectory::{Butterfly, JointElliptic, Reference};
+use puma_model::{Puma560, Vec3, Vec6};
 use std::hint::black_box;
 
 #[global_allocator]
@@ -55,9 +58,8 @@ fn model_functions_do_not_allocate() {
                 &Vec3::new(0.8, 0.0, 0.1),
                 &Vec3::new(0.1, 0.2, 0.3),
             ));
-            let r = joint.sample(&model, t).unwrap();
+            black_box(joint.sample(&model, t).unwrap());
             black_box(butterfly.sample(&model, t).unwrap());
-            black_box(Tick::new(k, TickMode::Run, k * 1_000_000, &r).reference());
         }
     });
     assert_eq!(n, 0, "the model functions allocated {n} times");

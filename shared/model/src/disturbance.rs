@@ -7,7 +7,6 @@
 
 use crate::integrator::Disturbance;
 use crate::{Vec6, N_JOINTS};
-use iceoryx2::prelude::*;
 
 /// Shape of a disturbance profile.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -66,9 +65,9 @@ impl ProfileKind {
 /// Every joint, as a [`DisturbanceEntry::joint_mask`].
 pub const ALL_JOINTS: u32 = (1 << N_JOINTS) - 1;
 
-/// One scheduled disturbance profile (a fixed-size, self-contained sample).
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("puma::DisturbanceEntry")]
+/// One scheduled disturbance profile: fixed-size and self-contained (`#[repr(C)]`, no
+/// pointers), so the runtime can send it as it is (`puma_runtime::messages::WireDisturbance`).
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C)]
 pub struct DisturbanceEntry {
     /// [`ProfileKind`] as `u32`.

@@ -1,9 +1,9 @@
 //! Physics checks of the model and the RK4 integrator (foundation issue, point 5).
 
-use proptest::prelude::*;
-use puma_shared::dynamics::{gravity_torque, kinetic_energy, mass_matrix};
-use puma_shared::integrator::{JointState, NoDisturbance, PlantDynamics};
-use puma_shared::{Puma560, Vec6};
+use puma_model::disturbance::unit_uniform;
+use puma_model::dynamics::{gravity_torque, kinetic_energy, mass_matrix};
+use puma_model::integrator::{JointState, NoDisturbance, PlantDynamics};
+use puma_model::{Puma560, Vec6};
 
 /// Without friction, motors and gravity an unforced arm keeps its kinetic energy: 10 s of RK4 at
 /// 1 ms from several initial velocities, drift within 1e-6 relative.
@@ -50,7 +50,7 @@ fn gravity_torque_holds_the_arm() {
         for q0 in [
             Vec6::new(0.0, 0.3, -0.5, 0.2, 0.4, 0.1),
             Vec6::new(1.2, 2.1, -2.0, -1.0, 1.1, 3.0),
-            Vec6::from(puma_shared::params::configurations::QN),
+            Vec6::from(puma_model::params::configurations::QN),
         ] {
             let g = gravity_torque(&model, &q0);
             assert!(g.norm() > 1.0, "gravity must load the arm here");
@@ -79,43 +79,57 @@ fn gravity_torque_holds_the_arm() {
     }
 }
 
-fn joint_vector(lo: [f64; 6], hi: [f64; 6]) -> impl Strategy<Value = Vec6> {
-    (
-        lo[0]..hi[0],
-        lo[1]..hi[1],
-        lo[2]..hi[2],
-        lo[3]..hi[3],
-        lo[4]..hi[4],
-        lo[5]..hi[5],
-    )
-        .prop_map(|(a, b, c, d, e, f)| Vec6::new(a, b, c, d, e, f))
+/// Seeded uniform samples from the model's own generator: property checks over random states
+/// without a test crate that would bring OS dependencies into the model's dependency tree.
+struct Sampler(u64);
+
+impl Sampler {
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * unit_uniform(&mut self.0)
+    }
+
+    fn joint_vector(&mut self, lo: [f64; 6], hi: [f64; 6]) -> Vec6 {
+        Vec6::from_fn(|i, _| self.uniform(lo[i], hi[i]))
+    }
+
+    fn any_q(&mut self) -> Vec6 {
+        let (lo, hi) = Puma560::plant().joint_limits();
+        self.joint_vector(lo.into(), hi.into())
+    }
 }
 
-fn any_q() -> impl Strategy<Value = Vec6> {
-    let (lo, hi) = Puma560::plant().joint_limits();
-    joint_vector(lo.into(), hi.into())
-}
-
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(500))]
-
-    /// M(q) is symmetric positive definite on random states, in every variant.
-    #[test]
-    fn mass_matrix_is_symmetric_positive_definite(q in any_q()) {
+/// M(q) is symmetric positive definite on random states, in every variant.
+#[test]
+fn mass_matrix_is_symmetric_positive_definite() {
+    let mut rng = Sampler(0x5eed_0001);
+    for _ in 0..500 {
+        let q = rng.any_q();
         for model in [Puma560::rigid(), Puma560::toolbox(), Puma560::plant()] {
             let m = mass_matrix(&model, &q);
             let asym = (m - m.transpose()).abs().max();
-            prop_assert!(asym <= 1e-12 * m.abs().max(), "asymmetry {asym:e}");
+            assert!(
+                asym <= 1e-12 * m.abs().max(),
+                "q = {q:?}: asymmetry {asym:e}"
+            );
             let eig = m.symmetric_eigenvalues();
-            prop_assert!(eig.min() > 0.0, "eigenvalues {eig:?}");
-            prop_assert!(nalgebra::Cholesky::new(m).is_some());
+            assert!(eig.min() > 0.0, "q = {q:?}: eigenvalues {eig:?}");
+            assert!(nalgebra::Cholesky::new(m).is_some(), "q = {q:?}");
         }
     }
+}
 
-    /// The kinetic energy is positive for any non-zero velocity.
-    #[test]
-    fn kinetic_energy_is_positive(q in any_q(), qd in joint_vector([-2.0; 6], [2.0; 6])) {
-        prop_assume!(qd.norm() > 1e-3);
-        prop_assert!(kinetic_energy(&Puma560::rigid(), &q, &qd) > 0.0);
+/// The kinetic energy is positive for any non-zero velocity.
+#[test]
+fn kinetic_energy_is_positive() {
+    let mut rng = Sampler(0x5eed_0002);
+    for _ in 0..500 {
+        let q = rng.any_q();
+        let qd = rng.joint_vector([-2.0; 6], [2.0; 6]);
+        if qd.norm() > 1e-3 {
+            assert!(
+                kinetic_energy(&Puma560::rigid(), &q, &qd) > 0.0,
+                "q = {q:?}, qd = {qd:?}"
+            );
+        }
     }
 }

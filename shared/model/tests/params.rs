@@ -1,7 +1,7 @@
 //! The constants in `src/params.rs` are the numbers of the data files they were taken from.
 
-use puma_shared::params::{PUMA560_LINKS, PUMA560_MOTORS, V_MAX};
-use puma_shared::Puma560;
+use puma_model::params::{PUMA560_LINKS, PUMA560_MOTORS, V_MAX};
+use puma_model::Puma560;
 use serde_json::Value;
 
 fn load(name: &str) -> Value {
@@ -42,7 +42,7 @@ fn link_constants_match_puma560_params_json() {
         }
     }
     let g: Vec<f64> = p["gravity"].as_array().unwrap().iter().map(f).collect();
-    assert_eq!(g, puma_shared::params::GRAVITY.to_vec());
+    assert_eq!(g, puma_model::params::GRAVITY.to_vec());
 }
 
 #[test]

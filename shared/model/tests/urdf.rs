@@ -5,15 +5,15 @@
 //! kinematics as `fkine`; `foxglove/puma_layout.json` must be a layout with the 3D URDF view, the
 //! plots of our topics and the log.
 
-use puma_shared::kinematics::{fkine, urdf_chain, urdf_joint_origin, Frame, TF_FRAMES};
-use puma_shared::{Mat3, Puma560, Vec3, Vec6};
+use puma_model::kinematics::{fkine, urdf_chain, urdf_joint_origin, Frame, TF_FRAMES};
+use puma_model::{Mat3, Puma560, Vec3, Vec6};
 use serde_json::Value;
 
 const TOL: f64 = 1e-9;
 
 fn asset(name: &str) -> String {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../foxglove")
+        .join("../../foxglove")
         .join(name);
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }

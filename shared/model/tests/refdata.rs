@@ -9,11 +9,11 @@
 //! same format. A missing quantity or a sample count that disagrees with the header fails the
 //! test: nothing is skipped.
 
-use puma_shared::dynamics::{
+use puma_model::dynamics::{
     coriolis_qd, forward_dynamics, gravity_torque, inverse_dynamics, mass_matrix,
 };
-use puma_shared::kinematics::{fkine, jacobian};
-use puma_shared::{Mat4, Mat6, Puma560, Vec6};
+use puma_model::kinematics::{fkine, jacobian};
+use puma_model::{Mat4, Mat6, Puma560, Vec6};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 

@@ -4,15 +4,15 @@
 //! Unknown keys, wrong types and out-of-range values are errors that name the file and the key
 //! ([`ScenarioError`]); nothing falls back silently to a default.
 
-use crate::dynamics::mass_matrix;
 use crate::faults::{self, FaultSpec};
-use crate::integrator::{JointState, PlantDynamics};
-use crate::kinematics::{IkBranch, Sign};
 use crate::messages::ControllerKind;
-use crate::model::Puma560;
-use crate::params::{MotorParams, PUMA560_MOTORS, V_MAX};
-use crate::trajectory::{Butterfly, JointElliptic, Reference};
 use crate::{Vec6, N_JOINTS};
+use puma_model::dynamics::mass_matrix;
+use puma_model::integrator::{JointState, PlantDynamics};
+use puma_model::kinematics::{IkBranch, Sign};
+use puma_model::model::Puma560;
+use puma_model::params::{MotorParams, PUMA560_MOTORS, V_MAX};
+use puma_model::trajectory::{Butterfly, JointElliptic, Reference};
 use serde::de::{self, Deserializer, SeqAccess, Visitor};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

@@ -12,9 +12,9 @@
 //! means "not measured" (e.g. in the in-process runner). Modes and flags are integers, validated
 //! on receipt.
 
-use crate::trajectory::ReferenceSample;
 use crate::{Vec3, Vec6, N_JOINTS};
 use iceoryx2::prelude::*;
+use puma_model::trajectory::ReferenceSample;
 
 /// `seq` value meaning "none" (e.g. no voltage applied yet).
 pub const NO_SEQ: u64 = u64::MAX;
@@ -327,7 +327,35 @@ pub struct DisturbanceCommand {
     /// When the supervisor published it, CLOCK_MONOTONIC ns.
     pub t_sent_ns: u64,
     /// The profile (for `Add`).
-    pub entry: crate::disturbance::DisturbanceEntry,
+    pub entry: WireDisturbance,
+}
+
+/// A [`DisturbanceEntry`](puma_model::disturbance::DisturbanceEntry) on the wire. The model
+/// keeps its type free of IPC; the orphan rule lets only this crate's own type implement
+/// iceoryx2's `ZeroCopySend`, so the runtime wraps it, unchanged in layout.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(transparent)]
+pub struct WireDisturbance(pub puma_model::disturbance::DisturbanceEntry);
+
+// SAFETY: `DisturbanceEntry` is `#[repr(C)]` with only `u32`, `f64` and `u64` fields (no
+// pointers, no heap, no padding-dependent invariants), and `WireDisturbance` is
+// `#[repr(transparent)]` over it, so every process maps the same bytes to the same value.
+unsafe impl ZeroCopySend for WireDisturbance {
+    unsafe fn type_name() -> &'static str {
+        "puma::DisturbanceEntry"
+    }
+}
+
+impl From<puma_model::disturbance::DisturbanceEntry> for WireDisturbance {
+    fn from(e: puma_model::disturbance::DisturbanceEntry) -> Self {
+        WireDisturbance(e)
+    }
+}
+
+impl From<WireDisturbance> for puma_model::disturbance::DisturbanceEntry {
+    fn from(w: WireDisturbance) -> Self {
+        w.0
+    }
 }
 
 /// What a [`PlantFault`] changes.

@@ -2,8 +2,8 @@
 //! (`--inject`, repeatable) and the same keys in a scenario's `[[fault]]` tables (with
 //! `kind = "..."`). Times are seconds of simulated time.
 
-use crate::disturbance::{DisturbanceEntry, ProfileKind, ALL_JOINTS};
 use crate::N_JOINTS;
+use puma_model::disturbance::{DisturbanceEntry, ProfileKind, ALL_JOINTS};
 use std::collections::BTreeMap;
 
 /// A fault could not be understood: names the key and what is accepted.

@@ -1,11 +1,11 @@
 //! Reference trajectories and the closed-form wrist kinematics (foundation issue, point 4).
 
-use proptest::prelude::*;
-use puma_shared::kinematics::{
+use puma_model::disturbance::unit_uniform;
+use puma_model::kinematics::{
     wrist_centre, wrist_centre_ik, wrist_kinematics, IkBranch, IkError, Sign,
 };
-use puma_shared::trajectory::{Butterfly, JointElliptic, Reference, TrajectoryError};
-use puma_shared::{Puma560, Vec3, Vec6};
+use puma_model::trajectory::{Butterfly, JointElliptic, Reference, TrajectoryError};
+use puma_model::{Puma560, Vec3, Vec6};
 
 fn branches() -> [IkBranch; 4] {
     [
@@ -32,40 +32,67 @@ fn lift(q: Vec3) -> Vec6 {
     Vec6::new(q.x, q.y, q.z, 0.0, 0.0, 0.0)
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(2000))]
+/// Seeded uniform samples from the model's own generator (see `physics.rs`).
+struct Sampler(u64);
 
-    /// IK then FK returns the point to 1e-10 m on every branch, for points the arm can reach.
-    #[test]
-    fn ik_then_fk_round_trip(q1 in -2.7f64..2.7, q2 in -0.7f64..3.8, q3 in -3.8f64..0.7) {
-        let model = Puma560::plant();
+impl Sampler {
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * unit_uniform(&mut self.0)
+    }
+}
+
+/// IK then FK returns the point to 1e-10 m on every branch, for points the arm can reach.
+#[test]
+fn ik_then_fk_round_trip() {
+    let model = Puma560::plant();
+    let mut rng = Sampler(0x5eed_0003);
+    for _ in 0..2000 {
+        let (q1, q2, q3) = (
+            rng.uniform(-2.7, 2.7),
+            rng.uniform(-0.7, 3.8),
+            rng.uniform(-3.8, 0.7),
+        );
         let p = wrist_centre(&model, &Vec6::new(q1, q2, q3, 0.0, 0.0, 0.0));
         for branch in branches() {
             let q = wrist_centre_ik(&model, &p, branch).unwrap();
             let back = wrist_centre(&model, &lift(q));
-            prop_assert!((back - p).norm() <= 1e-10, "{branch:?}: {:e}", (back - p).norm());
+            assert!(
+                (back - p).norm() <= 1e-10,
+                "{branch:?} at {p:?}: {:e}",
+                (back - p).norm()
+            );
         }
         // The closed-form position agrees with the DH chain.
         let wk = wrist_kinematics(&model, &Vec3::new(q1, q2, q3), &Vec3::zeros());
-        prop_assert!((wk.position - p).norm() <= 1e-14);
+        assert!((wk.position - p).norm() <= 1e-14, "at {p:?}");
     }
+}
 
-    /// Random points inside the workspace (not only images of joint samples) round-trip too.
-    #[test]
-    fn ik_round_trip_on_random_points(x in -0.85f64..0.85, y in -0.85f64..0.85, z in 0.3f64..1.5) {
-        let model = Puma560::plant();
-        let p = Vec3::new(x, y, z);
+/// Random points inside the workspace (not only images of joint samples) round-trip too.
+#[test]
+fn ik_round_trip_on_random_points() {
+    let model = Puma560::plant();
+    let mut rng = Sampler(0x5eed_0004);
+    for _ in 0..2000 {
+        let p = Vec3::new(
+            rng.uniform(-0.85, 0.85),
+            rng.uniform(-0.85, 0.85),
+            rng.uniform(0.3, 1.5),
+        );
         match wrist_centre_ik(&model, &p, IkBranch::default()) {
             Ok(q) => {
                 for branch in branches() {
                     let q = wrist_centre_ik(&model, &p, branch).unwrap();
-                    prop_assert!((wrist_centre(&model, &lift(q)) - p).norm() <= 1e-10);
+                    assert!(
+                        (wrist_centre(&model, &lift(q)) - p).norm() <= 1e-10,
+                        "at {p:?}"
+                    );
                 }
-                prop_assert!(q.iter().all(|v| v.is_finite()));
+                assert!(q.iter().all(|v| v.is_finite()), "at {p:?}");
             }
             // Unreachable points give an error, never NaN.
             Err(IkError::OutOfReach { .. }) | Err(IkError::InsideShoulderOffset { .. }) => {}
-            Err(e) => prop_assert!(false, "unexpected error {e}"),
+            Err(e) => panic!("at {p:?}: unexpected error {e}"),
         }
     }
 }
@@ -202,7 +229,7 @@ fn wrist_jacobian_and_its_derivative_match_finite_differences() {
             (fd - wk.jdot_qd).amax()
         );
         // The closed-form Jacobian is the first three columns of the geometric one (v rows).
-        let j6 = puma_shared::kinematics::jacobian(&model, &lift(q));
+        let j6 = puma_model::kinematics::jacobian(&model, &lift(q));
         assert!((j6.fixed_view::<3, 3>(0, 0) - wk.jacobian).amax() <= 1e-12);
     }
 }
@@ -215,12 +242,12 @@ fn the_urdf_chain_multiplies_to_the_dh_forward_kinematics() {
         Vec6::new(-2.0, 3.0, 0.5, -1.5, 1.2, 4.0),
         Vec6::zeros(),
     ] {
-        let chain = puma_shared::kinematics::urdf_chain(&model, &q);
-        let mut t = puma_shared::kinematics::Frame::identity();
+        let chain = puma_model::kinematics::urdf_chain(&model, &q);
+        let mut t = puma_model::kinematics::Frame::identity();
         for f in &chain {
             t = t.compose(f);
         }
-        let fk = puma_shared::kinematics::fkine(&model, &q);
+        let fk = puma_model::kinematics::fkine(&model, &q);
         assert!((t.to_homogeneous() - fk).amax() < 1e-14);
     }
 }
