@@ -28,31 +28,36 @@
 //! The initiator's thread gets its scheduling policy, affinity and PM QoS back after each entry.
 //!
 //! # Isolation and cleanup
-//! iceoryx2 resources use the prefix `pumabench_` (never the project's `puma_`) and a fresh
-//! service name per entry (pid, counter, time). Ports, services and nodes are dropped at the end
-//! of each entry; dead nodes of killed earlier benchmark runs are cleaned up by iceoryx2 at start.
+//! iceoryx2 resources come from the runtime's [`Topology`] with the prefix `pumabench_` (never
+//! the project's `puma_`), the namespace `pumabench/ipc` and a fresh run id per entry (pid and
+//! time). Ports, services and nodes are dropped at the end of each entry; dead nodes of
+//! killed earlier benchmark runs are cleaned up at start by the runtime's dead-node scan.
 //! Socket and pipe ends are inherited across `exec` (close-on-exec cleared in the child only)
-//! and their numbers passed on the command line. The echo gets `PR_SET_PDEATHSIG = SIGKILL`; a
-//! watchdog thread in the initiator kills it if the run stalls, and wakes the initiator.
+//! and their numbers passed on the command line ([`EchoArgs`], parsed by clap). The echo gets
+//! `PR_SET_PDEATHSIG = SIGKILL`; the runtime's [`Watchdog`], in the initiator, aborts the entry
+//! when the echo exits early, kills it if the run stalls, and wakes the initiator.
 
-use hdrhistogram::Histogram;
+use clap::Parser;
+use iceoryx2::node::Node;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as ps_factory};
+use puma_runtime::child::{parent_pid, Expiry, Watchdog};
 use puma_runtime::clock::monotonic_ns;
 use puma_runtime::messages::State;
 use puma_runtime::rt::{self, PmQosGuard, RtGranted, RtRequest};
+use puma_runtime::stats::LatencyHistogram;
+use puma_runtime::topology::{
+    config_with_prefix, quiet_iceoryx_logs, retry, scan_dead_nodes_with, Access, EventService,
+    EventSpec, Ipc, Pub, PubSub, PubSubSpec, Sub, Topology, TopologyError,
+};
 use std::fs::File;
 use std::io::{Read, Write};
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
 use std::os::unix::net::UnixStream;
 use std::os::unix::process::CommandExt;
 use std::process::{Child, Command, ExitStatus, Stdio};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{mpsc, Arc, Mutex};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// The hidden argument that marks the echo process (index 1 of its argument list).
@@ -64,6 +69,13 @@ const PAYLOAD_BYTES: usize = core::mem::size_of::<State>();
 const _: () = assert!(PAYLOAD_BYTES >= 28);
 /// iceoryx2 file-name prefix of the benchmark (distinct from the project's `puma_`).
 const PREFIX: &[u8] = b"pumabench_";
+/// Service namespace: `pumabench/ipc/<entry id>/<service>`.
+const NAMESPACE: &str = "pumabench/ipc";
+/// The services of an entry.
+const PING: &str = "ping";
+const PONG: &str = "pong";
+const PING_WAKE: &str = "ping-wake";
+const PONG_WAKE: &str = "pong-wake";
 /// Core of the initiator in `cross-core`.
 const CROSS_INITIATOR_CORE: usize = 0;
 /// Core of the echo (both placements) and of the initiator in `same-core`.
@@ -76,6 +88,23 @@ const HELLO_BIT: u64 = 1 << 63;
 const STOP_SEQ: u64 = u64::MAX;
 /// Subscriber buffer (and the service's maximum).
 const SUB_BUFFER: usize = 8;
+/// `ping` and `pong`: one publisher and one subscriber each; nodes: initiator, echo, watchdog.
+const PUBSUB: PubSubSpec = PubSubSpec {
+    max_publishers: 1,
+    max_subscribers: 1,
+    max_nodes: 3,
+    history_size: 0,
+    subscriber_max_buffer_size: SUB_BUFFER,
+    subscriber_max_borrowed_samples: 2,
+    safe_overflow: true,
+};
+/// `ping-wake` and `pong-wake`: iceoryx2's default event ids (not the roles' [`EventSpec::WAKE`]).
+const EVENTS: EventSpec = EventSpec {
+    max_notifiers: 2,
+    max_listeners: 1,
+    max_nodes: 3,
+    event_id_max_value: None,
+};
 /// How long the start-up handshake may take.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
 /// No message completed for this long: the run is aborted and the echo killed.
@@ -88,8 +117,6 @@ const ECHO_IDLE_TIMEOUT: Duration = Duration::from_secs(25);
 const EXIT_TIMEOUT: Duration = Duration::from_secs(5);
 /// Spinning receivers check their timeout every this many empty polls (a power of two).
 const SPIN_CHECK_EVERY: u32 = 256;
-/// Histogram range, ns (1 ns .. 100 s, 3 significant digits).
-const HIST_MAX_NS: u64 = 100_000_000_000;
 
 /// An IPC transport under test.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -125,6 +152,14 @@ impl Transport {
 
     fn from_name(s: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|t| t.name() == s)
+    }
+
+    /// clap's value parser.
+    fn parse(s: &str) -> Result<Self, String> {
+        Self::from_name(s).ok_or_else(|| {
+            let names: Vec<_> = Self::ALL.iter().map(|t| t.name()).collect();
+            format!("unknown transport {s:?} (one of {})", names.join(", "))
+        })
     }
 
     fn is_iceoryx2(self) -> bool {
@@ -172,7 +207,7 @@ impl std::fmt::Display for Placement {
 }
 
 /// Latency percentiles in microseconds (the same type every report of the project uses).
-pub use puma_supervisor::accounting::Percentiles;
+pub use puma_runtime::stats::Percentiles;
 
 /// The result of one transport in one placement.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -209,14 +244,9 @@ pub enum IpcError {
     /// The options cannot be run.
     #[error("invalid IPC benchmark options: {0}")]
     Options(String),
-    /// iceoryx2 refused an operation.
-    #[error("iceoryx2: {what}: {detail}")]
-    Iceoryx {
-        /// The operation.
-        what: String,
-        /// iceoryx2's error.
-        detail: String,
-    },
+    /// iceoryx2 refused an operation (or a name).
+    #[error(transparent)]
+    Topology(#[from] TopologyError),
     /// A system call failed.
     #[error("{what}: {source}")]
     Io {
@@ -240,17 +270,16 @@ pub enum IpcError {
     Args(String),
 }
 
-fn ice<E: core::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> IpcError {
-    let what = what.into();
-    move |e| IpcError::Iceoryx {
-        what,
-        detail: format!("{e:?}"),
-    }
+// Both build their message only on error: they sit on the measured paths.
+fn ice<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> IpcError {
+    move |e| TopologyError::iceoryx(what)(e).into()
 }
 
-fn io_err(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> IpcError {
-    let what = what.into();
-    move |source| IpcError::Io { what, source }
+fn io_err(what: &'static str) -> impl FnOnce(std::io::Error) -> IpcError {
+    move |source| IpcError::Io {
+        what: what.into(),
+        source,
+    }
 }
 
 /// The real-time knobs granted to both processes of one entry (see [`last_rt_granted`]).
@@ -272,7 +301,6 @@ pub struct RtReport {
 }
 
 static LAST_REPORTS: Mutex<Vec<RtReport>> = Mutex::new(Vec::new());
-static RUN_COUNTER: AtomicU64 = AtomicU64::new(0);
 
 /// The real-time knobs granted in each entry of the last [`run`] (empty before the first).
 pub fn last_rt_granted() -> Vec<RtReport> {
@@ -292,13 +320,6 @@ struct Msg {
     t_echo_ns: u64,
     /// The echo's [`RtGranted::to_bits`].
     rt_bits: u32,
-}
-
-/// A state sample of zeros.
-fn blank_state() -> State {
-    // SAFETY: `State` is a `#[repr(C)]` `ZeroCopySend` sample made of integers and floats only
-    // (self-contained, no pointers, no enums), for which all-zero bytes are a valid value.
-    unsafe { core::mem::MaybeUninit::<State>::zeroed().assume_init() }
 }
 
 impl Msg {
@@ -340,468 +361,313 @@ impl Msg {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Statistics
-
-fn new_histogram() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, HIST_MAX_NS, 3).expect("valid histogram bounds")
-}
-
-/// Percentiles of a histogram of nanoseconds, in microseconds.
-fn percentiles_us(h: &Histogram<u64>) -> Percentiles {
-    if h.is_empty() {
-        return Percentiles::default();
-    }
-    let us = |ns: u64| ns as f64 / 1000.0;
-    Percentiles {
-        p50: us(h.value_at_quantile(0.5)),
-        p90: us(h.value_at_quantile(0.9)),
-        p99: us(h.value_at_quantile(0.99)),
-        p999: us(h.value_at_quantile(0.999)),
-        max: us(h.max()),
-        count: h.len(),
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
 // The echo's command line
 
-/// Everything the echo process needs, passed as `ECHO_ARG --key value ...`.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// Everything the echo process needs: `puma-bench __ipc-echo --transport ... [--core N] ...`
+/// ([`ECHO_ARG`] in the place of the program name), built by [`EchoArgs::to_args`].
+#[derive(Debug, Clone, PartialEq, Eq, Parser)]
+#[command(name = ECHO_ARG, about = "(internal) The echo process of `puma-bench ipc`")]
 struct EchoArgs {
+    /// The transport to echo.
+    #[arg(long, value_parser = Transport::parse)]
     transport: Transport,
     /// Pin to this core.
+    #[arg(long)]
     core: Option<usize>,
     /// SCHED_FIFO priority.
+    #[arg(long)]
     fifo: Option<i32>,
     /// Hold /dev/cpu_dma_latency at 0.
+    #[arg(long)]
     pm_qos: bool,
     /// sched_yield on every empty poll (busy-poll).
+    #[arg(long = "yield")]
     yield_spin: bool,
-    /// iceoryx2 service base name.
-    name: Option<String>,
-    /// Inherited (read, write) descriptors (socket: the same one twice).
+    /// The entry's id, which names its iceoryx2 services (iceoryx2 transports).
+    #[arg(long)]
+    run_id: Option<String>,
+    /// Inherited descriptors `R,W` (socket: the same one twice; socket and pipe).
+    #[arg(long, value_parser = parse_fds)]
     fds: Option<(RawFd, RawFd)>,
     /// Exit at once if this is no longer the parent.
+    #[arg(long)]
     parent_pid: Option<u32>,
     /// A spinning echo gives up after this long without a message, ms.
+    #[arg(long, default_value_t = ECHO_IDLE_TIMEOUT.as_millis() as u64)]
     idle_timeout_ms: u64,
 }
 
+fn parse_fds(v: &str) -> Result<(RawFd, RawFd), String> {
+    let bad = || format!("expected R,W, got {v:?}");
+    let (r, w) = v.split_once(',').ok_or_else(bad)?;
+    Ok((r.parse().map_err(|_| bad())?, w.parse().map_err(|_| bad())?))
+}
+
 impl EchoArgs {
+    /// The echo's arguments, [`ECHO_ARG`] first.
     fn to_args(&self) -> Vec<String> {
         let mut a = vec![
             ECHO_ARG.to_string(),
             "--transport".into(),
             self.transport.name().into(),
-            "--core".into(),
-            self.core.map_or("none".into(), |c| c.to_string()),
-            "--fifo".into(),
-            self.fifo.map_or("none".into(), |p| p.to_string()),
-            "--pm-qos".into(),
-            u8::from(self.pm_qos).to_string(),
-            "--yield".into(),
-            u8::from(self.yield_spin).to_string(),
             "--idle-timeout-ms".into(),
             self.idle_timeout_ms.to_string(),
         ];
-        if let Some(n) = &self.name {
-            a.extend(["--name".into(), n.clone()]);
+        for (flag, v) in [
+            ("--core", self.core.map(|c| c.to_string())),
+            ("--fifo", self.fifo.map(|p| p.to_string())),
+            ("--run-id", self.run_id.clone()),
+            ("--fds", self.fds.map(|(r, w)| format!("{r},{w}"))),
+            ("--parent-pid", self.parent_pid.map(|p| p.to_string())),
+        ] {
+            if let Some(v) = v {
+                a.extend([flag.to_string(), v]);
+            }
         }
-        if let Some((r, w)) = self.fds {
-            a.extend(["--fds".into(), format!("{r},{w}")]);
-        }
-        if let Some(p) = self.parent_pid {
-            a.extend(["--parent-pid".into(), p.to_string()]);
+        for (on, flag) in [(self.pm_qos, "--pm-qos"), (self.yield_spin, "--yield")] {
+            if on {
+                a.push(flag.to_string());
+            }
         }
         a
     }
 
-    /// Parse the arguments after [`ECHO_ARG`].
-    fn parse(args: &[String]) -> Result<Self, IpcError> {
-        fn num<T: std::str::FromStr>(key: &str, v: &str) -> Result<T, IpcError> {
-            v.parse()
-                .map_err(|_| IpcError::Args(format!("{key}: not a number: {v:?}")))
+    /// Parse `argv` ([`ECHO_ARG`] first) and check that the transport has what it needs.
+    fn from_argv(argv: &[String]) -> Result<Self, IpcError> {
+        let a = EchoArgs::try_parse_from(argv).map_err(|e| IpcError::Args(e.to_string()))?;
+        if a.transport.is_iceoryx2() && a.run_id.is_none() {
+            return Err(IpcError::Args("--run-id missing".into()));
         }
-        fn opt_num<T: std::str::FromStr>(key: &str, v: &str) -> Result<Option<T>, IpcError> {
-            if v == "none" {
-                Ok(None)
-            } else {
-                num(key, v).map(Some)
-            }
-        }
-        fn flag(key: &str, v: &str) -> Result<bool, IpcError> {
-            match v {
-                "0" => Ok(false),
-                "1" => Ok(true),
-                _ => Err(IpcError::Args(format!("{key}: expected 0 or 1, got {v:?}"))),
-            }
-        }
-        let mut transport = None;
-        let mut out = EchoArgs {
-            transport: Transport::Pipe,
-            core: None,
-            fifo: None,
-            pm_qos: false,
-            yield_spin: false,
-            name: None,
-            fds: None,
-            parent_pid: None,
-            idle_timeout_ms: ECHO_IDLE_TIMEOUT.as_millis() as u64,
-        };
-        let mut it = args.iter();
-        while let Some(key) = it.next() {
-            let v = it
-                .next()
-                .ok_or_else(|| IpcError::Args(format!("{key}: missing value")))?;
-            match key.as_str() {
-                "--transport" => {
-                    transport = Some(
-                        Transport::from_name(v)
-                            .ok_or_else(|| IpcError::Args(format!("unknown transport {v:?}")))?,
-                    )
-                }
-                "--core" => out.core = opt_num(key, v)?,
-                "--fifo" => out.fifo = opt_num(key, v)?,
-                "--pm-qos" => out.pm_qos = flag(key, v)?,
-                "--yield" => out.yield_spin = flag(key, v)?,
-                "--idle-timeout-ms" => out.idle_timeout_ms = num(key, v)?,
-                "--name" => out.name = Some(v.clone()),
-                "--fds" => {
-                    let (r, w) = v
-                        .split_once(',')
-                        .ok_or_else(|| IpcError::Args(format!("--fds: expected R,W, got {v:?}")))?;
-                    out.fds = Some((num(key, r)?, num(key, w)?));
-                }
-                "--parent-pid" => out.parent_pid = Some(num(key, v)?),
-                _ => return Err(IpcError::Args(format!("unknown argument {key:?}"))),
-            }
-        }
-        out.transport = transport.ok_or_else(|| IpcError::Args("--transport missing".into()))?;
-        if out.transport.is_iceoryx2() && out.name.is_none() {
-            return Err(IpcError::Args("--name missing".into()));
-        }
-        if !out.transport.is_iceoryx2() && out.fds.is_none() {
+        if !a.transport.is_iceoryx2() && a.fds.is_none() {
             return Err(IpcError::Args("--fds missing".into()));
         }
-        Ok(out)
+        Ok(a)
     }
 }
 
 // ---------------------------------------------------------------------------------------------
-// iceoryx2 plumbing
+// iceoryx2 plumbing: the runtime's topology with the benchmark's prefix and namespace
 
-type Ipc = ipc::Service;
-type PubSubService = ps_factory::PortFactory<Ipc, State, ()>;
-type EventService = event_factory::PortFactory<Ipc>;
-
-fn bench_config() -> Result<Config, IpcError> {
-    let mut cfg = Config::global_config().clone();
-    cfg.global.prefix = FileName::new(PREFIX).map_err(ice("config prefix"))?;
-    Ok(cfg)
+/// The services of entry `id`: `pumabench/ipc/<id>/{ping,pong,ping-wake,pong-wake}`.
+fn topology(id: &str) -> Result<Topology, IpcError> {
+    Ok(Topology::builder()
+        .prefix(PREFIX)
+        .namespace(NAMESPACE)
+        .run_id(id)
+        .create()?)
 }
 
-fn make_node(cfg: &Config, name: &str) -> Result<Node<Ipc>, IpcError> {
-    let node_name = NodeName::new(name).map_err(ice(format!("node name {name}")))?;
-    NodeBuilder::new()
-        .name(&node_name)
-        .config(cfg)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<Ipc>()
-        .map_err(ice(format!("creating node {name}")))
+/// `create` in the initiator, `open` in the echo and the watchdog.
+fn pubsub(
+    topo: &Topology,
+    node: &Node<Ipc>,
+    name: &str,
+    access: Access,
+) -> Result<PubSub<State>, TopologyError> {
+    topo.pubsub_service(node, name, &PUBSUB, access)
 }
 
-fn service_name(s: &str) -> Result<ServiceName, IpcError> {
-    ServiceName::new(s).map_err(ice(format!("service name {s}")))
-}
-
-/// The services of one entry; `create` in the initiator, `open` in the echo.
-fn pubsub(node: &Node<Ipc>, name: &str, create: bool) -> Result<PubSubService, IpcError> {
-    let sn = service_name(name)?;
-    let b = node.service_builder(&sn).publish_subscribe::<State>();
-    if create {
-        b.max_publishers(1)
-            .max_subscribers(1)
-            .max_nodes(3)
-            .history_size(0)
-            .subscriber_max_buffer_size(SUB_BUFFER)
-            .subscriber_max_borrowed_samples(2)
-            .enable_safe_overflow(true)
-            .create()
-            .map_err(ice(format!("creating service {name}")))
-    } else {
-        b.open().map_err(ice(format!("opening service {name}")))
-    }
-}
-
-fn event(node: &Node<Ipc>, name: &str, create: bool) -> Result<EventService, IpcError> {
-    let sn = service_name(name)?;
-    let b = node.service_builder(&sn).event();
-    if create {
-        b.max_notifiers(2)
-            .max_listeners(1)
-            .max_nodes(3)
-            .create()
-            .map_err(ice(format!("creating service {name}")))
-    } else {
-        b.open().map_err(ice(format!("opening service {name}")))
-    }
-}
-
-/// Retry `f` with back-off until it succeeds or `timeout` passes.
-fn retry<T>(timeout: Duration, mut f: impl FnMut() -> Result<T, IpcError>) -> Result<T, IpcError> {
-    let start = Instant::now();
-    let mut wait = Duration::from_millis(1);
-    loop {
-        match f() {
-            Ok(v) => return Ok(v),
-            Err(e) if start.elapsed() >= timeout => return Err(e),
-            Err(_) => {
-                std::thread::sleep(wait);
-                wait = (wait * 2).min(Duration::from_millis(50));
-            }
-        }
-    }
-}
-
-struct ServiceNames {
-    ping: String,
-    pong: String,
-    ping_wake: String,
-    pong_wake: String,
-}
-
-impl ServiceNames {
-    fn new(base: &str) -> Self {
-        ServiceNames {
-            ping: format!("{base}/ping"),
-            pong: format!("{base}/pong"),
-            ping_wake: format!("{base}/ping-wake"),
-            pong_wake: format!("{base}/pong-wake"),
-        }
-    }
-}
-
-/// iceoryx2's own cleanup of dead nodes (and their services) under the benchmark prefix.
-fn cleanup_dead_nodes(cfg: &Config) {
-    let _ = Node::<Ipc>::list(cfg, |state| {
-        if let NodeState::Dead(view) = state {
-            let _ = view.try_remove_stale_resources();
-        }
-        CallbackProgression::Continue
-    });
+fn event(
+    topo: &Topology,
+    node: &Node<Ipc>,
+    name: &str,
+    access: Access,
+) -> Result<EventService, TopologyError> {
+    topo.event_service(node, name, &EVENTS, access)
 }
 
 // ---------------------------------------------------------------------------------------------
-// Shared between the initiator's main thread and its watchdog
+// The echo process and its watchdog
 
+/// Set by the watchdog: the initiator stops waiting.
 #[derive(Default)]
 struct Control {
-    /// Set by the watchdog: stop waiting, the echo is gone or the run stalled.
     abort: AtomicBool,
-    /// Set by the main thread before it stops the echo (its exit is expected from now on).
-    finishing: AtomicBool,
-    /// Set with `finishing` on error paths: kill the echo at once.
-    kill_now: AtomicBool,
-    /// Round trips completed.
-    progress: AtomicU64,
     /// Why the watchdog aborted.
     reason: Mutex<Option<String>>,
 }
 
+/// The watchdog's reason when the echo exited by itself (its status follows once reaped).
+const EXITED_EARLY: &str = "exited early";
+
 impl Control {
-    fn aborted(&self) -> Option<IpcError> {
+    fn set_abort(&self, reason: String) {
+        if let Ok(mut r) = self.reason.lock() {
+            *r = Some(reason);
+        }
+        self.abort.store(true, Ordering::SeqCst);
+    }
+
+    fn reason(&self) -> Option<String> {
         self.abort.load(Ordering::Relaxed).then(|| {
-            IpcError::Echo(
-                self.reason
-                    .lock()
-                    .ok()
-                    .and_then(|r| r.clone())
-                    .unwrap_or_else(|| "aborted".into()),
-            )
+            self.reason
+                .lock()
+                .ok()
+                .and_then(|r| r.clone())
+                .unwrap_or_else(|| "aborted".into())
         })
+    }
+
+    fn aborted(&self) -> Option<IpcError> {
+        self.reason().map(IpcError::Echo)
     }
 }
 
-struct WatchdogOutcome {
+/// The watchdog's way to wake an initiator blocked in `Listener::blocking_wait`: the `pong-wake`
+/// service, opened by a node of its own before the entry starts; the notifier is made in the
+/// watchdog's thread when it fires (an `ipc::Service` port stays in its thread).
+struct Waker {
+    // Drops before its node.
+    service: EventService,
+    _node: Node<Ipc>,
+}
+
+impl Waker {
+    fn open(topo: &Topology) -> Result<Self, IpcError> {
+        let node = topo.named_node("pumabench-ipc-watchdog")?;
+        let service = event(topo, &node, PONG_WAKE, Access::Open)?;
+        Ok(Waker {
+            service,
+            _node: node,
+        })
+    }
+
+    fn wake(&self) {
+        if let Ok(n) = Topology::notifier(&self.service) {
+            let _ = n.notify();
+        }
+    }
+}
+
+/// How the echo ended.
+struct EchoExit {
     status: Option<ExitStatus>,
-    /// Why the watchdog aborted the run (None: it did not).
-    reason: Option<String>,
-    /// The watchdog killed the echo (the status is then its doing).
+    /// [`Echo::finish`] killed it (the status is then its doing).
     killed: bool,
 }
 
-/// Owns the echo process: detects its early exit and stalls, kills and reaps it.
-struct Watchdog {
-    ctl: Arc<Control>,
-    handle: Option<std::thread::JoinHandle<WatchdogOutcome>>,
+/// The echo process of one entry, watched by the runtime's [`Watchdog`] (fed with each round
+/// trip): the watchdog aborts the entry when the echo exits early, and kills it when no round
+/// trip completed for [`STALL_TIMEOUT`]; then it wakes the initiator (event transport; a
+/// socket or pipe read sees EOF). Dropping it kills and reaps the echo.
+struct Echo {
+    child: Child,
+    watchdog: Option<Watchdog>,
 }
 
-impl Watchdog {
-    /// Start watching `child`. With `wake`, the watchdog opens that event service and notifies
-    /// it when it aborts, so an initiator blocked in `Listener::blocking_wait` wakes up.
+impl Echo {
     fn start(
-        child: Child,
-        ctl: Arc<Control>,
-        wake: Option<(Config, String, String)>,
+        args: &EchoArgs,
+        inherit: &[RawFd],
+        ctl: &Arc<Control>,
+        waker: Option<Waker>,
     ) -> Result<Self, IpcError> {
-        let (ready_tx, ready_rx) = mpsc::channel::<Result<(), IpcError>>();
-        let c = ctl.clone();
-        let handle = std::thread::Builder::new()
-            .name("ipc-watchdog".into())
-            .spawn(move || watchdog_thread(child, c, wake, ready_tx))
-            .map_err(io_err("spawning the watchdog thread"))?;
-        let mut wd = Watchdog {
-            ctl,
-            handle: Some(handle),
+        let mut echo = Echo {
+            child: spawn_echo(args, inherit)?,
+            watchdog: None,
         };
-        match ready_rx.recv_timeout(CONNECT_TIMEOUT) {
-            Ok(Ok(())) => Ok(wd),
-            Ok(Err(e)) => {
-                wd.stop_now();
-                Err(e)
-            }
-            Err(_) => {
-                wd.stop_now();
-                Err(IpcError::Timeout("the watchdog did not start".into()))
-            }
+        let pid = echo.child.id();
+        let ctl = ctl.clone();
+        echo.watchdog = Some(
+            Watchdog::builder("puma-bench ipc")
+                .child(pid)
+                .timeout(STALL_TIMEOUT)
+                .armed()
+                // Never compete with the measured threads at their priority.
+                .normal_scheduling()
+                .on_expiry(move |e| {
+                    let reason = match e {
+                        Expiry::Idle { .. } => {
+                            // Kill first: a blocked socket/pipe read then sees EOF.
+                            // SAFETY: a plain kill(2); the pid is still our unreaped child (the
+                            // watchdog is stopped before the echo is reaped).
+                            unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+                            format!(
+                                "no round trip completed for {} s; killed it",
+                                STALL_TIMEOUT.as_secs()
+                            )
+                        }
+                        _ => EXITED_EARLY.to_string(),
+                    };
+                    ctl.set_abort(reason);
+                    if let Some(w) = &waker {
+                        w.wake();
+                    }
+                })
+                .spawn()
+                .map_err(io_err("spawning the watchdog thread"))?,
+        );
+        Ok(echo)
+    }
+
+    /// A round trip completed.
+    #[inline]
+    fn feed(&self, now_ns: u64) {
+        if let Some(w) = &self.watchdog {
+            w.feed(now_ns);
         }
     }
 
-    fn join(&mut self) -> WatchdogOutcome {
-        self.handle
-            .take()
-            .and_then(|h| h.join().ok())
-            .unwrap_or(WatchdogOutcome {
-                status: None,
-                reason: Some("watchdog thread panicked".into()),
-                killed: false,
-            })
-    }
-
-    /// The echo is expected to exit now: wait for it (killed after [`EXIT_TIMEOUT`]).
-    fn finish(mut self) -> WatchdogOutcome {
-        self.ctl.finishing.store(true, Ordering::SeqCst);
-        self.join()
-    }
-
-    /// Kill the echo at once and reap it.
-    fn stop_now(&mut self) -> WatchdogOutcome {
-        self.ctl.kill_now.store(true, Ordering::SeqCst);
-        self.ctl.finishing.store(true, Ordering::SeqCst);
-        self.join()
-    }
-}
-
-impl Drop for Watchdog {
-    fn drop(&mut self) {
-        if self.handle.is_some() {
-            self.stop_now();
+    /// Stop watching (the echo's exit is expected from now on).
+    fn stop_watching(&mut self) {
+        if let Some(w) = self.watchdog.take() {
+            w.stop();
         }
     }
-}
 
-fn watchdog_thread(
-    mut child: Child,
-    ctl: Arc<Control>,
-    wake: Option<(Config, String, String)>,
-    ready: mpsc::Sender<Result<(), IpcError>>,
-) -> WatchdogOutcome {
-    // Never compete with the measured threads at their priority.
-    rt::reset_to_normal_scheduling();
-    let exited = |status: ExitStatus, reason: Option<String>| WatchdogOutcome {
-        status: Some(status),
-        reason,
-        killed: false,
-    };
-    let kill = |child: &mut Child, reason: Option<String>| {
-        let _ = child.kill();
-        WatchdogOutcome {
-            status: child.wait().ok(),
-            reason,
-            killed: true,
-        }
-    };
-    // Tuple order: the notifier drops before its service and node.
-    let waker: Option<(Notifier<Ipc>, EventService, Node<Ipc>)> = match wake {
-        None => None,
-        Some((cfg, node_name, svc)) => {
-            let r = make_node(&cfg, &node_name).and_then(|node| {
-                let s = event(&node, &svc, false)?;
-                let n = s
-                    .notifier_builder()
-                    .create()
-                    .map_err(ice("creating the watchdog's notifier"))?;
-                Ok((n, s, node))
-            });
-            match r {
-                Ok(w) => Some(w),
-                Err(e) => {
-                    let _ = ready.send(Err(e));
-                    return kill(&mut child, None);
+    /// Stop watching, then wait for the echo to exit: at most [`EXIT_TIMEOUT`], or with
+    /// `kill_now` not at all, before killing it.
+    fn finish(&mut self, kill_now: bool) -> EchoExit {
+        self.stop_watching();
+        let deadline = Instant::now()
+            + if kill_now {
+                Duration::ZERO
+            } else {
+                EXIT_TIMEOUT
+            };
+        loop {
+            match self.child.try_wait() {
+                Ok(Some(status)) => {
+                    return EchoExit {
+                        status: Some(status),
+                        killed: false,
+                    }
+                }
+                Ok(None) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                _ => {
+                    let _ = self.child.kill();
+                    return EchoExit {
+                        status: self.child.wait().ok(),
+                        killed: true,
+                    };
                 }
             }
         }
-    };
-    let _ = ready.send(Ok(()));
-    let abort = |reason: String| {
-        if let Ok(mut r) = ctl.reason.lock() {
-            *r = Some(reason.clone());
-        }
-        ctl.abort.store(true, Ordering::SeqCst);
-        if let Some((n, _, _)) = &waker {
-            let _ = n.notify();
-        }
-        Some(reason)
-    };
-    let mut last_progress = 0;
-    let mut last_change = Instant::now();
-    while !ctl.finishing.load(Ordering::SeqCst) {
-        std::thread::sleep(Duration::from_millis(10));
-        match child.try_wait() {
-            Ok(Some(status)) if ctl.finishing.load(Ordering::SeqCst) => {
-                return exited(status, None);
-            }
-            Ok(Some(status)) => {
-                return exited(status, abort(format!("exited early ({status})")));
-            }
-            Ok(None) => {}
-            Err(e) => {
-                let reason = abort(format!("cannot watch it: {e}"));
-                return kill(&mut child, reason);
-            }
-        }
-        let p = ctl.progress.load(Ordering::Relaxed);
-        if p != last_progress {
-            last_progress = p;
-            last_change = Instant::now();
-        } else if last_change.elapsed() > STALL_TIMEOUT {
-            // Kill first: a blocked socket/pipe read then sees EOF.
-            let reason = format!(
-                "no round trip completed for {} s after {p}; killed it",
-                STALL_TIMEOUT.as_secs()
-            );
-            let mut out = kill(&mut child, None);
-            out.reason = abort(reason);
-            return out;
-        }
     }
-    let deadline = Instant::now() + EXIT_TIMEOUT;
-    loop {
-        match child.try_wait() {
-            Ok(Some(status)) => return exited(status, None),
-            Ok(None) if !ctl.kill_now.load(Ordering::SeqCst) && Instant::now() < deadline => {
-                std::thread::sleep(Duration::from_millis(1));
-            }
-            _ => {
-                let reason = (!ctl.kill_now.load(Ordering::SeqCst)).then(|| {
-                    format!(
-                        "did not exit within {} s of the stop message; killed it",
-                        EXIT_TIMEOUT.as_secs()
-                    )
-                });
-                return kill(&mut child, reason);
-            }
-        }
+}
+
+impl Drop for Echo {
+    fn drop(&mut self) {
+        // A no-op once reaped (the child keeps its status).
+        self.finish(true);
+    }
+}
+
+/// The error of an entry that failed with `e`, told with what the watchdog saw and how the echo
+/// ended.
+fn failure(e: IpcError, ctl: &Control, exit: &EchoExit) -> IpcError {
+    let status = exit.status.filter(|_| !exit.killed);
+    let reason = ctl.reason().map(|r| match status {
+        Some(s) if r == EXITED_EARLY => format!("{r} ({s})"),
+        _ => r,
+    });
+    match (reason, status) {
+        (Some(r), _) if matches!(e, IpcError::Echo(_)) => IpcError::Echo(r),
+        (Some(r), _) => IpcError::Echo(format!("{r}; then: {e}")),
+        (None, Some(s)) if !s.success() => IpcError::Echo(format!("exited ({s}); then: {e}")),
+        (None, _) => e,
     }
 }
 
@@ -871,13 +737,13 @@ trait Link {
 
 /// Initiator ports; fields drop in order: ports, services, node.
 struct IoxLink {
-    tx: Publisher<Ipc, State, ()>,
-    rx: Subscriber<Ipc, State, ()>,
+    tx: Pub<State>,
+    rx: Sub<State>,
     /// (ping-wake notifier, pong-wake listener) for the event transport.
     wake: Option<(Notifier<Ipc>, Listener<Ipc>)>,
     _services: (
-        PubSubService,
-        PubSubService,
+        PubSub<State>,
+        PubSub<State>,
         Option<(EventService, EventService)>,
     ),
     _node: Node<Ipc>,
@@ -886,43 +752,24 @@ struct IoxLink {
 }
 
 impl IoxLink {
-    fn create(
-        cfg: &Config,
-        id: &str,
-        names: &ServiceNames,
-        with_events: bool,
-        yield_spin: bool,
-    ) -> Result<Self, IpcError> {
-        let node = make_node(cfg, &format!("pumabench-ipc-initiator/{id}"))?;
-        let ping = pubsub(&node, &names.ping, true)?;
-        let pong = pubsub(&node, &names.pong, true)?;
+    fn create(topo: &Topology, with_events: bool, yield_spin: bool) -> Result<Self, IpcError> {
+        let node = topo.named_node("pumabench-ipc-initiator")?;
+        let ping = pubsub(topo, &node, PING, Access::Create)?;
+        let pong = pubsub(topo, &node, PONG, Access::Create)?;
         let events = if with_events {
             Some((
-                event(&node, &names.ping_wake, true)?,
-                event(&node, &names.pong_wake, true)?,
+                event(topo, &node, PING_WAKE, Access::Create)?,
+                event(topo, &node, PONG_WAKE, Access::Create)?,
             ))
         } else {
             None
         };
-        let tx = ping
-            .publisher_builder()
-            .create()
-            .map_err(ice("creating the ping publisher"))?;
-        let rx = pong
-            .subscriber_builder()
-            .buffer_size(SUB_BUFFER)
-            .create()
-            .map_err(ice("creating the pong subscriber"))?;
+        let tx = Topology::publisher(&ping)?;
+        let rx = Topology::subscriber(&pong, SUB_BUFFER)?;
         let wake = match &events {
             Some((ping_wake, pong_wake)) => Some((
-                ping_wake
-                    .notifier_builder()
-                    .create()
-                    .map_err(ice("creating the ping-wake notifier"))?,
-                pong_wake
-                    .listener_builder()
-                    .create()
-                    .map_err(ice("creating the pong-wake listener"))?,
+                Topology::notifier(ping_wake)?,
+                Topology::listener(pong_wake)?,
             )),
             None => None,
         };
@@ -933,7 +780,7 @@ impl IoxLink {
             _services: (ping, pong, events),
             _node: node,
             yield_spin,
-            out: blank_state(),
+            out: State::zeroed(0),
         })
     }
 
@@ -1125,15 +972,6 @@ fn new_pipe() -> Result<(OwnedFd, OwnedFd), IpcError> {
 // ---------------------------------------------------------------------------------------------
 // One entry
 
-fn fresh_id() -> String {
-    let n = RUN_COUNTER.fetch_add(1, Ordering::Relaxed);
-    format!(
-        "{}-{n}-{:x}",
-        std::process::id(),
-        monotonic_ns() & 0xffff_ffff
-    )
-}
-
 fn spawn_echo(args: &EchoArgs, inherit: &[RawFd]) -> Result<Child, IpcError> {
     let exe = std::env::current_exe().map_err(io_err("locating the benchmark binary"))?;
     let mut cmd = Command::new(exe);
@@ -1166,12 +1004,11 @@ fn spawn_echo(args: &EchoArgs, inherit: &[RawFd]) -> Result<Child, IpcError> {
 }
 
 fn run_one(
-    cfg: &Config,
     transport: Transport,
     placement: Placement,
     opts: &IpcOptions,
 ) -> Result<(IpcEntry, RtReport), IpcError> {
-    let id = fresh_id();
+    let id = Topology::fresh_run_id();
     let (init_core, echo_core) = placement.cores();
     let available = core_affinity::get_core_ids().unwrap_or_default();
     let pinned = [init_core, echo_core]
@@ -1180,15 +1017,14 @@ fn run_one(
     let busy = transport == Transport::Iceoryx2BusyPoll;
     let yield_spin = busy && (placement == Placement::SameCore || !pinned);
     let fifo = (opts.rt && !busy).then_some(FIFO_PRIORITY);
-    let base = format!("pumabench/ipc/{id}");
-    let names = ServiceNames::new(&base);
+    let topo = topology(&id)?;
     let mut echo_args = EchoArgs {
         transport,
         core: pinned.then_some(echo_core),
         fifo,
         pm_qos: opts.rt,
         yield_spin,
-        name: None,
+        run_id: None,
         fds: None,
         parent_pid: Some(std::process::id()),
         idle_timeout_ms: ECHO_IDLE_TIMEOUT.as_millis() as u64,
@@ -1206,56 +1042,51 @@ fn run_one(
     let (initiator, echo_bits, one_way, round_trip) = match transport {
         Transport::Iceoryx2BusyPoll | Transport::Iceoryx2Event => {
             let with_events = transport == Transport::Iceoryx2Event;
-            let link = IoxLink::create(cfg, &id, &names, with_events, yield_spin)?;
-            echo_args.name = Some(base.clone());
-            let child = spawn_echo(&echo_args, &[])?;
-            let wake = with_events.then(|| {
-                (
-                    cfg.clone(),
-                    format!("pumabench-ipc-watchdog/{id}"),
-                    names.pong_wake.clone(),
-                )
-            });
-            let wd = Watchdog::start(child, ctl.clone(), wake)?;
-            drive(link, wd, &ctl, opts, &initiator_req)?
+            let link = IoxLink::create(&topo, with_events, yield_spin)?;
+            echo_args.run_id = Some(id.clone());
+            let waker = if with_events {
+                Some(Waker::open(&topo)?)
+            } else {
+                None
+            };
+            let echo = Echo::start(&echo_args, &[], &ctl, waker)?;
+            drive(link, echo, &ctl, opts, &initiator_req)?
         }
         Transport::UnixSocket => {
             let (ours, theirs) = UnixStream::pair().map_err(io_err("socketpair"))?;
             let fd = theirs.as_raw_fd();
             echo_args.fds = Some((fd, fd));
-            let child = spawn_echo(&echo_args, &[fd])?;
+            let echo = Echo::start(&echo_args, &[fd], &ctl, None)?;
             drop(theirs);
-            let wd = Watchdog::start(child, ctl.clone(), None)?;
             let w = ours.try_clone().map_err(io_err("dup"))?;
             let link = StreamLink {
                 r: File::from(OwnedFd::from(ours)),
                 w: Some(File::from(OwnedFd::from(w))),
                 buf: [0; PAYLOAD_BYTES],
             };
-            drive(link, wd, &ctl, opts, &initiator_req)?
+            drive(link, echo, &ctl, opts, &initiator_req)?
         }
         Transport::Pipe => {
             let (ping_r, ping_w) = new_pipe()?;
             let (pong_r, pong_w) = new_pipe()?;
             let fds = (ping_r.as_raw_fd(), pong_w.as_raw_fd());
             echo_args.fds = Some(fds);
-            let child = spawn_echo(&echo_args, &[fds.0, fds.1])?;
+            let echo = Echo::start(&echo_args, &[fds.0, fds.1], &ctl, None)?;
             drop((ping_r, pong_w));
-            let wd = Watchdog::start(child, ctl.clone(), None)?;
             let link = StreamLink {
                 r: File::from(pong_r),
                 w: Some(File::from(ping_w)),
                 buf: [0; PAYLOAD_BYTES],
             };
-            drive(link, wd, &ctl, opts, &initiator_req)?
+            drive(link, echo, &ctl, opts, &initiator_req)?
         }
     };
     Ok((
         IpcEntry {
             transport,
             placement,
-            one_way_us: percentiles_us(&one_way),
-            round_trip_us: percentiles_us(&round_trip),
+            one_way_us: one_way.percentiles(),
+            round_trip_us: round_trip.percentiles(),
         },
         RtReport {
             transport,
@@ -1268,48 +1099,45 @@ fn run_one(
     ))
 }
 
-/// The initiator's part of one entry once the echo runs: its RT knobs (the child and the
+/// The initiator's part of one entry once the echo runs: its RT knobs (the echo and the
 /// watchdog exist already, so they do not inherit them), the measurement, the stop, the echo's
 /// exit. Returns the initiator's knobs, the echo's RT bits and the histograms.
 fn drive<L: Link>(
     mut link: L,
-    watchdog: Watchdog,
+    mut echo: Echo,
     ctl: &Control,
     opts: &IpcOptions,
     req: &RtRequest,
-) -> Result<(RtGranted, u32, Histogram<u64>, Histogram<u64>), IpcError> {
+) -> Result<(RtGranted, u32, LatencyHistogram, LatencyHistogram), IpcError> {
     let saved = ThreadSched::save();
     let (initiator, pm_qos, _warnings) = rt::apply(req, "ipc initiator");
     let scope = RtScope {
         saved,
         _pm_qos: pm_qos,
     };
-    let result = measure(&mut link, opts, ctl);
+    let result = measure(&mut link, opts, ctl, &echo);
     drop(scope);
     let (echo_bits, one_way, round_trip) = match result {
         Ok(v) => v,
         Err(e) => {
-            let mut wd = watchdog;
-            let outcome = wd.stop_now();
+            let exit = echo.finish(true);
             drop(link);
-            return Err(match (outcome.reason, outcome.status) {
-                (_, _) if matches!(e, IpcError::Echo(_)) => e,
-                (Some(reason), _) => IpcError::Echo(format!("{reason}; then: {e}")),
-                (None, Some(status)) if !outcome.killed && !status.success() => {
-                    IpcError::Echo(format!("exited ({status}); then: {e}"))
-                }
-                (None, _) => e,
-            });
+            return Err(failure(e, ctl, &exit));
         }
     };
-    let stopped = link.stop();
-    let outcome = watchdog.finish();
-    drop(link);
-    stopped?;
-    if let Some(reason) = outcome.reason {
+    echo.stop_watching();
+    if let Some(reason) = ctl.reason() {
         return Err(IpcError::Echo(reason));
     }
-    match outcome.status {
+    let stopped = link.stop();
+    let exit = echo.finish(false);
+    drop(link);
+    stopped?;
+    match exit.status {
+        _ if exit.killed => Err(IpcError::Echo(format!(
+            "did not exit within {} s of the stop message; killed it",
+            EXIT_TIMEOUT.as_secs()
+        ))),
         Some(s) if s.success() => Ok((initiator, echo_bits, one_way, round_trip)),
         Some(s) => Err(IpcError::Echo(format!("exited with {s}"))),
         None => Err(IpcError::Echo("exit status unknown".into())),
@@ -1322,10 +1150,11 @@ fn measure<L: Link>(
     link: &mut L,
     opts: &IpcOptions,
     ctl: &Control,
-) -> Result<(u32, Histogram<u64>, Histogram<u64>), IpcError> {
+    echo: &Echo,
+) -> Result<(u32, LatencyHistogram, LatencyHistogram), IpcError> {
     let hello = link.hello(ctl)?;
-    let mut one_way = new_histogram();
-    let mut round_trip = new_histogram();
+    let mut one_way = LatencyHistogram::new();
+    let mut round_trip = LatencyHistogram::new();
     let warmup = opts.warmup as u64;
     let total = warmup + opts.iterations as u64;
     for seq in 0..total {
@@ -1343,10 +1172,10 @@ fn measure<L: Link>(
             )));
         }
         if seq >= warmup {
-            one_way.saturating_record(reply.t_echo_ns.saturating_sub(t0));
-            round_trip.saturating_record(t2.saturating_sub(t0));
+            one_way.record_ns(reply.t_echo_ns.saturating_sub(t0));
+            round_trip.record_ns(t2.saturating_sub(t0));
         }
-        ctl.progress.store(seq + 1, Ordering::Relaxed);
+        echo.feed(t2);
     }
     Ok((hello.rt_bits, one_way, round_trip))
 }
@@ -1368,15 +1197,14 @@ pub fn run(
     if (opts.warmup as u64).saturating_add(opts.iterations as u64) >= HELLO_BIT {
         return Err(IpcError::Options("too many iterations".into()));
     }
-    set_log_level_from_env_or(LogLevel::Fatal);
-    let cfg = bench_config()?;
-    cleanup_dead_nodes(&cfg);
+    quiet_iceoryx_logs();
+    scan_dead_nodes_with(&config_with_prefix(PREFIX)?);
     let total = opts.transports.len() * opts.placements.len();
     let mut entries = Vec::with_capacity(total);
     let mut reports = Vec::with_capacity(total);
     for &t in &opts.transports {
         for &p in &opts.placements {
-            let (entry, report) = run_one(&cfg, t, p, opts)?;
+            let (entry, report) = run_one(t, p, opts)?;
             entries.push(entry);
             reports.push(report);
             if let Ok(mut last) = LAST_REPORTS.lock() {
@@ -1397,7 +1225,7 @@ pub fn maybe_run_echo(args: &[String]) -> Option<i32> {
     if args.get(1).map(String::as_str) != Some(ECHO_ARG) {
         return None;
     }
-    let code = match EchoArgs::parse(&args[2..]).and_then(|a| run_echo(&a)) {
+    let code = match EchoArgs::from_argv(&args[1..]).and_then(|a| run_echo(&a)) {
         Ok(()) => 0,
         Err(e) => {
             eprintln!("puma-bench {ECHO_ARG}: {e}");
@@ -1422,11 +1250,8 @@ fn run_echo(a: &EchoArgs) -> Result<(), IpcError> {
             0,
         )
     };
-    if let Some(ppid) = a.parent_pid {
-        // SAFETY: no arguments.
-        if unsafe { libc::getppid() } as u32 != ppid {
-            return Err(IpcError::Echo("the initiator is gone".into()));
-        }
+    if a.parent_pid.is_some_and(|p| p != parent_pid()) {
+        return Err(IpcError::Echo("the initiator is gone".into()));
     }
     let req = RtRequest {
         fifo_priority: a.fifo,
@@ -1438,12 +1263,12 @@ fn run_echo(a: &EchoArgs) -> Result<(), IpcError> {
     let idle = Duration::from_millis(a.idle_timeout_ms);
     match a.transport {
         Transport::Iceoryx2BusyPoll | Transport::Iceoryx2Event => {
-            set_log_level_from_env_or(LogLevel::Fatal);
-            let base = a.name.as_deref().unwrap_or_default();
-            echo_iceoryx2(a.transport, base, &req, a.yield_spin, idle)
+            quiet_iceoryx_logs();
+            let id = a.run_id.as_deref().expect("checked by from_argv");
+            echo_iceoryx2(a.transport, id, &req, a.yield_spin, idle)
         }
         Transport::UnixSocket | Transport::Pipe => {
-            let (rfd, wfd) = a.fds.expect("checked by parse");
+            let (rfd, wfd) = a.fds.expect("checked by from_argv");
             for fd in [rfd, wfd] {
                 // SAFETY: F_GETFD only queries the descriptor.
                 if fd < 0 || unsafe { libc::fcntl(fd, libc::F_GETFD) } < 0 {
@@ -1488,29 +1313,20 @@ fn echo_stream(mut r: File, mut w: File, req: &RtRequest) -> Result<(), IpcError
 
 fn echo_iceoryx2(
     transport: Transport,
-    base: &str,
+    id: &str,
     req: &RtRequest,
     yield_spin: bool,
     idle: Duration,
 ) -> Result<(), IpcError> {
-    let cfg = bench_config()?;
-    let names = ServiceNames::new(base);
-    let id = base.rsplit('/').next().unwrap_or(base);
-    let node = make_node(&cfg, &format!("pumabench-ipc-echo/{id}"))?;
-    let ping = retry(CONNECT_TIMEOUT, || pubsub(&node, &names.ping, false))?;
-    let pong = retry(CONNECT_TIMEOUT, || pubsub(&node, &names.pong, false))?;
-    let rx = ping
-        .subscriber_builder()
-        .buffer_size(SUB_BUFFER)
-        .create()
-        .map_err(ice("creating the ping subscriber"))?;
-    let tx = pong
-        .publisher_builder()
-        .create()
-        .map_err(ice("creating the pong publisher"))?;
+    let topo = topology(id)?;
+    let node = topo.named_node("pumabench-ipc-echo")?;
+    let ping = retry(CONNECT_TIMEOUT, || pubsub(&topo, &node, PING, Access::Open))?;
+    let pong = retry(CONNECT_TIMEOUT, || pubsub(&topo, &node, PONG, Access::Open))?;
+    let rx = Topology::subscriber(&ping, SUB_BUFFER)?;
+    let tx = Topology::publisher(&pong)?;
     let (granted, _pm_qos, _warnings) = rt::apply(req, "ipc echo");
     let bits = granted.to_bits();
-    let mut out = blank_state();
+    let mut out = State::zeroed(0);
     // Echo every sample; Ok(true) on the stop message.
     let mut echo_all = |after: &dyn Fn()| -> Result<Option<bool>, IpcError> {
         let mut any = false;
@@ -1531,16 +1347,14 @@ fn echo_iceoryx2(
         Ok(any.then_some(false))
     };
     if transport == Transport::Iceoryx2Event {
-        let ping_wake = retry(CONNECT_TIMEOUT, || event(&node, &names.ping_wake, false))?;
-        let pong_wake = retry(CONNECT_TIMEOUT, || event(&node, &names.pong_wake, false))?;
-        let listener = ping_wake
-            .listener_builder()
-            .create()
-            .map_err(ice("creating the ping-wake listener"))?;
-        let notifier = pong_wake
-            .notifier_builder()
-            .create()
-            .map_err(ice("creating the pong-wake notifier"))?;
+        let ping_wake = retry(CONNECT_TIMEOUT, || {
+            event(&topo, &node, PING_WAKE, Access::Open)
+        })?;
+        let pong_wake = retry(CONNECT_TIMEOUT, || {
+            event(&topo, &node, PONG_WAKE, Access::Open)
+        })?;
+        let listener = Topology::listener(&ping_wake)?;
+        let notifier = Topology::notifier(&pong_wake)?;
         let notify_failed = std::cell::Cell::new(None);
         loop {
             // Blocks without bound: a dead initiator kills us (PDEATHSIG), a stalled one
@@ -1553,11 +1367,12 @@ fn echo_iceoryx2(
                     notify_failed.set(Some(format!("{e:?}")));
                 }
             })?;
-            if let Some(e) = notify_failed.take() {
-                return Err(IpcError::Iceoryx {
+            if let Some(detail) = notify_failed.take() {
+                return Err(TopologyError::Iceoryx {
                     what: "notify".into(),
-                    detail: e,
-                });
+                    detail,
+                }
+                .into());
             }
             if r == Some(true) {
                 return Ok(());
@@ -1718,33 +1533,18 @@ mod tests {
     use super::*;
 
     #[test]
-    fn percentiles_convert_ns_to_us() {
-        let mut h = new_histogram();
+    fn histograms_are_the_runtime_percentiles() {
+        let mut h = LatencyHistogram::new();
         for v in 1..=1000u64 {
-            h.record(v * 1000).unwrap();
+            h.record_ns(v * 1000);
         }
-        let p = percentiles_us(&h);
+        let p: Percentiles = h.percentiles();
         assert_eq!(p.count, 1000);
-        // 3 significant digits: within 0.1 %.
-        let close = |a: f64, b: f64| (a - b).abs() <= b * 1e-3 + 1e-9;
-        assert!(close(p.p50, 500.0), "{p:?}");
-        assert!(close(p.p90, 900.0), "{p:?}");
-        assert!(close(p.p99, 990.0), "{p:?}");
-        assert!(close(p.p999, 999.0), "{p:?}");
-        assert!(close(p.max, 1000.0), "{p:?}");
-    }
-
-    #[test]
-    fn empty_histogram_gives_zeros() {
-        assert_eq!(percentiles_us(&new_histogram()), Percentiles::default());
-    }
-
-    #[test]
-    fn saturating_record_keeps_huge_values() {
-        let mut h = new_histogram();
-        h.saturating_record(u64::MAX);
-        assert_eq!(h.len(), 1);
-        assert!(percentiles_us(&h).max >= HIST_MAX_NS as f64 / 1000.0 * 0.999);
+        assert!((p.p50 - 500.0).abs() <= 0.5, "{p:?}");
+        assert_eq!(
+            LatencyHistogram::new().percentiles(),
+            Percentiles::default()
+        );
     }
 
     #[test]
@@ -1758,7 +1558,7 @@ mod tests {
         let mut b = [0u8; PAYLOAD_BYTES];
         m.write_bytes(&mut b);
         assert_eq!(Msg::from_bytes(&b), m);
-        let mut s = blank_state();
+        let mut s = State::zeroed(0);
         m.write_state(&mut s);
         assert_eq!(Msg::from_state(&s), m);
     }
@@ -1771,37 +1571,74 @@ mod tests {
             fifo: Some(80),
             pm_qos: true,
             yield_spin: false,
-            name: Some("pumabench/ipc/1-2-3".into()),
+            run_id: Some("1-2-3".into()),
             fds: None,
             parent_pid: Some(77),
             idle_timeout_ms: 1234,
         };
         let args = a.to_args();
         assert_eq!(args[0], ECHO_ARG);
-        assert_eq!(EchoArgs::parse(&args[1..]).unwrap(), a);
+        assert_eq!(EchoArgs::try_parse_from(&args).unwrap(), a);
+        assert_eq!(EchoArgs::from_argv(&args).unwrap(), a);
         let b = EchoArgs {
             transport: Transport::Pipe,
             core: None,
             fifo: None,
             pm_qos: false,
             yield_spin: true,
-            name: None,
+            run_id: None,
             fds: Some((5, 8)),
             parent_pid: None,
             idle_timeout_ms: 10,
         };
-        assert_eq!(EchoArgs::parse(&b.to_args()[1..]).unwrap(), b);
+        assert_eq!(EchoArgs::from_argv(&b.to_args()).unwrap(), b);
+        // The idle timeout has its default.
+        let c = EchoArgs::from_argv(&s(&[
+            ECHO_ARG,
+            "--transport",
+            "unix-socket",
+            "--fds",
+            "3,3",
+        ]))
+        .unwrap();
+        assert_eq!(c.idle_timeout_ms, ECHO_IDLE_TIMEOUT.as_millis() as u64);
+        assert_eq!(c.fds, Some((3, 3)));
+    }
+
+    fn s(v: &[&str]) -> Vec<String> {
+        v.iter().map(|x| x.to_string()).collect()
     }
 
     #[test]
     fn echo_args_reject_garbage() {
-        let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
-        assert!(EchoArgs::parse(&s(&["--transport", "carrier-pigeon"])).is_err());
-        assert!(EchoArgs::parse(&s(&["--transport", "pipe"])).is_err()); // no --fds
-        assert!(EchoArgs::parse(&s(&["--transport", "iceoryx2-event"])).is_err()); // no --name
-        assert!(EchoArgs::parse(&s(&["--transport", "pipe", "--fds", "3"])).is_err());
-        assert!(EchoArgs::parse(&s(&["--transport"])).is_err());
+        let parse = |v: &[&str]| {
+            let mut argv = s(&[ECHO_ARG]);
+            argv.extend(s(v));
+            EchoArgs::from_argv(&argv)
+        };
+        assert!(parse(&["--transport", "carrier-pigeon"]).is_err());
+        assert!(parse(&["--transport", "pipe"]).is_err()); // no --fds
+        assert!(parse(&["--transport", "iceoryx2-event"]).is_err()); // no --run-id
+        assert!(parse(&["--transport", "pipe", "--fds", "3"]).is_err());
+        assert!(parse(&["--transport"]).is_err());
+        assert!(parse(&["--transport", "pipe", "--fds", "3,4", "--core", "x"]).is_err());
+        assert!(parse(&["--transport", "pipe", "--fds", "3,4", "--bogus"]).is_err());
+        assert!(matches!(parse(&[]), Err(IpcError::Args(_))));
         assert!(maybe_run_echo(&s(&["puma-bench", "ipc"])).is_none());
+        assert_eq!(
+            maybe_run_echo(&s(&["puma-bench", ECHO_ARG, "--transport", "pipe"])),
+            Some(2)
+        );
+    }
+
+    #[test]
+    fn the_bench_topology_has_its_own_prefix() {
+        let t = topology("9-1-ab").unwrap();
+        assert_eq!(t.run_id(), "9-1-ab");
+        assert_eq!(
+            t.config().global.prefix,
+            config_with_prefix(b"pumabench_").unwrap().global.prefix
+        );
     }
 
     #[test]

@@ -199,7 +199,10 @@ fn performance_table(
     };
     row(
         &mut s,
-        &format!("bare 1 ms timer: wake latency ({seconds} s)"),
+        &format!(
+            "bare 1 ms timer: wake, sleep overshoot ({seconds} s; {} over 100 us, {} over 1 ms)",
+            lp.timer.over_100us, lp.timer.over_1ms
+        ),
         t,
         "-",
         "-",
@@ -207,10 +210,23 @@ fn performance_table(
     let st = &lp.stack;
     row(
         &mut s,
-        &format!("stack: wake latency (lead {} us)", st.wake_lead_us),
+        &format!(
+            "stack: wake, sleep overshoot ({} over 100 us, {} over 1 ms)",
+            st.over_100us, st.over_1ms
+        ),
         &st.wake_latency_us,
         &format!("timer p99 {:.1} us", t.p99),
         &format!("{:.2}x", lp.wake_p99_ratio),
+    );
+    row(
+        &mut s,
+        &format!(
+            "stack: release error (wakes {} us early, spins)",
+            st.wake_lead_us
+        ),
+        &st.release_error_us,
+        "",
+        "",
     );
     row(
         &mut s,
@@ -301,15 +317,18 @@ fn run(cli: &Cli) -> Result<()> {
             }
             emit(cli.json, "loop", cli.rt, r, |r| {
                 format!(
-                    "{} s bare timer, then {} s of the three-process stack ({}), same run\n{}{}{}{}{}\
+                    "{} s bare timer, then {} s of the three-process stack ({}), same run\n{}{}{}{}{}{}\
                      stack: {} ticks, {} deadline misses, {} skipped; {}\n\
-                     wake p99 ratio stack / timer: {:.2} (supervisor wakes {} us early and spins to the release)\n",
+                     timer sleeps later than 100 us / 1 ms: bare timer {} / {}, stack {} / {}\n\
+                     wake p99 ratio stack / timer (both timer-sleep overshoots): {:.2}; the supervisor wakes {} us early and spins to the release\n",
                     seconds, seconds, scenario, pct_header(),
-                    pct_row("timer: wake latency", &r.timer.wake_latency_us),
-                    pct_row("stack: wake latency", &r.stack.wake_latency_us),
+                    pct_row("timer: wake (sleep overshoot)", &r.timer.wake_latency_us),
+                    pct_row("stack: wake (sleep overshoot)", &r.stack.wake_latency_us),
+                    pct_row("stack: release error", &r.stack.release_error_us),
                     pct_row("stack: state latency", &r.stack.state_latency_us),
                     pct_row("stack: loop latency", &r.stack.loop_latency_us),
                     r.stack.ticks, r.stack.deadline_misses, r.stack.skipped_ticks, r.stack.outcome,
+                    r.timer.over_100us, r.timer.over_1ms, r.stack.over_100us, r.stack.over_1ms,
                     r.wake_p99_ratio, r.stack.wake_lead_us
                 )
             })

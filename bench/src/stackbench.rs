@@ -2,11 +2,11 @@
 //! and the throughput of the in-process runner and the lock-step stack (`sim`).
 
 use crate::timer::{self, TimerOptions, TimerReport};
+use puma_runtime::rt::{RtOverrides, RtPlan};
 use puma_runtime::scenario::{ControllerChoice, Scenario};
 use puma_supervisor::accounting::{Percentiles, TimingSummary};
-use puma_supervisor::stack::{
-    self, Outcome, ProcessMode, RtOverrides, RtPlan, StackConfig, StopFlag,
-};
+use puma_supervisor::outcome::Outcome;
+use puma_supervisor::stack::{self, ProcessMode, StackConfig, StopFlag};
 use puma_supervisor::{inprocess, scenarios};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -28,8 +28,15 @@ pub struct StackOptions {
 /// The stack's part of `loop`.
 #[derive(Debug, Clone, Serialize)]
 pub struct StackReport {
-    /// Actual - scheduled release at the supervisor.
+    /// Overshoot of the supervisor's timer sleep before each release (before any spin): the
+    /// quantity the bare timer's `wake_latency_us` measures.
     pub wake_latency_us: Percentiles,
+    /// Timer sleeps that overshot by more than 100 µs.
+    pub over_100us: u64,
+    /// Timer sleeps that overshot by more than 1 ms.
+    pub over_1ms: u64,
+    /// Actual minus scheduled release, after the bounded spin.
+    pub release_error_us: Percentiles,
     /// Release -> state published.
     pub state_latency_us: Percentiles,
     /// Release -> voltage received at the plant.
@@ -55,7 +62,7 @@ pub struct LoopReport {
     pub timer: TimerReport,
     /// The stack.
     pub stack: StackReport,
-    /// Stack wake p99 / timer wake p99.
+    /// Stack wake p99 / bare timer wake p99, both timer-sleep overshoots of the same run.
     pub wake_p99_ratio: f64,
 }
 
@@ -146,9 +153,17 @@ pub fn run_loop(
         done.store(true, std::sync::atomic::Ordering::Relaxed);
         r
     })?;
-    let timing = TimingSummary::of(&run);
+    let timing = TimingSummary::of(
+        &run.accountant,
+        run.ticks_scheduled,
+        run.loop_wall_s,
+        &run.rt,
+    );
     let stack = StackReport {
         wake_latency_us: timing.wake_latency_us,
+        over_100us: timing.wake_over_100us,
+        over_1ms: timing.wake_over_1ms,
+        release_error_us: timing.release_error_us,
         state_latency_us: timing.state_latency_us,
         loop_latency_us: timing.loop_latency_us,
         deadline_misses: timing.deadline_misses,

@@ -21,7 +21,7 @@ pub struct TimerOptions {
 /// `timer` in the JSON.
 #[derive(Debug, Clone, Serialize)]
 pub struct TimerReport {
-    /// Actual - scheduled wake-up, µs.
+    /// Overshoot of the timer sleep: actual minus requested wake-up, µs.
     pub wake_latency_us: Percentiles,
     /// Wake-ups more than 100 µs late.
     pub over_100us: u64,

@@ -1,11 +1,13 @@
 //! Adaptive neuro-sliding-mode control (eq. 5-14, the Yildiz–Šabanović–Abidi scheme), with the
-//! choices of NOTES.md:
+//! choices docs/paper.md explains:
 //! - `sigma = ed + alpha e` per joint (eq. 5 with relative degree 2), `e = q_d - q`;
 //! - `GB = M_hat^-1 K`, a full 6x6 from the nominal model;
 //! - `u = W e_t + w0 + (GB)^-1 D sigma` (eq. 10-11), `e_t = [e1, ed1, ..., e6, ed6]`;
-//! - `sigma_dot` from the backward difference of sigma (model-free);
+//! - `sigma_dot` from the backward difference of sigma over the simulated time between the two
+//!   states it compares, `(seq - seq_prev) Ts` (model-free; one `Ts` on consecutive ticks);
 //! - forward-Euler weight update `W += Ts eta g e_t^T`, `w0 += Ts eta g` with
-//!   `g = (GB)^T (sigma_dot + D sigma)` (eq. 13-14), weights starting at zero.
+//!   `g = (GB)^T (sigma_dot + D sigma)` (eq. 13-14), weights starting at zero; its `Ts` is one
+//!   tick whatever the gap (see [`Ansmc`]'s `compute`).
 //!
 //! On each tick the weights are updated with the newest `sigma_dot + D sigma` first, and the
 //! command is then computed with the updated weights.
@@ -37,7 +39,8 @@ pub struct Ansmc {
     dt: f64,
     weights: Weights,
     bias: Vec6,
-    sigma_prev: Option<Vec6>,
+    /// The `seq` and `sigma` of the newest state learnt from.
+    sigma_prev: Option<(u64, Vec6)>,
 }
 
 impl Ansmc {
@@ -71,6 +74,19 @@ impl Ansmc {
     }
 }
 
+/// `sigma_dot` as the backward difference of sigma between two states `steps` ticks of `dt`
+/// apart: `(sigma - prev) / (steps dt)`. On consecutive ticks (`steps == 1`) this is exactly
+/// `(sigma - prev) / dt`, the same floating-point operations as before the gap was taken into
+/// account.
+#[inline]
+pub fn sigma_rate(sigma: &Vec6, prev: &Vec6, steps: u64, dt: f64) -> Vec6 {
+    if steps == 1 {
+        (sigma - prev) / dt
+    } else {
+        (sigma - prev) / (steps as f64 * dt)
+    }
+}
+
 /// `e_t = [e1, ed1, ..., e6, ed6]` (eq. 2).
 #[inline]
 pub fn error_vector(e: &Vec6, ed: &Vec6) -> ErrorVector {
@@ -78,14 +94,44 @@ pub fn error_vector(e: &Vec6, ed: &Vec6) -> ErrorVector {
 }
 
 impl ControlLaw for Ansmc {
-    fn compute(&mut self, state: &JointState, reference: &ReferenceSample) -> ControlOutput {
+    /// One ANSMC step on state `seq`.
+    ///
+    /// `sigma_dot` is the change of sigma since the previous state learnt from, divided by the
+    /// simulated time between the two, `(seq - seq_prev) Ts`: after skipped ticks (a host stall)
+    /// or a missed state it is the mean rate over the gap rather than the whole gap's change
+    /// taken as one tick's, which kicked the weights after every stall.
+    ///
+    /// The `Ts` of the weight update (eq. 13-14) stays one tick, gap or not. It is not the
+    /// `dt` of `sigma_dot` but the forward-Euler step of the adaptation law, and `eta Ts` is the
+    /// learning rate of one update: the stability limit (`crate::stability`,
+    /// `Ts eta h^2 (1 + Ts D) < 2`) bounds that per-update gain, and one update is made per
+    /// state seen. Scaling it by the gap `n` would multiply the gain by `n` (on
+    /// `joint-uncertain`, eta = 20 against a one-tick limit of 32.8, a gap of two ticks is
+    /// already past it), and would stretch one sample over ticks the controller never saw. So
+    /// the weights learn nothing during a gap (as the command, they are held) and take one
+    /// ordinary step on the first state after it.
+    ///
+    /// A `seq` not greater than the previous one (a repeated or older state) updates nothing:
+    /// neither the weights nor the previous sigma; the command is that of the current weights.
+    fn compute(
+        &mut self,
+        seq: u64,
+        state: &JointState,
+        reference: &ReferenceSample,
+    ) -> ControlOutput {
         let (e, ed, sigma) = sliding_surface(state, reference, &self.lambda);
         let e_t = error_vector(&e, &ed);
+        // None: an old state, nothing to learn from.
         let sigma_dot = match self.sigma_prev {
-            Some(prev) => (sigma - prev) / self.dt,
-            None => Vec6::zeros(),
+            Some((prev_seq, prev)) if seq > prev_seq => {
+                Some(sigma_rate(&sigma, &prev, seq - prev_seq, self.dt))
+            }
+            Some(_) => None,
+            None => Some(Vec6::zeros()),
         };
-        self.sigma_prev = Some(sigma);
+        if sigma_dot.is_some() {
+            self.sigma_prev = Some((seq, sigma));
+        }
 
         let m_hat = mass_matrix(&self.model, &state.q);
         let Some(chol) = Cholesky::new(m_hat) else {
@@ -101,11 +147,14 @@ impl ControlLaw for Ansmc {
         let k = self.model.input_gain();
         let d_sigma = self.d.component_mul(&sigma);
 
-        // Weight update (eq. 13-14): g = (GB)^T (sigma_dot + D sigma), GB^T = K M_hat^-1.
-        let g = k.component_mul(&chol.solve(&(sigma_dot + d_sigma)));
-        let step = (self.eta * self.dt).component_mul(&g);
-        self.weights += step * e_t.transpose();
-        self.bias += step;
+        // Weight update (eq. 13-14): g = (GB)^T (sigma_dot + D sigma), GB^T = K M_hat^-1; one
+        // tick's Ts, whatever the gap sigma_dot was measured over (see above).
+        if let Some(sigma_dot) = sigma_dot {
+            let g = k.component_mul(&chol.solve(&(sigma_dot + d_sigma)));
+            let step = (self.eta * self.dt).component_mul(&g);
+            self.weights += step * e_t.transpose();
+            self.bias += step;
+        }
 
         // Control (eq. 10-11): u = W e_t + w0 + (GB)^-1 D sigma, (GB)^-1 = K^-1 M_hat.
         let u_eq = self.weights * e_t + self.bias;

@@ -24,10 +24,19 @@ pub struct ControlOutput {
 
 /// A control law: state + reference in, voltage out. Allocation-free.
 pub trait ControlLaw {
-    /// Compute the command of one tick from the measured state and the reference at the same
-    /// time. Called once per tick, in tick order.
-    fn compute(&mut self, state: &JointState, reference: &ReferenceSample) -> ControlOutput;
-    /// Forget everything learnt (weights, the previous sigma).
+    /// Compute the command of one tick from the measured state `seq` (the state at simulated
+    /// time `seq * dt`) and the reference at the same time. Called at most once per state, in
+    /// increasing `seq`; `seq` may jump by more than one (ticks skipped after a host stall, a
+    /// state missed), and a law with memory (the ANSMC's `sigma_dot`) uses the real gap. A `seq`
+    /// not greater than the previous one changes nothing in the law: it gets the command of the
+    /// current law state (the ANSMC without learning).
+    fn compute(
+        &mut self,
+        seq: u64,
+        state: &JointState,
+        reference: &ReferenceSample,
+    ) -> ControlOutput;
+    /// Forget everything learnt (weights, the previous sigma and its `seq`).
     fn reset(&mut self);
     /// Which law this is.
     fn kind(&self) -> ControllerKind;
@@ -46,10 +55,15 @@ pub enum Controller {
 
 impl ControlLaw for Controller {
     #[inline]
-    fn compute(&mut self, state: &JointState, reference: &ReferenceSample) -> ControlOutput {
+    fn compute(
+        &mut self,
+        seq: u64,
+        state: &JointState,
+        reference: &ReferenceSample,
+    ) -> ControlOutput {
         match self {
-            Controller::Ansmc(c) => c.compute(state, reference),
-            Controller::Smc(c) => c.compute(state, reference),
+            Controller::Ansmc(c) => c.compute(seq, state, reference),
+            Controller::Smc(c) => c.compute(seq, state, reference),
         }
     }
 

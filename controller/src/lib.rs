@@ -4,13 +4,15 @@
 //! sliding-mode controller it is compared with ([`smc`], eq. 30), behind one small interface
 //! ([`law::ControlLaw`]: state + reference in, voltage out), and the per-tick message handling
 //! ([`node`]) that the in-process runner and the `puma-controller` process share. Both laws use
-//! only the nominal model (`M_hat`, `h_hat`, `K`), never the plant's.
+//! only the nominal model (`M_hat`, `h_hat`, `K`), never the plant's. [`stability`] holds the
+//! ANSMC's learning-rate limit, which every scenario run with it must pass.
 
 pub mod ansmc;
 pub mod law;
 pub mod node;
 pub mod process;
 pub mod smc;
+pub mod stability;
 
 pub use law::{ControlLaw, ControlOutput, Controller};
 pub use node::{ControllerNode, Decision};

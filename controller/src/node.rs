@@ -207,7 +207,9 @@ impl ControllerNode {
             return Decision::InvalidState;
         }
         let start = now_ns();
-        let out = self.law.compute(&js, &tick.reference());
+        // `state.seq == tick.seq > handled` here: the law sees each state once, in increasing seq,
+        // and measures sigma_dot over the real gap since the last state it ran on.
+        let out = self.law.compute(state.seq, &js, &tick.reference());
         let end = now_ns();
         let mut v = Voltage::zeroed(tick.seq, self.law.kind());
         v.t_state_received_ns = t_state_received_ns;

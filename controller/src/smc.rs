@@ -1,7 +1,7 @@
 //! Classical sliding-mode control (eq. 30) on the nominal model:
 //! `u = K^-1 (h_hat + M_hat (qdd_d + Lambda ed)) + K' sign(sigma)`, `sigma = ed + Lambda e`,
 //! `e = q_d - q`. With this sign convention for `e` the switching term is `+K' sign(sigma)`
-//! (NOTES.md: the printed minus sign goes with `e = q - q_d`).
+//! (docs/paper.md: the printed minus sign goes with `e = q - q_d`).
 
 use crate::law::{sliding_surface, ControlLaw, ControlOutput};
 use puma_model::dynamics::dynamics_terms;
@@ -43,7 +43,13 @@ fn sign(x: f64) -> f64 {
 }
 
 impl ControlLaw for Smc {
-    fn compute(&mut self, state: &JointState, reference: &ReferenceSample) -> ControlOutput {
+    /// Memoryless: `seq` is not used.
+    fn compute(
+        &mut self,
+        _seq: u64,
+        state: &JointState,
+        reference: &ReferenceSample,
+    ) -> ControlOutput {
         let (_e, ed, sigma) = sliding_surface(state, reference, &self.lambda);
         let terms = dynamics_terms(&self.model, &state.q, &state.qd);
         let u_eq = (terms.bias + terms.mass * (reference.qdd + self.lambda.component_mul(&ed)))

@@ -86,6 +86,8 @@ pub struct Plant {
     pending: Option<Pending>,
     /// Seq of the newest voltage accepted (applied or pending).
     newest_accepted: Option<u64>,
+    /// The newest voltage dropped as too late since the last state: (seq, received at, ns).
+    late: Option<(u64, u64)>,
     disturbances: DisturbanceSet,
     /// Gain multiplier per joint (motor faults), 1 when healthy.
     gain_factor: Vec6,
@@ -131,6 +133,7 @@ impl Plant {
             saturated: [false; N_JOINTS],
             pending: None,
             newest_accepted: None,
+            late: None,
             disturbances: DisturbanceSet::new(),
             gain_factor: Vec6::repeat(1.0),
             braked: false,
@@ -286,6 +289,10 @@ impl Plant {
             return VoltageVerdict::Rejected;
         }
         self.newest_accepted = Some(v.seq);
+        if let Some(old) = self.pending {
+            // Superseded before any step could use it: it arrived, too late.
+            self.note_late(&old);
+        }
         self.pending = Some(Pending {
             seq: v.seq,
             v: Vec6::from(v.v),
@@ -293,6 +300,14 @@ impl Plant {
             sent_ns: v.t_sent_ns,
         });
         VoltageVerdict::Accepted
+    }
+
+    /// Remember a voltage dropped as too late (the newest one wins).
+    #[inline]
+    fn note_late(&mut self, v: &Pending) {
+        if self.late.is_none_or(|(s, _)| v.seq > s) {
+            self.late = Some((v.seq, v.received_ns));
+        }
     }
 
     /// Engage the brakes: V = 0 and every joint held where it is.
@@ -346,6 +361,7 @@ impl Plant {
                     }
                     Some(v) if v.seq <= p => {
                         // Late for its step: drop it, hold the last voltage.
+                        self.note_late(&v);
                         self.pending = None;
                         flags |= STATE_FLAG_VOLTAGE_HELD;
                     }
@@ -371,6 +387,8 @@ impl Plant {
             flags |= STATE_FLAG_FAULT;
         }
         let held_seq = self.seq.unwrap_or(k);
+        let (late_voltage_seq, t_late_voltage_received_ns) =
+            self.late.take().unwrap_or((NO_SEQ, 0));
         let t = held_seq as f64 * self.dt;
         let tau_motor = self.motor_torque();
         let saturated_mask =
@@ -385,6 +403,8 @@ impl Plant {
             t_tick_received_ns,
             t_sent_ns: 0,
             compute_ns: now_ns().saturating_sub(start),
+            late_voltage_seq,
+            t_late_voltage_received_ns,
             rejected_voltages: self.rejected,
             stale_voltages: self.stale,
             flags,

@@ -42,8 +42,15 @@ pub struct Accountant {
     releases: Vec<u64>,
     /// Whether each released tick is one of the run's ticks (not safe stop or shutdown).
     counted: Vec<bool>,
-    /// Wake latency of the supervisor at each release.
+    /// Overshoot of the supervisor's timer sleep at each release (return minus requested wake
+    /// time, before any spin).
     pub wake: LatencyHistogram,
+    /// Actual minus scheduled release (what the bounded spin leaves).
+    pub release_error: LatencyHistogram,
+    /// Timer sleeps that overshot by more than 100 µs.
+    pub wake_over_100us: u64,
+    /// Timer sleeps that overshot by more than 1 ms.
+    pub wake_over_1ms: u64,
     /// Release -> state published.
     pub state: LatencyHistogram,
     /// Release -> voltage received by the plant.
@@ -60,7 +67,7 @@ pub struct Accountant {
     pub voltages_applied: u64,
     /// Released ticks whose voltage the plant did not get in time (authoritative count).
     pub deadline_misses: u64,
-    /// Current run of consecutive misses (fast path: the supervisor's own view at each release).
+    /// Current run of consecutive misses, as the plant decided them.
     pub consecutive_misses: u32,
     /// Longest run of consecutive misses.
     pub max_consecutive_misses: u32,
@@ -73,14 +80,42 @@ pub struct Accountant {
     events: Vec<Event>,
     /// Events that did not fit the preallocated log.
     pub events_dropped: u64,
+    /// The period, ns (0: no clock, no latency samples).
+    period_ns: u64,
+    /// The first released tick still waiting for its loop-latency sample.
+    loop_cursor: u64,
+    /// The first released tick still waiting for its state-latency sample.
+    state_cursor: u64,
+    /// Released ticks whose voltage never reached the plant (each a loop-latency sample of at
+    /// least one period).
+    pub voltages_lost: u64,
+    /// Released ticks whose state never came (each a state-latency sample of at least one
+    /// period).
+    pub states_lost: u64,
+}
+
+/// Deadline misses the plant decided with one state (for the `/log` lines).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Missed {
+    /// The first tick whose voltage was not applied.
+    pub first: u64,
+    /// How many ticks from `first`.
+    pub count: u64,
+    /// Consecutive misses after them.
+    pub run: u32,
 }
 
 /// Capacity of the event log.
 const MAX_EVENTS: usize = 8192;
 
 impl Accountant {
-    /// Room for `ticks` ticks (plus the final accounting tick).
+    /// Room for `ticks` ticks (plus the final accounting tick), without a clock.
     pub fn new(ticks: u64) -> Self {
+        Self::with_period(ticks, 0)
+    }
+
+    /// Room for `ticks` ticks on a clock of period `period_ns` (0: none).
+    pub fn with_period(ticks: u64, period_ns: u64) -> Self {
         let n = ticks as usize + 2;
         Accountant {
             ticks: vec![None; n],
@@ -90,6 +125,9 @@ impl Accountant {
             releases: vec![0; n],
             counted: vec![false; n],
             wake: LatencyHistogram::new(),
+            release_error: LatencyHistogram::new(),
+            wake_over_100us: 0,
+            wake_over_1ms: 0,
             state: LatencyHistogram::new(),
             loop_latency: LatencyHistogram::new(),
             plant_compute: LatencyHistogram::new(),
@@ -105,6 +143,11 @@ impl Accountant {
             reordered_states: 0,
             events: Vec::with_capacity(MAX_EVENTS),
             events_dropped: 0,
+            period_ns,
+            loop_cursor: 0,
+            state_cursor: 0,
+            voltages_lost: 0,
+            states_lost: 0,
         }
     }
 
@@ -136,6 +179,31 @@ impl Accountant {
                 self.released += 1;
             }
             self.last_released = self.last_released.max(Some(t.seq));
+        }
+    }
+
+    /// The supervisor's timer sleep before a release overshot by `ns`.
+    #[inline]
+    pub fn woke(&mut self, ns: u64) {
+        self.wake.record_ns(ns);
+        self.wake_over_100us += u64::from(ns > 100_000);
+        self.wake_over_1ms += u64::from(ns > 1_000_000);
+    }
+
+    /// The start-up handshake is over: tick 0 (the hello) was answered before the clock
+    /// started, so on the clock (its nominal release is the loop's start) its state and voltage
+    /// were at the plant with no delay. One sample of 0 each, so that every released tick has
+    /// its sample; nothing without a clock.
+    pub fn handshake_done(&mut self) {
+        if self.period_ns == 0 {
+            return;
+        }
+        if self.state_cursor == 1 && self.has_state(0) {
+            self.state.record_ns(0);
+        }
+        if self.loop_cursor == 0 && self.has_voltage(0, 0) {
+            self.loop_latency.record_ns(0);
+            self.loop_cursor = 1;
         }
     }
 
@@ -189,74 +257,181 @@ impl Accountant {
         self.states.get(seq as usize).is_some_and(|s| s.is_some())
     }
 
-    /// A state sample arrived: the authoritative account of the previous released tick's voltage.
+    /// Whether tick `i` takes latency samples: one of the run's ticks, released on the clock.
     #[inline]
-    pub fn state(&mut self, s: &State) {
+    fn clocked(&self, i: u64) -> bool {
+        let i = i as usize;
+        i < self.counted.len() && self.counted[i] && self.releases[i] != 0
+    }
+
+    /// Evidence that voltage `seq` reached the plant at `received_ns` (applied or too late):
+    /// its loop-latency sample, and a sample of at least one period for every earlier released
+    /// tick still waiting (the controller answers in order: those voltages never come).
+    #[inline]
+    fn voltage_reached_plant(&mut self, seq: u64, received_ns: u64) {
+        while self.loop_cursor < seq {
+            let i = self.loop_cursor;
+            if self.clocked(i) {
+                let late = received_ns.saturating_sub(self.releases[i as usize]);
+                self.loop_latency.record_ns(late.max(self.period_ns));
+                self.voltages_lost += 1;
+            }
+            self.loop_cursor += 1;
+        }
+        if self.loop_cursor == seq {
+            if self.clocked(seq) {
+                self.loop_latency
+                    .record_ns(received_ns.saturating_sub(self.releases[seq as usize]));
+            }
+            self.loop_cursor += 1;
+        }
+    }
+
+    /// State `seq` was published at `sent_ns`: its state-latency sample, and one of at least a
+    /// period for every earlier released tick whose state never came (merged by the plant).
+    #[inline]
+    fn state_published(&mut self, seq: u64, sent_ns: u64) {
+        while self.state_cursor < seq {
+            let i = self.state_cursor;
+            if self.clocked(i) {
+                let late = sent_ns.saturating_sub(self.releases[i as usize]);
+                self.state.record_ns(late.max(self.period_ns));
+                self.states_lost += 1;
+            }
+            self.state_cursor += 1;
+        }
+        if self.state_cursor == seq {
+            if self.clocked(seq) {
+                self.state
+                    .record_ns(sent_ns.saturating_sub(self.releases[seq as usize]));
+            }
+            self.state_cursor += 1;
+        }
+    }
+
+    /// A deadline decision of the plant for released tick `seq`.
+    #[inline]
+    fn decided(&mut self, seq: u64, applied: bool, missed: &mut Option<Missed>) {
+        if applied {
+            self.voltages_applied += 1;
+            self.consecutive_misses = 0;
+            return;
+        }
+        self.deadline_misses += 1;
+        self.consecutive_misses += 1;
+        self.max_consecutive_misses = self.max_consecutive_misses.max(self.consecutive_misses);
+        let run = self.consecutive_misses;
+        self.event(Event::DeadlineMiss { seq, run });
+        match missed {
+            Some(m) if m.first + m.count == seq => {
+                m.count += 1;
+                m.run = run;
+            }
+            _ => {
+                *missed = Some(Missed {
+                    first: seq,
+                    count: 1,
+                    run,
+                })
+            }
+        }
+    }
+
+    /// A state sample arrived. It carries the plant's deadline decision for the previous
+    /// released tick (`applied_voltage_seq`): the one rule every count, the run of consecutive
+    /// misses, the safe stop and the `/log` lines follow. Returns the misses it decided.
+    #[inline]
+    pub fn state(&mut self, s: &State) -> Option<Missed> {
         if let Some(last) = self.last_state_seq {
             if s.seq < last {
                 self.reordered_states += 1;
-                return;
+                return None;
             }
             if s.seq == last {
                 // A repeated start-up answer: keep the newest (it has seen every command).
                 if let Some(slot) = self.states.get_mut(s.seq as usize) {
                     *slot = Some(*s);
                 }
-                return;
+                return None;
             }
         }
         let i = s.seq as usize;
         if i >= self.states.len() {
-            return;
+            return None;
         }
         self.states[i] = Some(*s);
-        let release = self.releases[i];
-        if release != 0 {
-            self.state.record_ns(s.t_sent_ns.saturating_sub(release));
-        }
+        self.state_published(s.seq, s.t_sent_ns);
         self.plant_compute.record_ns(s.compute_ns);
-        if let Some(prev) = self.last_state_seq.filter(|p| self.counted[*p as usize]) {
-            // The voltage of the previous released tick was due for this step.
-            if s.applied_voltage_seq == prev && s.applied_voltage_seq != NO_SEQ {
-                self.voltages_applied += 1;
-                let r = self.releases[prev as usize];
-                if r != 0 && s.t_voltage_received_ns != 0 {
-                    self.loop_latency
-                        .record_ns(s.t_voltage_received_ns.saturating_sub(r));
-                }
-            } else {
-                self.deadline_misses += 1;
-            }
+        // What reached the plant, lower seq first (a higher one proves the lower ones lost).
+        let applied = (s.applied_voltage_seq != NO_SEQ && s.t_voltage_received_ns != 0)
+            .then_some((s.applied_voltage_seq, s.t_voltage_received_ns));
+        let late = (s.late_voltage_seq != NO_SEQ && s.t_late_voltage_received_ns != 0)
+            .then_some((s.late_voltage_seq, s.t_late_voltage_received_ns));
+        let (lo, hi) = match (applied, late) {
+            (Some(a), Some(l)) if l.0 > a.0 => (Some(a), Some(l)),
+            (a, l) => (l, a),
+        };
+        for (seq, t) in [lo, hi].into_iter().flatten() {
+            self.voltage_reached_plant(seq, t);
         }
+        let mut missed = None;
         if let Some(prev) = self.last_state_seq {
             // Released ticks the plant never answered (it found a newer tick waiting and merged
             // them into this step): their voltages were never applied.
             for t in prev + 1..s.seq {
-                let t = t as usize;
-                if t < self.counted.len() && self.counted[t] {
-                    self.deadline_misses += 1;
+                if (t as usize) < self.counted.len() && self.counted[t as usize] {
+                    self.decided(t, false, &mut missed);
                 }
+            }
+            // The voltage of the previous answered tick was due for this step.
+            if self.counted[prev as usize] {
+                let on_time = s.applied_voltage_seq == prev && s.applied_voltage_seq != NO_SEQ;
+                self.decided(prev, on_time, &mut missed);
             }
         }
         self.last_state_seq = Some(s.seq);
+        missed
     }
 
-    /// The supervisor's fast view at a release: was voltage `seq` in time? Updates the run of
-    /// consecutive misses and returns it.
+    /// At a release, once `due` (the tick released before) should have its state back: the run
+    /// of misses to act on — the plant's consecutive misses plus the released ticks whose state
+    /// is overdue (a stalled or dead plant decides nothing). Records a missing state.
     #[inline]
-    pub fn check_deadline(&mut self, seq: u64, deadline_ns: u64) -> u32 {
-        if self.has_voltage(seq, deadline_ns) {
-            self.consecutive_misses = 0;
-        } else {
-            self.consecutive_misses += 1;
-            self.max_consecutive_misses = self.max_consecutive_misses.max(self.consecutive_misses);
-            let run = self.consecutive_misses;
-            self.event(Event::DeadlineMiss { seq, run });
-            if !self.has_state(seq) {
-                self.event(Event::StateMissing { seq });
-            }
+    pub fn miss_streak(&mut self, due: u64) -> u32 {
+        let answered = self.last_state_seq.unwrap_or(0);
+        let overdue = due.saturating_sub(answered);
+        if overdue > 0 {
+            self.event(Event::StateMissing { seq: due });
         }
         self.consecutive_misses
+            .saturating_add(overdue.min(u32::MAX as u64) as u32)
+    }
+
+    /// The run is over at `end_ns`: every released tick still waiting for a sample gets one of
+    /// at least a period (its voltage or state never came).
+    pub fn finish(&mut self, end_ns: u64) {
+        let Some(last) = self.last_released else {
+            return;
+        };
+        let end = (last + 1).min(self.counted.len() as u64);
+        while self.loop_cursor < end {
+            let i = self.loop_cursor;
+            if self.clocked(i) {
+                let late = end_ns.saturating_sub(self.releases[i as usize]);
+                self.loop_latency.record_ns(late.max(self.period_ns));
+                self.voltages_lost += 1;
+            }
+            self.loop_cursor += 1;
+        }
+        while self.state_cursor < end {
+            let i = self.state_cursor;
+            if self.clocked(i) {
+                let late = end_ns.saturating_sub(self.releases[i as usize]);
+                self.state.record_ns(late.max(self.period_ns));
+                self.states_lost += 1;
+            }
+            self.state_cursor += 1;
+        }
     }
 
     /// The seq of the newest tick released.
@@ -312,6 +487,49 @@ mod tests {
     }
 
     #[test]
+    fn every_released_tick_has_one_latency_sample_late_and_lost_ones_included() {
+        let ms = 1_000_000u64;
+        let mut a = Accountant::with_period(20, ms);
+        let r = |k: u64| 10 * ms + k * ms;
+        a.released(&tick(0), 0, true);
+        a.state(&state(0, NO_SEQ));
+        let st = |k: u64, applied: u64, recv: u64, late: Option<(u64, u64)>| State {
+            applied_voltage_seq: applied,
+            t_voltage_received_ns: recv,
+            late_voltage_seq: late.map_or(NO_SEQ, |l| l.0),
+            t_late_voltage_received_ns: late.map_or(0, |l| l.1),
+            t_sent_ns: r(k) + 10_000,
+            ..state(k, applied)
+        };
+        for k in 1..=5 {
+            a.released(&tick(k), r(k), true);
+        }
+        a.state(&st(1, 0, 1, None)); // hello's voltage: no clock, no sample
+        a.state(&st(2, 1, r(1) + 20_000, None)); // voltage 1 on time
+        a.state(&st(3, NO_SEQ, 0, None)); // voltage 2 missing at release 3
+        a.state(&st(4, NO_SEQ, 0, Some((2, r(2) + 2_500_000)))); // voltage 2 came, too late
+        a.state(&st(5, 4, r(4) + 20_000, None)); // voltage 4 applied: voltage 3 never came
+        a.finish(r(5) + 5 * ms); // voltage 5 never came
+        let l = a.loop_latency.percentiles();
+        assert_eq!(
+            l.count,
+            a.released - 1,
+            "one sample per clocked released tick"
+        );
+        assert_eq!(a.voltages_lost, 2);
+        assert!(
+            l.max >= 2500.0,
+            "the late voltage at its real lateness: {l:?}"
+        );
+        assert_eq!(
+            a.deadline_misses, 2,
+            "voltages 2 and 3 (5 has no later state)"
+        );
+        assert_eq!(a.state.percentiles().count, 5);
+        assert_eq!(a.states_lost, 0);
+    }
+
+    #[test]
     fn every_released_tick_is_accounted_and_nothing_allocates() {
         let mut a = Accountant::new(100);
         let (_, n) = count_allocations(|| {
@@ -323,7 +541,6 @@ mod tests {
                 }
                 let applied = if k == 0 || k == 5 { NO_SEQ } else { k - 1 };
                 a.state(&state(k, applied));
-                a.check_deadline(k, 0);
             }
             // Final accounting tick.
             a.released(&tick(10), 0, false);
@@ -355,7 +572,7 @@ mod tests {
 
 /// The real-time knobs granted, as `summary.json` reports them: each is true when every
 /// process that asked for it got it (`null` when none asked), with the details per process.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RtSummary {
     /// SCHED_FIFO.
     pub sched_fifo: Option<bool>,
@@ -368,12 +585,15 @@ pub struct RtSummary {
     /// Timer slack 1 ns.
     pub timer_slack: Option<bool>,
     /// Per process.
-    pub per_process: crate::stack::RtByProcess,
+    pub per_process: crate::outcome::RtByProcess,
+    /// How each thread of the supervisor ran: `loop`, `recorder`, `progress` (absent when the
+    /// thread did not exist).
+    pub threads: std::collections::BTreeMap<String, puma_runtime::rt::ThreadSched>,
 }
 
 impl RtSummary {
     /// Combine the knobs of the three processes.
-    pub fn of(rt: &crate::stack::RtByProcess) -> Self {
+    pub fn of(rt: &crate::outcome::RtByProcess) -> Self {
         use puma_runtime::rt::RtGranted;
         let all = |f: fn(&RtGranted) -> Option<bool>| {
             let v: Vec<bool> = [&rt.supervisor, &rt.plant, &rt.controller]
@@ -389,6 +609,7 @@ impl RtSummary {
             pm_qos: all(|g| g.pm_qos),
             timer_slack: all(|g| g.timer_slack),
             per_process: *rt,
+            threads: Default::default(),
         }
     }
 }
@@ -396,11 +617,19 @@ impl RtSummary {
 /// `timing` in `summary.json` (process modes).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TimingSummary {
-    /// Actual - scheduled release (realtime).
+    /// Overshoot of the supervisor's timer sleep: return time minus requested wake time,
+    /// before any spin (realtime) — the quantity `puma-bench timer` measures for a bare timer.
     pub wake_latency_us: Percentiles,
+    /// Timer sleeps that overshot by more than 100 µs (realtime).
+    pub wake_over_100us: u64,
+    /// Timer sleeps that overshot by more than 1 ms, a whole period (realtime).
+    pub wake_over_1ms: u64,
+    /// Actual minus scheduled release, after the bounded spin (realtime).
+    pub release_error_us: Percentiles,
     /// Release -> state published (realtime).
     pub state_latency_us: Percentiles,
-    /// Release -> voltage received at the plant (realtime).
+    /// Release -> voltage received at the plant (realtime), one sample per released tick: late
+    /// voltages at their real lateness, a voltage that never came as at least one period.
     pub loop_latency_us: Percentiles,
     /// The plant's step.
     pub plant_compute_us: Percentiles,
@@ -412,6 +641,10 @@ pub struct TimingSummary {
     pub skipped_ticks: u64,
     /// Longest run of consecutive misses.
     pub max_consecutive_misses: u32,
+    /// Released ticks whose voltage never reached the plant (a subset of the misses).
+    pub voltages_lost: u64,
+    /// Released ticks whose state never came.
+    pub states_lost: u64,
     /// Ticks the scenario asked for.
     pub ticks_scheduled: u64,
     /// Ticks released (`ticks_released + skipped_ticks = ticks_scheduled` for a full run).
@@ -430,10 +663,17 @@ pub struct TimingSummary {
 
 impl TimingSummary {
     /// The timing of a process run.
-    pub fn of(run: &crate::stack::StackRun) -> Self {
-        let a = &run.accountant;
+    pub fn of(
+        a: &Accountant,
+        ticks_scheduled: u64,
+        loop_wall_s: f64,
+        rt: &crate::outcome::RtByProcess,
+    ) -> Self {
         TimingSummary {
             wake_latency_us: a.wake.percentiles(),
+            wake_over_100us: a.wake_over_100us,
+            wake_over_1ms: a.wake_over_1ms,
+            release_error_us: a.release_error.percentiles(),
             state_latency_us: a.state.percentiles(),
             loop_latency_us: a.loop_latency.percentiles(),
             plant_compute_us: a.plant_compute.percentiles(),
@@ -441,17 +681,19 @@ impl TimingSummary {
             deadline_misses: a.deadline_misses,
             skipped_ticks: a.skipped,
             max_consecutive_misses: a.max_consecutive_misses,
-            ticks_scheduled: run.ticks_scheduled,
+            voltages_lost: a.voltages_lost,
+            states_lost: a.states_lost,
+            ticks_scheduled,
             ticks_released: a.released,
             voltages_received: a.voltages_applied,
-            ticks_per_s: if run.loop_wall_s > 0.0 {
-                a.released as f64 / run.loop_wall_s
+            ticks_per_s: if loop_wall_s > 0.0 {
+                a.released as f64 / loop_wall_s
             } else {
                 0.0
             },
             reordered_states: a.reordered_states,
             events_dropped: a.events_dropped,
-            rt: RtSummary::of(&run.rt),
+            rt: RtSummary::of(rt),
         }
     }
 
@@ -472,7 +714,8 @@ impl TimingSummary {
             );
         };
         if mode == "realtime" {
-            row("wake latency", &self.wake_latency_us);
+            row("wake (timer overshoot)", &self.wake_latency_us);
+            row("release error", &self.release_error_us);
             row("state latency", &self.state_latency_us);
             row("loop latency", &self.loop_latency_us);
         }
@@ -480,8 +723,8 @@ impl TimingSummary {
         row("controller compute", &self.controller_compute_us);
         let _ = writeln!(
             s,
-            "ticks: {} scheduled, {} released, {} skipped; voltages: {} on time, {} deadline misses (longest run {}); {:.0} ticks/s",
-            self.ticks_scheduled, self.ticks_released, self.skipped_ticks, self.voltages_received, self.deadline_misses, self.max_consecutive_misses, self.ticks_per_s
+            "ticks: {} scheduled, {} released, {} skipped; voltages: {} on time, {} deadline misses (longest run {}, {} never reached the plant); {:.0} ticks/s",
+            self.ticks_scheduled, self.ticks_released, self.skipped_ticks, self.voltages_received, self.deadline_misses, self.max_consecutive_misses, self.voltages_lost, self.ticks_per_s
         );
         let knob = |v: Option<bool>| match v {
             Some(true) => "yes",

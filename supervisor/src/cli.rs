@@ -127,10 +127,10 @@ pub struct RtArgs {
 
 impl RtArgs {
     /// The overrides these flags make.
-    pub fn overrides(&self) -> crate::stack::RtOverrides {
+    pub fn overrides(&self) -> puma_runtime::rt::RtOverrides {
         let base = self.rt.map(|s| s.on());
         let pick = |x: Option<Switch>| x.map(|s| s.on()).or(base);
-        crate::stack::RtOverrides {
+        puma_runtime::rt::RtOverrides {
             sched_fifo: pick(self.sched_fifo),
             pin: pick(self.pin),
             mlockall: pick(self.mlockall),

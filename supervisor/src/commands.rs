@@ -5,11 +5,13 @@ use crate::cli::{AttachArg, CommonArgs, CompareArgs, Mode, RunArgs};
 use crate::faults::Schedule;
 use crate::mcap_log::{self, LogInfo, LogRecord, Logger};
 use crate::metrics::{comparison_table, RunSummary};
+use crate::outcome::{Outcome, Pids};
 use crate::output::{ensure_writable, run_dir, write_atomic, BadInput};
 use crate::record::RunRecord;
-use crate::stack::{self, Outcome, Pids, ProcessMode, RtPlan, StackConfig, StopFlag};
+use crate::stack::{self, ProcessMode, StackConfig, StopFlag};
 use crate::{inprocess, plots, scenarios};
 use anyhow::{Context, Result};
+use puma_runtime::rt::RtPlan;
 use puma_runtime::scenario::{ControllerChoice, Scenario};
 use puma_runtime::topology::Role;
 use serde::Serialize;
@@ -129,7 +131,7 @@ fn prepare(arg: Option<&str>, common: &CommonArgs) -> Result<Prepared> {
             .into());
         }
     }
-    let warnings = scenario.warnings();
+    let warnings = puma_controller::stability::check(&scenario)?;
     for w in &warnings {
         eprintln!("warning: {w}");
     }
@@ -209,13 +211,27 @@ pub fn execute(
             let progress = Progress::start(expected_s, scenario.ticks());
             cfg.progress = progress.as_ref().map(|p| p.tick.clone());
             let run = stack::run(scenario, &cfg, stop, &log, schedule);
+            let progress_sched = progress.as_ref().and_then(|p| p.sched());
             drop(progress);
             let run = run.context("process run")?;
             for w in &run.warnings {
                 eprintln!("warning: {w}");
             }
             warnings.extend(run.warnings.iter().cloned());
-            let timing = TimingSummary::of(&run);
+            let mut timing = TimingSummary::of(
+                &run.accountant,
+                run.ticks_scheduled,
+                run.loop_wall_s,
+                &run.rt,
+            );
+            let threads = &mut timing.rt.threads;
+            threads.insert("loop".into(), run.loop_sched.clone());
+            if let Some(s) = logger.as_ref().and_then(|l| l.thread_sched()) {
+                threads.insert("recorder".into(), s);
+            }
+            if let Some(s) = progress_sched {
+                threads.insert("progress".into(), s);
+            }
             let events = stack::describe_events(run.accountant.events(), scenario.dt_s, 200);
             let mut end = std::collections::BTreeMap::new();
             end.insert("outcome".to_string(), serde_json::to_string(&run.outcome)?);
@@ -727,6 +743,7 @@ struct Progress {
     tick: std::sync::Arc<std::sync::atomic::AtomicU64>,
     done: std::sync::Arc<std::sync::atomic::AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
+    sched: std::sync::Arc<std::sync::Mutex<Option<puma_runtime::rt::ThreadSched>>>,
 }
 
 impl Progress {
@@ -739,9 +756,14 @@ impl Progress {
         let tick = std::sync::Arc::new(AtomicU64::new(0));
         let done = std::sync::Arc::new(AtomicBool::new(false));
         let (t, d) = (tick.clone(), done.clone());
+        let sched = std::sync::Arc::new(std::sync::Mutex::new(None));
+        let sc = sched.clone();
         let thread = std::thread::Builder::new()
             .name("progress".into())
             .spawn(move || {
+                if let Ok(mut g) = sc.lock() {
+                    *g = Some(puma_runtime::rt::ThreadSched::current());
+                }
                 let pb = indicatif::ProgressBar::new(ticks);
                 pb.set_style(
                     indicatif::ProgressStyle::with_template(
@@ -760,7 +782,12 @@ impl Progress {
             tick,
             done,
             thread: Some(thread),
+            sched,
         })
+    }
+
+    fn sched(&self) -> Option<puma_runtime::rt::ThreadSched> {
+        self.sched.lock().ok().and_then(|g| g.clone())
     }
 }
 

@@ -3,10 +3,10 @@
 
 use crate::faults::Schedule;
 use crate::record::{RunMeta, RunRecord, TickRecord};
+use crate::tick::make_tick;
 use puma_controller::ControllerNode;
 use puma_model::trajectory::TrajectoryError;
 use puma_plant::{Plant, PlantError};
-use puma_runtime::messages::{Tick, TickMode};
 use puma_runtime::scenario::{ControllerChoice, Scenario};
 
 /// Why an in-process run stopped early.
@@ -21,32 +21,6 @@ pub enum InprocessError {
     /// A fault could not be scheduled.
     #[error("fault: {0}")]
     Fault(String),
-}
-
-/// Simulated time of tick `k`, ns.
-pub fn sim_time_ns(k: u64, dt_s: f64) -> u64 {
-    k * dt_ns(dt_s)
-}
-
-/// The step in whole nanoseconds.
-pub fn dt_ns(dt_s: f64) -> u64 {
-    (dt_s * 1e9).round() as u64
-}
-
-/// The tick `k` of a scenario: the reference at `k * dt`, mode `Hello` for the first tick.
-pub fn make_tick(
-    scenario: &Scenario,
-    model: &puma_model::Puma560,
-    reference: &puma_model::trajectory::Reference,
-    k: u64,
-) -> Result<Tick, TrajectoryError> {
-    let r = reference.sample(model, k as f64 * scenario.dt_s)?;
-    let mode = if k == 0 {
-        TickMode::Hello
-    } else {
-        TickMode::Run
-    };
-    Ok(Tick::new(k, mode, sim_time_ns(k, scenario.dt_s), &r))
 }
 
 /// Run a scenario in one process with `controller` and the scenario's own faults; returns every

@@ -4,6 +4,7 @@
 //! (in-process or as processes), computes the metrics, writes the summary and the plots.
 
 pub mod accounting;
+pub mod chatter;
 pub mod children;
 pub mod cli;
 pub mod commands;
@@ -12,11 +13,13 @@ pub mod inprocess;
 pub mod mcap_log;
 pub mod mcap_read;
 pub mod metrics;
+pub mod outcome;
 pub mod output;
 pub mod plots;
 pub mod record;
 pub mod scenarios;
 pub mod stack;
+pub mod tick;
 
 /// Unit tests count allocations (the per-tick paths must not allocate).
 #[cfg(test)]

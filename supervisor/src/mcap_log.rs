@@ -14,8 +14,8 @@
 //!   fault or a safe stop, so a SIGKILL loses at most about a second; the normal end,
 //!   SIGINT/SIGTERM and a panic that unwinds all finish the file.
 
+use crate::outcome::RtByProcess;
 use crate::record::{RunRecord, TickRecord};
-use crate::stack::RtByProcess;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions, Writer};
 use puma_model::kinematics::{urdf_chain, wrist_centre, TF_FRAMES};
@@ -131,12 +131,16 @@ pub enum LogRecord {
     State(State),
     /// A voltage sample.
     Voltage(Voltage),
-    /// When the supervisor woke for the release of `seq` (CLOCK_MONOTONIC ns).
+    /// How the supervisor woke for the release of `seq` (CLOCK_MONOTONIC ns).
     Woke {
         /// The tick.
         seq: u64,
-        /// Wake time.
+        /// The wake time it asked its timer for.
+        asked_ns: u64,
+        /// When the timer sleep returned.
         woke_ns: u64,
+        /// When it released the tick (after the bounded spin).
+        released_ns: u64,
     },
     /// Voltage `seq` missed its deadline (`run` in a row).
     Miss {
@@ -275,8 +279,11 @@ struct DisturbanceMsg {
 /// One tick's timing (process runs): `/timing`, written and read back.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct TimingRow {
-    /// Actual - scheduled release, µs.
+    /// Overshoot of the supervisor's timer sleep (return minus requested wake time), µs.
     pub wake_latency_us: Option<f64>,
+    /// Actual minus scheduled release, µs.
+    #[serde(default)]
+    pub release_error_us: Option<f64>,
     /// Release -> state published, µs.
     pub state_latency_us: Option<f64>,
     /// Release -> voltage received at the plant, µs.
@@ -805,6 +812,7 @@ pub struct LogStats {
 pub struct Logger {
     sender: LogSender,
     thread: Option<JoinHandle<Result<LogStats, LogError>>>,
+    sched: Arc<std::sync::Mutex<Option<puma_runtime::rt::ThreadSched>>>,
 }
 
 /// Queue capacity, records (about two seconds of a 1 ms run).
@@ -818,9 +826,16 @@ impl Logger {
         let (tx, rx) = sync_channel(QUEUE_CAPACITY);
         let dropped = Arc::new(AtomicU64::new(0));
         let d = dropped.clone();
+        let sched = Arc::new(std::sync::Mutex::new(None));
+        let sc = sched.clone();
         let thread = std::thread::Builder::new()
             .name("mcap-writer".into())
-            .spawn(move || writer_thread(sink, rx, d, lockstep))
+            .spawn(move || {
+                if let Ok(mut g) = sc.lock() {
+                    *g = Some(puma_runtime::rt::ThreadSched::current());
+                }
+                writer_thread(sink, rx, d, lockstep)
+            })
             .map_err(|source| LogError::Io {
                 path: path.to_path_buf(),
                 source,
@@ -831,7 +846,13 @@ impl Logger {
                 dropped,
             },
             thread: Some(thread),
+            sched,
         })
+    }
+
+    /// How the writer thread runs (once it has started).
+    pub fn thread_sched(&self) -> Option<puma_runtime::rt::ThreadSched> {
+        self.sched.lock().ok().and_then(|g| g.clone())
     }
 
     /// A sender for the supervisor's loop.
@@ -865,7 +886,10 @@ struct Partial {
     tick: Option<Tick>,
     state: Option<State>,
     voltage: Option<Voltage>,
-    woke_ns: Option<u64>,
+    /// Overshoot of the timer sleep before this release, ns.
+    wake_overshoot_ns: Option<u64>,
+    /// When the tick was released, ns.
+    released_ns: Option<u64>,
 }
 
 /// Joins the samples of each tick and decides when a tick is complete: when its tick and state
@@ -912,7 +936,8 @@ impl Joiner {
                             &state,
                             p.voltage.as_ref(),
                             next_state.as_ref(),
-                            p.woke_ns,
+                            p.wake_overshoot_ns,
+                            p.released_ns,
                             skipped,
                             self.lockstep,
                         )),
@@ -935,12 +960,14 @@ fn us(ns: u64) -> f64 {
     ns as f64 / 1000.0
 }
 
+#[allow(clippy::too_many_arguments)] // one value per column of the row
 fn timing_row(
     tick: &Tick,
     state: &State,
     voltage: Option<&Voltage>,
     next: Option<&State>,
-    woke_ns: Option<u64>,
+    wake_overshoot_ns: Option<u64>,
+    released_ns: Option<u64>,
     skipped: u64,
     lockstep: bool,
 ) -> TimingRow {
@@ -948,7 +975,10 @@ fn timing_row(
     let clocked = r != 0 && !lockstep;
     let applied = next.is_some_and(|n| n.applied_voltage_seq == tick.seq);
     TimingRow {
-        wake_latency_us: woke_ns.filter(|_| clocked).map(|w| us(w.saturating_sub(r))),
+        wake_latency_us: wake_overshoot_ns.filter(|_| clocked).map(us),
+        release_error_us: released_ns
+            .filter(|_| clocked)
+            .map(|w| us(w.saturating_sub(r))),
         state_latency_us: clocked.then(|| us(state.t_sent_ns.saturating_sub(r))),
         loop_latency_us: next
             .filter(|n| clocked && applied && n.t_voltage_received_ns != 0)
@@ -988,7 +1018,16 @@ fn writer_thread(
                             e.voltage = Some(v);
                         }
                     }
-                    LogRecord::Woke { seq, woke_ns } => joiner.entry(seq).woke_ns = Some(woke_ns),
+                    LogRecord::Woke {
+                        seq,
+                        asked_ns,
+                        woke_ns,
+                        released_ns,
+                    } => {
+                        let e = joiner.entry(seq);
+                        e.wake_overshoot_ns = Some(woke_ns.saturating_sub(asked_ns));
+                        e.released_ns = Some(released_ns);
+                    }
                     LogRecord::Miss { seq, run } => {
                         sink.write_log(seq, Level::Warning, &format!("deadline miss: voltage {seq} did not reach the plant before the next release ({run} in a row); the last voltage is held"))?;
                         if last_miss_flush.elapsed() >= Duration::from_millis(100) {

@@ -1,22 +1,19 @@
-//! The numbers that compare the controllers (NOTES.md, "Metrics that separate the controllers"),
+//! The numbers that compare the controllers (docs/paper.md, "What is measured"),
 //! computed from a [`RunRecord`] alone, and the readable tables printed after a run.
 //!
 //! - tracking: RMS and max of `e = q_d - q` per joint; for Cartesian references the wrist-centre
 //!   distance to the butterfly point, mm;
 //! - control, on the voltage applied to the motors over each step (after saturation, as the
 //!   plant reports it): peak `|V|`, share of steps in saturation, energy `sum V^2 dt`, total
-//!   variation `sum |V_k - V_(k-1)| / duration`, and the RMS of the part of V above 50 Hz
-//!   (rustfft, Parseval).
+//!   variation `sum |V_k - V_(k-1)| / duration`, and the chattering measure: the RMS of V after
+//!   a causal 4th-order Butterworth high-pass at 50 Hz, computed tick by tick ([`crate::chatter`]).
 
 use crate::record::RunRecord;
 use puma_model::{Puma560, N_JOINTS};
-use rustfft::num_complex::Complex;
-use rustfft::FftPlanner;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
-/// Cut-off of the chattering measure, Hz.
-pub const HF_CUTOFF_HZ: f64 = 50.0;
+pub use crate::chatter::HF_CUTOFF_HZ;
 
 /// Tracking metrics.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -42,7 +39,10 @@ pub struct Control {
     pub energy_v2s: [f64; N_JOINTS],
     /// `sum |V_k - V_(k-1)| / duration` per joint, V/s.
     pub total_variation_v_per_s: [f64; N_JOINTS],
-    /// RMS of the part of V above 50 Hz per joint, V.
+    /// Chattering per joint, V: RMS over every tick of the applied voltage (one sample per tick,
+    /// from rest, skipped ticks holding the voltage) after a causal 4th-order Butterworth
+    /// high-pass at 50 Hz with zero initial state, as `scipy.signal.lfilter(*butter(4, 50,
+    /// 'highpass', fs=1/dt), v)` ([`crate::chatter::hf_rms`]).
     pub hf_rms_v: [f64; N_JOINTS],
 }
 
@@ -88,24 +88,6 @@ pub fn tracking(record: &RunRecord, model: &Puma560) -> Tracking {
     }
 }
 
-/// RMS of the part of `signal` (sampled every `dt` s) above `cutoff_hz`, by FFT and Parseval.
-pub fn high_frequency_rms(signal: &[f64], dt: f64, cutoff_hz: f64) -> f64 {
-    let n = signal.len();
-    if n < 2 {
-        return 0.0;
-    }
-    let mut buf: Vec<Complex<f64>> = signal.iter().map(|&x| Complex::new(x, 0.0)).collect();
-    FftPlanner::new().plan_fft_forward(n).process(&mut buf);
-    let df = 1.0 / (n as f64 * dt);
-    let power: f64 = buf
-        .iter()
-        .enumerate()
-        .filter(|(k, _)| (*k.min(&(n - k))) as f64 * df > cutoff_hz)
-        .map(|(_, c)| c.norm_sqr())
-        .sum();
-    power.sqrt() / n as f64
-}
-
 /// The control-effort metrics of a record.
 pub fn control(record: &RunRecord) -> Control {
     let dt = record.meta.dt_s;
@@ -118,7 +100,7 @@ pub fn control(record: &RunRecord) -> Control {
         saturated_fraction: [0.0; N_JOINTS],
         energy_v2s: [0.0; N_JOINTS],
         total_variation_v_per_s: [0.0; N_JOINTS],
-        hf_rms_v: [0.0; N_JOINTS],
+        hf_rms_v: crate::chatter::hf_rms(record),
     };
     for i in 0..N_JOINTS {
         let v: Vec<f64> = series.iter().map(|(v, _)| v[i]).collect();
@@ -128,7 +110,6 @@ pub fn control(record: &RunRecord) -> Control {
         c.energy_v2s[i] = v.iter().map(|x| x * x * dt).sum();
         c.total_variation_v_per_s[i] =
             v.windows(2).map(|w| (w[1] - w[0]).abs()).sum::<f64>() / duration;
-        c.hf_rms_v[i] = high_frequency_rms(&v, dt, HF_CUTOFF_HZ);
     }
     c
 }
@@ -325,31 +306,4 @@ pub fn comparison_table(a: &RunSummary, b: &RunSummary) -> String {
         2,
     );
     s
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn high_frequency_rms_separates_frequencies() {
-        let dt = 1e-3;
-        let n = 8000;
-        let sine = |f: f64, a: f64| {
-            (0..n)
-                .map(|k| a * (2.0 * std::f64::consts::PI * f * k as f64 * dt).sin())
-                .collect::<Vec<_>>()
-        };
-        let hf = high_frequency_rms(&sine(125.0, 2.0), dt, 50.0);
-        assert!((hf - 2.0 / 2f64.sqrt()).abs() < 1e-9, "{hf}");
-        let lf = high_frequency_rms(&sine(5.0, 2.0), dt, 50.0);
-        assert!(lf < 1e-9, "{lf}");
-        // A constant has no high-frequency content.
-        assert!(high_frequency_rms(&vec![3.0; n], dt, 50.0) < 1e-12);
-        // Alternating +-1 every sample (500 Hz): all of it is above 50 Hz.
-        let alt: Vec<f64> = (0..n)
-            .map(|k| if k % 2 == 0 { 1.0 } else { -1.0 })
-            .collect();
-        assert!((high_frequency_rms(&alt, dt, 50.0) - 1.0).abs() < 1e-9);
-    }
 }

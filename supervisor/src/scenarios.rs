@@ -27,8 +27,15 @@ pub const BUILTIN: [(&str, &str); 4] = [
     ),
 ];
 
-/// Load a scenario named on the command line: an existing file, or a built-in name.
+/// Load a scenario named on the command line: an existing file, or a built-in name. The file
+/// must be valid and pass the controllers' own limits ([`puma_controller::stability::check`]).
 pub fn resolve(arg: Option<&str>) -> Result<Scenario, ScenarioError> {
+    let s = resolve_file(arg)?;
+    puma_controller::stability::check(&s)?;
+    Ok(s)
+}
+
+fn resolve_file(arg: Option<&str>) -> Result<Scenario, ScenarioError> {
     let arg = arg.unwrap_or(DEFAULT_SCENARIO);
     let path = Path::new(arg);
     if path.exists() {
@@ -66,7 +73,10 @@ mod tests {
         for (name, text) in BUILTIN {
             let s = Scenario::from_toml(text, Path::new(name)).unwrap();
             assert_eq!(s.name, name);
-            assert!(s.warnings().is_empty(), "{:?}", s.warnings());
+            assert_eq!(
+                puma_controller::stability::check(&s).unwrap(),
+                Vec::<String>::new()
+            );
         }
     }
 

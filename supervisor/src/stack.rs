@@ -20,7 +20,9 @@ use crate::accounting::{Accountant, Event};
 use crate::children::{child_executable, describe, manual_command, ChildProcess};
 use crate::faults::Schedule;
 use crate::mcap_log::{Level, LogRecord, LogSender};
+use crate::outcome::{Outcome, Pids, RtByProcess};
 use crate::record::{RunMeta, RunRecord};
+use crate::tick::make_tick;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use puma_runtime::child::ChildArgs;
@@ -28,13 +30,12 @@ use puma_runtime::clock::{monotonic_ns, sleep_until_ns};
 use puma_runtime::messages::{
     State, Tick, TickMode, STATE_FLAG_BRAKED, STATE_FLAG_FAULT, TICK_FLAG_LOCKSTEP,
 };
-use puma_runtime::rt::{self, RtGranted, RtRequest};
+use puma_runtime::rt::{self, RtGranted, RtPlan, RtRequest, ThreadSched};
 use puma_runtime::scenario::{ControllerChoice, Scenario};
 use puma_runtime::topology::{
     drain, quiet_iceoryx_logs, scan_dead_nodes, Ipc, Pub, Role, Sub, Topology, TopologyError, Wake,
     MAX_BUFFER,
 };
-use serde::Serialize;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
@@ -55,70 +56,6 @@ impl ProcessMode {
         match self {
             ProcessMode::Realtime => "realtime",
             ProcessMode::Lockstep => "lockstep",
-        }
-    }
-}
-
-/// The RT knobs of the three processes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct RtPlan {
-    /// The supervisor's.
-    pub supervisor: RtRequest,
-    /// The plant's.
-    pub plant: RtRequest,
-    /// The controller's.
-    pub controller: RtRequest,
-}
-
-impl RtPlan {
-    /// The plan of a scenario's `[realtime]` section, with `overrides` applied.
-    pub fn from_scenario(s: &Scenario, o: &RtOverrides) -> Self {
-        let r = &s.realtime;
-        let fifo = o.sched_fifo.unwrap_or(r.sched_fifo);
-        let pin = o.pin.unwrap_or(r.pin);
-        let mlock = o.mlockall.unwrap_or(r.mlockall);
-        let slack = o.timer_slack.unwrap_or(r.timer_slack);
-        let pm_qos = o.pm_qos.unwrap_or(r.pm_qos);
-        let req = |prio: i32, core: usize, qos: bool| RtRequest {
-            fifo_priority: fifo.then_some(prio),
-            core: pin.then_some(core),
-            mlockall: mlock,
-            timer_slack: slack,
-            pm_qos: qos,
-        };
-        RtPlan {
-            // One process holding /dev/cpu_dma_latency is enough for the whole machine.
-            supervisor: req(r.priority_supervisor, r.core_supervisor, pm_qos),
-            plant: req(r.priority_plant, r.core_plant, false),
-            controller: req(r.priority_controller, r.core_controller, false),
-        }
-    }
-}
-
-/// Command-line overrides of the scenario's RT knobs (`None`: the scenario's value).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct RtOverrides {
-    /// SCHED_FIFO.
-    pub sched_fifo: Option<bool>,
-    /// Core pinning.
-    pub pin: Option<bool>,
-    /// mlockall.
-    pub mlockall: Option<bool>,
-    /// Timer slack 1 ns.
-    pub timer_slack: Option<bool>,
-    /// /dev/cpu_dma_latency at 0.
-    pub pm_qos: Option<bool>,
-}
-
-impl RtOverrides {
-    /// Every knob on or off.
-    pub fn all(on: bool) -> Self {
-        RtOverrides {
-            sched_fifo: Some(on),
-            pin: Some(on),
-            mlockall: Some(on),
-            timer_slack: Some(on),
-            pm_qos: Some(on),
         }
     }
 }
@@ -151,50 +88,6 @@ pub struct StackConfig {
     pub progress: Option<Arc<std::sync::atomic::AtomicU64>>,
 }
 
-/// How a run ended.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
-#[serde(tag = "status", rename_all = "kebab-case")]
-pub enum Outcome {
-    /// Every tick ran.
-    Completed,
-    /// The run went to safe stop: V = 0 and brakes engaged.
-    SafeStop {
-        /// The tick at which it stopped.
-        tick: u64,
-        /// Why, in one line.
-        reason: String,
-    },
-    /// SIGINT, SIGTERM or SIGHUP stopped the run in order.
-    Interrupted {
-        /// The tick at which it stopped.
-        tick: u64,
-        /// The signal number.
-        signal: i32,
-    },
-}
-
-/// Pids of the run's processes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
-pub struct Pids {
-    /// The supervisor.
-    pub supervisor: u32,
-    /// The plant (0 if started by hand).
-    pub plant: u32,
-    /// The controller (0 if started by hand).
-    pub controller: u32,
-}
-
-/// What the system granted each process.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]
-pub struct RtByProcess {
-    /// The supervisor.
-    pub supervisor: RtGranted,
-    /// The plant.
-    pub plant: RtGranted,
-    /// The controller.
-    pub controller: RtGranted,
-}
-
 /// The result of a process run.
 pub struct StackRun {
     /// Every tick's samples.
@@ -215,6 +108,8 @@ pub struct StackRun {
     pub run_id: String,
     /// Warnings raised (RT knobs refused, ...).
     pub warnings: Vec<String>,
+    /// How the loop thread ran.
+    pub loop_sched: ThreadSched,
 }
 
 /// Why a process run could not be carried out at all.
@@ -295,7 +190,13 @@ impl Ports {
         // A receive error means a dead publisher whose resources were cleaned up: the liveness
         // checks report it and the run goes on to its safe stop.
         drain(&self.states, |s| {
-            acc.state(&s);
+            if let Some(m) = acc.state(&s) {
+                // The plant's deadline decisions, one `/log` line per missed voltage.
+                for seq in m.first..m.first + m.count {
+                    let run = m.run.saturating_sub((m.first + m.count - 1 - seq) as u32);
+                    log.send(LogRecord::Miss { seq, run });
+                }
+            }
             log.send(LogRecord::State(s));
             if latest.is_none_or(|l| s.seq >= l.seq) {
                 *latest = Some(s);
@@ -323,7 +224,28 @@ impl Ports {
 }
 
 /// Run `scenario` as three processes.
+///
+/// The supervisor's side runs on a thread of its own ("puma-loop"), which takes the run's
+/// scheduling policy, priority, pinning and timer slack and ends with the run: nothing of one
+/// run's real-time context reaches the caller, its other threads or the next run.
 pub fn run(
+    scenario: &Scenario,
+    cfg: &StackConfig,
+    stop: &StopFlag,
+    log: &LogSender,
+    schedule: &Schedule,
+) -> Result<StackRun, StackError> {
+    std::thread::scope(|s| {
+        std::thread::Builder::new()
+            .name("puma-loop".into())
+            .spawn_scoped(s, || run_here(scenario, cfg, stop, log, schedule))
+            .map_err(|e| StackError::Startup(format!("starting the loop thread: {e}")))?
+            .join()
+            .unwrap_or_else(|_| Err(StackError::Startup("the loop thread panicked".into())))
+    })
+}
+
+fn run_here(
     scenario: &Scenario,
     cfg: &StackConfig,
     stop: &StopFlag,
@@ -424,8 +346,12 @@ pub fn run(
         }
         children.push(child);
     }
+    // Born before the knobs: an ordinary thread.
+    let dead_nodes = DeadNodeWatch::start(&run_id)
+        .map_err(|e| StackError::Startup(format!("starting the dead-node watcher: {e}")))?;
     let (granted, _pm_qos, w) = rt::apply(&cfg.rt.supervisor, Role::Supervisor.name());
     warnings.extend(w);
+    let loop_sched = ThreadSched::current();
     let mut rt_by = RtByProcess {
         supervisor: granted,
         ..Default::default()
@@ -435,17 +361,20 @@ pub fn run(
     let model = scenario.nominal_model();
     let reference = scenario.reference();
     let ticks_scheduled = scenario.ticks();
-    let mut acc = Accountant::new(ticks_scheduled);
+    let period_ns = match cfg.mode {
+        ProcessMode::Realtime => puma_runtime::clock::dt_ns(scenario.dt_s),
+        ProcessMode::Lockstep => 0,
+    };
+    let mut acc = Accountant::with_period(ticks_scheduled, period_ns);
     let lockstep_flag = if cfg.mode == ProcessMode::Lockstep {
         TICK_FLAG_LOCKSTEP
     } else {
         0
     };
     let make = |k: u64, mode: TickMode| -> Result<Tick, StackError> {
-        let mut t =
-            crate::inprocess::make_tick(scenario, &model, &reference, k.min(ticks_scheduled - 1))?;
+        let mut t = make_tick(scenario, &model, &reference, k.min(ticks_scheduled - 1))?;
         t.seq = k;
-        t.sim_time_ns = crate::inprocess::sim_time_ns(k, scenario.dt_s);
+        t.sim_time_ns = puma_runtime::clock::sim_time_ns(k, scenario.dt_s);
         t.mode = mode as u32;
         t.flags |= lockstep_flag;
         Ok(t)
@@ -512,6 +441,7 @@ pub fn run(
         }
     }
     acc.released(&hello, 0, true);
+    acc.handshake_done();
     log.send(LogRecord::Tick(hello));
     if cfg.rt.supervisor.mlockall {
         let (ok, w) = rt::lock_memory(Role::Supervisor.name());
@@ -565,6 +495,8 @@ pub fn run(
         kills: &schedule.kills,
         killed: 0,
         progress: cfg.progress.as_deref(),
+        final_release_ns: 0,
+        dead_nodes: &dead_nodes,
     };
     let loop_start = Instant::now();
     let stopped = match cfg.mode {
@@ -607,7 +539,88 @@ pub fn run(
         loop_wall_s,
         run_id,
         warnings,
+        loop_sched,
     })
+}
+
+/// Bit of [`DeadNodeWatch::found`]: the run's plant node is dead.
+const DEAD_PLANT: u32 = 1;
+/// Bit of [`DeadNodeWatch::found`]: the run's controller node is dead.
+const DEAD_CONTROLLER: u32 = 2;
+
+/// iceoryx2's dead-node scan on a thread of its own (an ordinary thread, born before the loop
+/// takes its real-time knobs): the loop asks for a scan during a miss streak and reads the
+/// result from an atomic, so the scan's allocations and file-system walk stay off the loop.
+struct DeadNodeWatch {
+    request: Arc<std::sync::atomic::AtomicBool>,
+    found: Arc<std::sync::atomic::AtomicU32>,
+    stop: Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl DeadNodeWatch {
+    fn start(run_id: &str) -> std::io::Result<Self> {
+        use std::sync::atomic::{AtomicBool, AtomicU32};
+        let request = Arc::new(AtomicBool::new(false));
+        let found = Arc::new(AtomicU32::new(0));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (rq, fd, st, run) = (
+            request.clone(),
+            found.clone(),
+            stop.clone(),
+            run_id.to_string(),
+        );
+        let thread = std::thread::Builder::new()
+            .name("dead-node-scan".into())
+            .spawn(move || {
+                while !st.load(Ordering::Relaxed) {
+                    std::thread::park_timeout(Duration::from_millis(50));
+                    if !rq.swap(false, Ordering::AcqRel) {
+                        continue;
+                    }
+                    let mut bits = 0;
+                    for d in scan_dead_nodes() {
+                        match d.name.as_deref().and_then(Role::parse_node_name) {
+                            Some((Role::Plant, r)) if r == run => bits |= DEAD_PLANT,
+                            Some((Role::Controller, r)) if r == run => bits |= DEAD_CONTROLLER,
+                            _ => {}
+                        }
+                    }
+                    fd.fetch_or(bits, Ordering::AcqRel);
+                }
+            })?;
+        Ok(DeadNodeWatch {
+            request,
+            found,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// Ask for a scan (never blocks, never allocates).
+    #[inline]
+    fn request(&self) {
+        self.request.store(true, Ordering::Release);
+        if let Some(t) = &self.thread {
+            t.thread().unpark();
+        }
+    }
+
+    /// Dead nodes of this run seen so far ([`DEAD_PLANT`], [`DEAD_CONTROLLER`]).
+    #[inline]
+    fn found(&self) -> u32 {
+        self.found.load(Ordering::Acquire)
+    }
+}
+
+impl Drop for DeadNodeWatch {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            t.thread().unpark();
+            let _ = t.join();
+        }
+    }
 }
 
 /// The state of the tick loop.
@@ -635,6 +648,10 @@ struct Loop<'a, F: Fn(u64, TickMode) -> Result<Tick, StackError>> {
     progress: Option<&'a std::sync::atomic::AtomicU64>,
     /// Kills done.
     killed: usize,
+    /// Release time of the shutdown tick after a full realtime run (0: none).
+    final_release_ns: u64,
+    /// The dead-node scans of a miss streak.
+    dead_nodes: &'a DeadNodeWatch,
 }
 
 impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
@@ -664,18 +681,23 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
             }
         }
         if scan {
-            for d in scan_dead_nodes() {
-                if let Some((role, run)) = d.name.as_deref().and_then(Role::parse_node_name) {
-                    if run == self.run_id {
-                        return Some(format!(
-                            "{} stopped answering; iceoryx2 reports its node dead",
-                            role.name()
-                        ));
-                    }
-                }
+            // The scan itself runs (and allocates) on the watcher's thread, not here.
+            self.dead_nodes.request();
+        }
+        match self.dead_nodes.found() {
+            0 => None,
+            bits => {
+                let role = if bits & DEAD_PLANT != 0 {
+                    Role::Plant
+                } else {
+                    Role::Controller
+                };
+                Some(format!(
+                    "{} stopped answering; iceoryx2 reports its node dead",
+                    role.name()
+                ))
             }
         }
-        None
     }
 
     /// The schedule's actions due at tick `k`: `/log` lines of faults starting or ending, and
@@ -739,7 +761,7 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
     }
 
     fn realtime(&mut self) -> Result<Option<Outcome>, StackError> {
-        let period = crate::inprocess::dt_ns(self.scenario.dt_s);
+        let period = puma_runtime::clock::dt_ns(self.scenario.dt_s);
         let n = self.acc_ticks();
         let t0 = monotonic_ns() + period;
         let release = |k: u64| t0 + (k - 1) * period;
@@ -748,13 +770,20 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
         let mut k = 1u64;
         while k < n {
             let r = release(k);
-            sleep_until_ns(r.saturating_sub(lead));
-            let mut woke = monotonic_ns();
+            // Off the tick path: the reference of tick k is computed before the sleep.
+            let mut tick = (self.make)(k, TickMode::Run)?;
+            let asked = r.saturating_sub(lead);
+            sleep_until_ns(asked);
+            let slept = monotonic_ns();
+            // The timer's own overshoot (what `puma-bench timer` measures for a bare timer).
+            self.acc.woke(slept.saturating_sub(asked));
+            let mut woke = slept;
             while woke < r {
                 core::hint::spin_loop();
                 woke = monotonic_ns();
             }
-            self.acc.wake.record_ns(woke.saturating_sub(r));
+            // What the bounded spin leaves: actual minus scheduled release.
+            self.acc.release_error.record_ns(woke.saturating_sub(r));
             if woke >= r + period {
                 // More than a period late: no catch-up burst, go to the first future release.
                 let next = ((woke - t0) / period + 2).min(n);
@@ -768,40 +797,31 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
             }
             self.ports
                 .drain(&mut self.acc, &mut self.latest, self.log)?;
-            let misses = self.acc.check_deadline(prev, r);
-            if misses > 0 {
-                self.log.send(LogRecord::Miss {
-                    seq: prev,
-                    run: misses,
-                });
-            }
+            // The plant's decisions so far, plus the states overdue.
+            let misses = self.acc.miss_streak(prev);
             if let Some(o) = self.check(k, misses) {
                 return Ok(Some(o));
             }
             self.scheduled(k);
-            let mut tick = (self.make)(k, TickMode::Run)?;
             tick.t_release_ns = r;
             let sent = self.ports.publish(&tick, false)?;
             self.acc.released(&sent, r, true);
             self.log.send(LogRecord::Tick(sent));
             self.log.send(LogRecord::Woke {
                 seq: k,
-                woke_ns: woke,
+                asked_ns: asked,
+                woke_ns: slept,
+                released_ns: woke,
             });
             prev = k;
             k += 1;
         }
-        // The last voltage gets its full period too.
+        // The last voltage gets its full period too: the shutdown tick carries this release,
+        // so the plant applies the same deadline rule to it.
+        self.final_release_ns = release(n);
         sleep_until_ns(release(n));
         self.ports
             .drain(&mut self.acc, &mut self.latest, self.log)?;
-        let misses = self.acc.check_deadline(prev, release(n));
-        if misses > 0 {
-            self.log.send(LogRecord::Miss {
-                seq: prev,
-                run: misses,
-            });
-        }
         Ok(None)
     }
 
@@ -895,7 +915,10 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
             Some(Outcome::SafeStop { .. }) => next + 1,
             Some(_) => next,
         };
-        let t = (self.make)(final_seq, TickMode::Shutdown)?;
+        let mut t = (self.make)(final_seq, TickMode::Shutdown)?;
+        if outcome.is_none() {
+            t.t_release_ns = self.final_release_ns;
+        }
         let sent = self.ports.publish(&t, true)?;
         // The final state accounts for the last voltage; the shutdown tick itself is not one
         // of the run's ticks.
@@ -926,6 +949,7 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
         }
         self.ports
             .drain(&mut self.acc, &mut self.latest, self.log)?;
+        self.acc.finish(monotonic_ns());
         Ok(())
     }
 }

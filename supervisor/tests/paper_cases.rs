@@ -83,7 +83,9 @@ fn a_learning_rate_far_beyond_the_limit_is_rejected_naming_the_limit() {
     )
     .unwrap()
     .replace("eta = 20.0", "eta = 200.0");
-    let e = Scenario::from_toml(&text, Path::new("fast.toml")).unwrap_err();
+    // A valid file, but not a runnable ANSMC: the controller crate's limit rejects it.
+    let s = Scenario::from_toml(&text, Path::new("fast.toml")).unwrap();
+    let e = puma_controller::stability::check(&s).unwrap_err();
     let msg = e.to_string();
     assert_eq!(e.key, "controller.ansmc.eta");
     assert!(
@@ -101,7 +103,7 @@ fn a_learning_rate_above_the_practical_limit_is_accepted_with_a_warning_and_dive
     .unwrap()
     .replace("eta = 20.0", "eta = 36.0");
     let s = Scenario::from_toml(&text, Path::new("edge.toml")).unwrap();
-    let warnings = s.warnings();
+    let warnings = puma_controller::stability::check(&s).unwrap();
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert!(
         warnings[0].contains("joint 3") && warnings[0].contains("diverge"),

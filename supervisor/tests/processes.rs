@@ -1,14 +1,14 @@
 //! The three-process stack on real processes and real iceoryx2 shared memory (processes issue,
 //! point 11). No timing assertions: counts, invariants, `seq` integrity, exit statuses.
 
+use puma_runtime::rt::{RtOverrides, RtPlan};
 use puma_runtime::scenario::{ControllerChoice, Scenario};
 use puma_supervisor::faults::Schedule;
 use puma_supervisor::inprocess;
 use puma_supervisor::mcap_log::LogSender;
+use puma_supervisor::outcome::Outcome;
 use puma_supervisor::record::{RunRecord, TickRecord};
-use puma_supervisor::stack::{
-    self, Outcome, ProcessMode, RtOverrides, RtPlan, StackConfig, StopFlag,
-};
+use puma_supervisor::stack::{self, ProcessMode, StackConfig, StopFlag};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -209,6 +209,27 @@ fn children_named(parent: u32, name: &str) -> Vec<u32> {
         }
     }
     out
+}
+
+/// Every live process (not a zombie) whose command line contains `needle`, but this one.
+fn processes_mentioning(needle: &str) -> Vec<(u32, String)> {
+    let me = std::process::id();
+    let mut found = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else {
+            continue;
+        };
+        if pid == me || !alive(pid) {
+            continue;
+        }
+        if let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) {
+            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+            if cmd.contains(needle) {
+                found.push((pid, cmd));
+            }
+        }
+    }
+    found
 }
 
 fn alive(pid: u32) -> bool {
@@ -454,10 +475,12 @@ fn bad_input_and_failed_start_ups_leave_no_child_process() {
         stderr.contains("bad.toml") && stderr.contains("bogus"),
         "{stderr}"
     );
-    assert!(
-        children_named(pid, "puma-plant").is_empty()
-            && children_named(pid, "puma-controller").is_empty()
-    );
+    // After the supervisor has exited its children would have been re-parented, so look for
+    // any process of the machine whose command line names this test's folder (a child's
+    // `--scenario` does).
+    let _ = pid;
+    let stray = processes_mentioning(dir.to_str().unwrap());
+    assert!(stray.is_empty(), "processes left behind: {stray:?}");
     // A start-up that fails after the children were spawned: the plant is never started (it is
     // "attached" by hand and nobody starts it), the connect timeout expires, and the controller
     // that was spawned must be stopped and reaped.
@@ -487,4 +510,6 @@ fn bad_input_and_failed_start_ups_leave_no_child_process() {
         !alive(controller),
         "the spawned controller must not outlive the failed start-up"
     );
+    let stray = processes_mentioning(dir.join("out2").to_str().unwrap());
+    assert!(stray.is_empty(), "processes left behind: {stray:?}");
 }

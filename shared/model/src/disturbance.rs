@@ -12,7 +12,7 @@ use crate::{Vec6, N_JOINTS};
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u32)]
 pub enum ProfileKind {
-    /// Eq. 29 as NOTES.md reads it:
+    /// Eq. 29 as docs/paper.md reads it:
     /// `7.5 sin(4.3575 tau) + 3.5 sin(9.825 tau) + 3.5 sin(2.7075 tau) - 4.5` N m.
     Paper = 0,
     /// Eq. 29 as printed: `7.5 sin(4.3575 tau) + 3.5 sin(9.825) + 3.5 sin(2.7075) - 4.5` N m

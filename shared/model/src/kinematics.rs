@@ -190,7 +190,7 @@ pub struct IkBranch {
 }
 
 impl Default for IkBranch {
-    /// The branch of NOTES.md: through `q1..q3 = (0.871, 0.006, 0.143)` rad at the start of the
+    /// The docs/paper.md branch: through `q1..q3 = (0.871, 0.006, 0.143)` rad at the start of the
     /// butterfly.
     fn default() -> Self {
         IkBranch {

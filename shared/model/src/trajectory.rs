@@ -59,7 +59,7 @@ pub struct JointElliptic {
 }
 
 impl Default for JointElliptic {
-    /// The values of NOTES.md.
+    /// The values of docs/paper.md.
     fn default() -> Self {
         JointElliptic {
             q0: [0.0; 6],
@@ -128,7 +128,7 @@ pub struct Butterfly {
     pub z_above_shoulder_m: f64,
     /// Curve parameter per second, rad/s (1 in eq. 32).
     pub rate_rad_per_s: f64,
-    /// Inverse-kinematics branch (NOTES.md: through q1..q3 = (0.871, 0.006, 0.143) at t = 0).
+    /// Inverse-kinematics branch (docs/paper.md: through q1..q3 = (0.871, 0.006, 0.143) at t = 0).
     #[serde(default)]
     pub branch: IkBranch,
 }

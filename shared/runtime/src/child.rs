@@ -117,41 +117,196 @@ pub fn parent_pid() -> u32 {
 
 /// A watchdog thread: the process exits if its parent is gone or, once armed, when no tick came
 /// for `timeout`. (PR_SET_PDEATHSIG, set by the supervisor, normally ends it at once.)
+///
+/// [`Watchdog::builder`] makes other watchdogs: one that also watches a child process, is armed
+/// from the start, or runs its own action instead of exiting (and can be stopped).
 pub struct Watchdog {
     last_tick_ns: Arc<AtomicU64>,
     armed: Arc<AtomicBool>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+/// Why a watchdog fired.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Expiry {
+    /// This process is no longer the child of `pid` (the parent died).
+    ParentGone {
+        /// The parent that was watched.
+        pid: u32,
+    },
+    /// The watched child exited. It is not reaped: its owner still collects its status.
+    ChildExited {
+        /// The child.
+        pid: u32,
+    },
+    /// Armed and not fed for `idle` (more than the timeout).
+    Idle {
+        /// Time since the last feed (or since the start, for a watchdog armed from the start).
+        idle: Duration,
+    },
+}
+
+/// Builds a [`Watchdog`] (see [`Watchdog::builder`]).
+pub struct WatchdogBuilder {
+    who: String,
+    parent: Option<u32>,
+    child: Option<u32>,
+    timeout: Option<Duration>,
+    armed: bool,
+    normal_scheduling: bool,
+    on_expiry: Option<Box<dyn FnOnce(Expiry) + Send>>,
+}
+
+/// How often a watchdog looks.
+const WATCHDOG_PERIOD: Duration = Duration::from_millis(10);
+
+impl WatchdogBuilder {
+    /// Fire when this process is no longer the child of `pid`.
+    pub fn parent(mut self, pid: Option<u32>) -> Self {
+        self.parent = pid;
+        self
+    }
+
+    /// Fire when child process `pid` exits (peeked with `waitid(WNOWAIT)`, so the exit status
+    /// stays to be collected by whoever owns the child; stop the watchdog before reaping it).
+    pub fn child(mut self, pid: u32) -> Self {
+        self.child = Some(pid);
+        self
+    }
+
+    /// Fire when, armed, it was not fed for longer than `timeout` (default: never).
+    pub fn timeout(mut self, timeout: Duration) -> Self {
+        self.timeout = Some(timeout);
+        self
+    }
+
+    /// Armed from the start, as if fed at its birth (default: armed by the first feed).
+    pub fn armed(mut self) -> Self {
+        self.armed = true;
+        self
+    }
+
+    /// The thread runs SCHED_OTHER whatever the spawning thread's policy.
+    pub fn normal_scheduling(mut self) -> Self {
+        self.normal_scheduling = true;
+        self
+    }
+
+    /// Run `f` in the watchdog thread when it fires, then end the thread (default: print why
+    /// on stderr and exit the process with status 3).
+    pub fn on_expiry(mut self, f: impl FnOnce(Expiry) + Send + 'static) -> Self {
+        self.on_expiry = Some(Box::new(f));
+        self
+    }
+
+    /// Start the thread.
+    pub fn spawn(self) -> std::io::Result<Watchdog> {
+        let last_tick_ns = Arc::new(AtomicU64::new(monotonic_ns()));
+        let armed = Arc::new(AtomicBool::new(self.armed));
+        let stop = Arc::new(AtomicBool::new(false));
+        let (last, arm, stopped) = (last_tick_ns.clone(), armed.clone(), stop.clone());
+        let WatchdogBuilder {
+            who,
+            parent,
+            child,
+            timeout,
+            normal_scheduling,
+            on_expiry,
+            ..
+        } = self;
+        let timeout_ns = timeout.map_or(u64::MAX, |t| t.as_nanos().min(u64::MAX as u128) as u64);
+        let thread = std::thread::Builder::new()
+            .name("watchdog".into())
+            .spawn(move || {
+                if normal_scheduling {
+                    crate::rt::reset_to_normal_scheduling();
+                }
+                let expiry = loop {
+                    std::thread::sleep(WATCHDOG_PERIOD);
+                    if stopped.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    if let Some(pid) = parent.filter(|&p| parent_pid() != p) {
+                        break Expiry::ParentGone { pid };
+                    }
+                    if let Some(pid) = child.filter(|&c| child_exited(c)) {
+                        break Expiry::ChildExited { pid };
+                    }
+                    let idle = monotonic_ns().saturating_sub(last.load(Ordering::Relaxed));
+                    if arm.load(Ordering::Relaxed) && idle > timeout_ns {
+                        break Expiry::Idle {
+                            idle: Duration::from_nanos(idle),
+                        };
+                    }
+                };
+                match on_expiry {
+                    Some(f) => f(expiry),
+                    None => exit_on(&who, expiry),
+                }
+            })?;
+        Ok(Watchdog {
+            last_tick_ns,
+            armed,
+            stop,
+            thread: Some(thread),
+        })
+    }
+}
+
+/// The default action: say why and exit with status 3.
+fn exit_on(who: &str, expiry: Expiry) -> ! {
+    match expiry {
+        Expiry::ParentGone { pid } => {
+            eprintln!("{who}: the supervisor (pid {pid}) is gone; exiting")
+        }
+        Expiry::ChildExited { pid } => eprintln!("{who}: child process {pid} exited; exiting"),
+        Expiry::Idle { idle } => eprintln!(
+            "{who}: no tick for {} ms; the supervisor hangs; exiting",
+            idle.as_millis()
+        ),
+    }
+    std::process::exit(3)
+}
+
+/// Whether child `pid` exited (or is no child of ours), without reaping it.
+fn child_exited(pid: u32) -> bool {
+    // SAFETY: an all-zero siginfo_t is valid; waitid writes into it.
+    let mut info: libc::siginfo_t = unsafe { core::mem::zeroed() };
+    // SAFETY: valid out-pointer; WNOWAIT leaves the child waitable.
+    let r = unsafe {
+        libc::waitid(
+            libc::P_PID,
+            pid as libc::id_t,
+            &mut info,
+            libc::WEXITED | libc::WNOHANG | libc::WNOWAIT,
+        )
+    };
+    // SAFETY: waitid filled `info` (si_pid stays 0 while the child runs).
+    r != 0 || unsafe { info.si_pid() } != 0
 }
 
 impl Watchdog {
-    /// Start the watchdog of process `who`.
+    /// Start the watchdog of process `who`: it exits the process (status 3) when `parent` is no
+    /// longer its parent or, once fed, no feed came for `timeout`.
     pub fn spawn(who: &'static str, parent: Option<u32>, timeout: Duration) -> Self {
-        let last_tick_ns = Arc::new(AtomicU64::new(monotonic_ns()));
-        let armed = Arc::new(AtomicBool::new(false));
-        let (last, arm) = (last_tick_ns.clone(), armed.clone());
-        let timeout_ns = timeout.as_nanos() as u64;
-        std::thread::Builder::new()
-            .name("watchdog".into())
-            .spawn(move || loop {
-                std::thread::sleep(Duration::from_millis(10));
-                if let Some(p) = parent {
-                    if parent_pid() != p {
-                        eprintln!("{who}: the supervisor (pid {p}) is gone; exiting");
-                        std::process::exit(3);
-                    }
-                }
-                let idle = monotonic_ns().saturating_sub(last.load(Ordering::Relaxed));
-                if arm.load(Ordering::Relaxed) && idle > timeout_ns {
-                    eprintln!(
-                        "{who}: no tick for {} ms; the supervisor hangs; exiting",
-                        idle / 1_000_000
-                    );
-                    std::process::exit(3);
-                }
-            })
-            .expect("spawn the watchdog thread");
-        Watchdog {
-            last_tick_ns,
-            armed,
+        Watchdog::builder(who)
+            .parent(parent)
+            .timeout(timeout)
+            .spawn()
+            .expect("spawn the watchdog thread")
+    }
+
+    /// A watchdog of process (or part) `who` that watches nothing yet.
+    pub fn builder(who: &str) -> WatchdogBuilder {
+        WatchdogBuilder {
+            who: who.to_string(),
+            parent: None,
+            child: None,
+            timeout: None,
+            armed: false,
+            normal_scheduling: false,
+            on_expiry: None,
         }
     }
 
@@ -160,6 +315,15 @@ impl Watchdog {
     pub fn feed(&self, now_ns: u64) {
         self.last_tick_ns.store(now_ns, Ordering::Relaxed);
         self.armed.store(true, Ordering::Relaxed);
+    }
+
+    /// End the watchdog and wait for its thread (within one period, or once its expiry action
+    /// returned). A watchdog that is merely dropped keeps watching.
+    pub fn stop(mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
     }
 }
 
@@ -185,5 +349,72 @@ mod tests {
         let mut argv = vec!["puma-plant".to_string()];
         argv.extend(a.to_args());
         assert_eq!(ChildArgs::try_parse_from(argv).unwrap(), a);
+    }
+
+    fn fired(b: WatchdogBuilder) -> (Watchdog, std::sync::mpsc::Receiver<Expiry>) {
+        let (tx, rx) = std::sync::mpsc::channel();
+        let wd = b
+            .on_expiry(move |e| {
+                let _ = tx.send(e);
+            })
+            .spawn()
+            .unwrap();
+        (wd, rx)
+    }
+
+    #[test]
+    fn watchdog_fires_when_idle_and_armed() {
+        let (wd, rx) = fired(
+            Watchdog::builder("test")
+                .timeout(Duration::from_millis(30))
+                .armed(),
+        );
+        match rx.recv_timeout(Duration::from_secs(5)).unwrap() {
+            Expiry::Idle { idle } => assert!(idle > Duration::from_millis(30)),
+            e => panic!("{e:?}"),
+        }
+        wd.stop();
+        // Not armed: nothing fires until the first feed.
+        let (wd, rx) = fired(Watchdog::builder("test").timeout(Duration::from_millis(20)));
+        assert!(rx.recv_timeout(Duration::from_millis(100)).is_err());
+        wd.feed(monotonic_ns());
+        assert!(matches!(
+            rx.recv_timeout(Duration::from_secs(5)),
+            Ok(Expiry::Idle { .. })
+        ));
+        wd.stop();
+    }
+
+    #[test]
+    fn fed_or_stopped_watchdog_stays_quiet() {
+        let (wd, rx) = fired(
+            Watchdog::builder("test")
+                .parent(Some(parent_pid()))
+                .timeout(Duration::from_millis(200))
+                .armed(),
+        );
+        for _ in 0..20 {
+            std::thread::sleep(Duration::from_millis(10));
+            wd.feed(monotonic_ns());
+        }
+        assert!(rx.try_recv().is_err());
+        wd.stop();
+        assert!(rx.recv().is_err()); // the thread (and its action) is gone
+    }
+
+    #[test]
+    fn watchdog_sees_a_child_exit_without_reaping_it() {
+        let mut child = std::process::Command::new("sh")
+            .args(["-c", "exit 7"])
+            .spawn()
+            .unwrap();
+        let pid = child.id();
+        let (wd, rx) = fired(Watchdog::builder("test").child(pid));
+        assert_eq!(
+            rx.recv_timeout(Duration::from_secs(10)).unwrap(),
+            Expiry::ChildExited { pid }
+        );
+        wd.stop();
+        assert_eq!(child.wait().unwrap().code(), Some(7));
     }
 }

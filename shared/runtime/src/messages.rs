@@ -142,6 +142,11 @@ pub struct State {
     pub t_sent_ns: u64,
     /// Time the plant spent integrating the step, ns.
     pub compute_ns: u64,
+    /// `seq` of the newest voltage the plant received too late for its step and dropped since
+    /// the previous state, [`NO_SEQ`] if none (the loop latency counts it at its real lateness).
+    pub late_voltage_seq: u64,
+    /// When the plant received that late voltage, CLOCK_MONOTONIC ns (0: none).
+    pub t_late_voltage_received_ns: u64,
     /// Voltages rejected so far because they were not finite.
     pub rejected_voltages: u64,
     /// Voltages ignored so far because they were stale or out of order.
@@ -177,6 +182,8 @@ impl State {
             t_tick_received_ns: 0,
             t_sent_ns: 0,
             compute_ns: 0,
+            late_voltage_seq: NO_SEQ,
+            t_late_voltage_received_ns: 0,
             rejected_voltages: 0,
             stale_voltages: 0,
             flags: 0,
@@ -441,6 +448,18 @@ pub struct ControllerFault {
     pub seed: u64,
 }
 
+impl crate::node::Stamped for State {
+    fn set_sent_ns(&mut self, ns: u64) {
+        self.t_sent_ns = ns;
+    }
+}
+
+impl crate::node::Stamped for Voltage {
+    fn set_sent_ns(&mut self, ns: u64) {
+        self.t_sent_ns = ns;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -462,7 +481,7 @@ mod tests {
             core::mem::size_of::<Tick>(),
             8 + 4 + 4 + 3 * 8 + 3 * 48 + 24
         );
-        assert_eq!(core::mem::size_of::<State>(), 8 * 8 + 4 * 4 + 5 * 48);
+        assert_eq!(core::mem::size_of::<State>(), 10 * 8 + 4 * 4 + 5 * 48);
         assert_eq!(core::mem::size_of::<PlantFault>(), 8 + 4 + 4 + 8 + 4 * 8);
         assert_eq!(core::mem::size_of::<Voltage>(), 4 * 8 + 4 * 4 + 4 * 48 + 8);
     }

@@ -1,1 +1,273 @@
-//! The reactive node loop.
+//! The one reactive node loop that plant and controller run (the way a copper-rs task leaves
+//! waiting, draining and sending to its runtime): the process blocks on its wake-up event,
+//! the node drains its inputs and decides, and the loop stamps, publishes and notifies.
+//!
+//! What differs between the two processes is only the [`ReactiveNode`]: which role it is, which
+//! subscribers it drains, what it publishes and whom it wakes. The physics and the control law
+//! stay in `puma-plant`'s `Plant` and `puma-controller`'s `ControllerNode`, free of IPC.
+//!
+//! Order of start-up, the same for both roles: name the process, check the parent, load the
+//! scenario, start the watchdog (before the real-time knobs, so it never runs at SCHED_FIFO nor
+//! on the control core), open every port, apply the knobs, lock memory, build the node, loop.
+
+use crate::child::{parent_pid, set_process_name, ChildArgs, Watchdog};
+use crate::clock::monotonic_ns;
+use crate::rt::{self, RtGranted};
+use crate::scenario::{Scenario, ScenarioError};
+use crate::topology::{quiet_iceoryx_logs, retry, Ipc, Pub, Role, Topology, TopologyError, Wake};
+use iceoryx2::node::Node;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::ZeroCopySend;
+use std::time::Duration;
+
+/// The iceoryx2 node of a process.
+pub type IpcNode = Node<Ipc>;
+
+/// After this many wake-up waits in a row that failed, the process stops: a broken event
+/// service must not leave a SCHED_FIFO process spinning.
+pub const MAX_FAILED_WAITS: u32 = 1000;
+
+/// Why a node could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    /// The scenario file could not be used.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// A service or port could not be opened.
+    #[error(transparent)]
+    Topology(#[from] TopologyError),
+    /// The node refused its configuration (e.g. an unknown control law).
+    #[error("{0}")]
+    Config(String),
+}
+
+/// Why a running node stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The wake-up wait failed [`MAX_FAILED_WAITS`] times in a row.
+    #[error(
+        "waiting for the wake-up event failed {count} times in a row (last: {last}); stopping"
+    )]
+    Wait {
+        /// Failures in a row.
+        count: u32,
+        /// The last error, as iceoryx2 reports it.
+        last: String,
+    },
+}
+
+/// Why a node process ended with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// At start-up.
+    #[error(transparent)]
+    Open(#[from] OpenError),
+    /// While running.
+    #[error(transparent)]
+    Run(#[from] RunError),
+}
+
+impl From<ScenarioError> for NodeError {
+    fn from(e: ScenarioError) -> Self {
+        NodeError::Open(OpenError::Scenario(e))
+    }
+}
+
+impl From<TopologyError> for NodeError {
+    fn from(e: TopologyError) -> Self {
+        NodeError::Open(OpenError::Topology(e))
+    }
+}
+
+/// A sample whose send time the loop stamps just before publishing.
+pub trait Stamped {
+    /// Set the CLOCK_MONOTONIC send time, ns.
+    fn set_sent_ns(&mut self, ns: u64);
+}
+
+/// What the node wants done after one wake-up.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reply<T> {
+    /// Publish this sample and wake the node's peer ([`ReactiveNode::PEER`]).
+    pub publish: Option<T>,
+    /// Wake the supervisor too (lock-step, shutdown).
+    pub wake_supervisor: bool,
+    /// A tick came in this wake-up (feeds the watchdog).
+    pub tick_seen: bool,
+    /// End the process with status 0 after this reply.
+    pub stop: bool,
+}
+
+impl<T> Reply<T> {
+    /// Nothing to do (a wake-up without a usable input).
+    pub fn idle() -> Self {
+        Reply {
+            publish: None,
+            wake_supervisor: false,
+            tick_seen: false,
+            stop: false,
+        }
+    }
+
+    /// Nothing to send, but a tick came.
+    pub fn ticked() -> Self {
+        Reply {
+            tick_seen: true,
+            ..Self::idle()
+        }
+    }
+}
+
+/// A reactive node: drains its subscribers when woken and answers with at most one sample.
+pub trait ReactiveNode {
+    /// The role (names the process, its iceoryx2 node and its wake-up event).
+    const ROLE: Role;
+    /// Whom the loop wakes after publishing.
+    const PEER: Wake;
+    /// The sample the node publishes.
+    type Output: Copy + core::fmt::Debug + ZeroCopySend + Stamped + 'static;
+    /// The subscribers the node drains.
+    type Inputs;
+
+    /// Open the node's subscribers (the services exist: the supervisor created them).
+    fn open_inputs(
+        topo: &Topology,
+        node: &Node<Ipc>,
+        timeout: Duration,
+    ) -> Result<Self::Inputs, TopologyError>;
+
+    /// Open the publisher of [`Self::Output`].
+    fn open_output(
+        topo: &Topology,
+        node: &Node<Ipc>,
+        timeout: Duration,
+    ) -> Result<Pub<Self::Output>, TopologyError>;
+
+    /// One wake-up: drain `inputs` and decide. `now_ns` reads the clock (the physics never
+    /// sees it). Must not allocate, log synchronously or touch a file on the tick path.
+    fn on_wake(&mut self, inputs: &Self::Inputs, now_ns: fn() -> u64) -> Reply<Self::Output>;
+
+    /// A publish or wake-up failed (a peer died): the first time, say so; the supervisor runs
+    /// the safe stop, so the node goes on.
+    fn on_send_failed(&mut self, _sample: &Self::Output) {}
+}
+
+/// The ports of a running node.
+struct Ports<N: ReactiveNode> {
+    inputs: N::Inputs,
+    output: Pub<N::Output>,
+    listener: Listener<Ipc>,
+    wake_peer: Notifier<Ipc>,
+    wake_supervisor: Notifier<Ipc>,
+}
+
+fn ice<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> TopologyError {
+    move |e| TopologyError::Iceoryx {
+        what: what.to_string(),
+        detail: format!("{e:?}"),
+    }
+}
+
+fn open_ports<N: ReactiveNode>(
+    topo: &Topology,
+    node: &Node<Ipc>,
+    timeout: Duration,
+) -> Result<Ports<N>, TopologyError> {
+    let inputs = N::open_inputs(topo, node, timeout)?;
+    let output = N::open_output(topo, node, timeout)?;
+    let own = match N::ROLE {
+        Role::Plant => Wake::Plant,
+        Role::Controller => Wake::Controller,
+        _ => Wake::Supervisor,
+    };
+    let listener = retry(timeout, || topo.wake(node, own))?
+        .listener_builder()
+        .create()
+        .map_err(ice("creating the wake-up listener"))?;
+    let notifier = |who: Wake| -> Result<Notifier<Ipc>, TopologyError> {
+        retry(timeout, || topo.wake(node, who))?
+            .notifier_builder()
+            .create()
+            .map_err(ice("creating a wake-up notifier"))
+    };
+    let wake_peer = notifier(N::PEER)?;
+    let wake_supervisor = notifier(Wake::Supervisor)?;
+    Ok(Ports {
+        inputs,
+        output,
+        listener,
+        wake_peer,
+        wake_supervisor,
+    })
+}
+
+/// Run the process of node `N` until a reply says stop. `build` makes the node from the
+/// scenario and the real-time knobs the process was granted. Returns the exit status.
+pub fn run<N: ReactiveNode>(
+    args: &ChildArgs,
+    build: impl FnOnce(&Scenario, &RtGranted) -> Result<N, OpenError>,
+) -> Result<i32, NodeError> {
+    let who = N::ROLE.name();
+    set_process_name(who);
+    quiet_iceoryx_logs();
+    if args.parent_pid.is_some_and(|p| p != parent_pid()) {
+        // The supervisor died between fork and exec.
+        return Ok(3);
+    }
+    let scenario = Scenario::load(&args.scenario)?;
+    // Born before the knobs: the watchdog is an ordinary thread, off the control core.
+    let watchdog = Watchdog::spawn(
+        who,
+        args.parent_pid,
+        Duration::from_millis(args.watchdog_ms),
+    );
+    let topo = Topology::new(&args.run_id);
+    let timeout = Duration::from_millis(args.connect_timeout_ms);
+    let node = topo.node(N::ROLE)?;
+    let ports = open_ports::<N>(&topo, &node, timeout)?;
+
+    let (mut granted, _pm_qos, mut warnings) = rt::apply(&args.rt(), who);
+    if args.mlockall {
+        let (ok, w) = rt::lock_memory(who);
+        granted.mlockall = Some(ok);
+        warnings.extend(w);
+    }
+    warnings.iter().for_each(|w| eprintln!("warning: {w}"));
+    let mut n = build(&scenario, &granted)?;
+    drop(scenario);
+
+    let mut failed_waits = 0u32;
+    loop {
+        // Woken by a peer or the supervisor.
+        if let Err(e) = ports.listener.blocking_wait(|_| {}) {
+            failed_waits += 1;
+            if failed_waits >= MAX_FAILED_WAITS {
+                return Err(RunError::Wait {
+                    count: failed_waits,
+                    last: format!("{e:?}"),
+                }
+                .into());
+            }
+            continue;
+        }
+        failed_waits = 0;
+        let reply = n.on_wake(&ports.inputs, monotonic_ns);
+        if reply.tick_seen {
+            watchdog.feed(monotonic_ns());
+        }
+        if let Some(mut sample) = reply.publish {
+            sample.set_sent_ns(monotonic_ns());
+            let sent = ports.output.send_copy(sample).is_ok() & ports.wake_peer.notify().is_ok();
+            if !sent {
+                n.on_send_failed(&sample);
+            }
+        }
+        if reply.wake_supervisor {
+            let _ = ports.wake_supervisor.notify();
+        }
+        if reply.stop {
+            return Ok(0);
+        }
+    }
+}

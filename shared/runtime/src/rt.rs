@@ -2,6 +2,7 @@
 //! and holding `/dev/cpu_dma_latency` at 0 (PM QoS). Each is optional; a refused knob gives one
 //! warning naming it and how to grant it, and the run goes on. What was granted is reported.
 
+use crate::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::Write;
@@ -62,6 +63,55 @@ impl RtGranted {
             mlockall: k(2),
             timer_slack: k(3),
             pm_qos: k(4),
+        }
+    }
+}
+
+/// How a thread is scheduled, as the kernel reports it for the calling thread.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ThreadSched {
+    /// `SCHED_OTHER`, `SCHED_FIFO`, `SCHED_RR`, `SCHED_BATCH`, `SCHED_IDLE` or a number.
+    pub policy: String,
+    /// The real-time priority (0 for the normal policies).
+    pub priority: i32,
+    /// The cores it may run on.
+    pub cpus: Vec<usize>,
+}
+
+impl ThreadSched {
+    /// The calling thread's scheduling (reads the kernel; allocates: call it off the tick path).
+    pub fn current() -> Self {
+        // SAFETY: pid 0 is the calling thread; `param` is a valid out-pointer.
+        let policy = unsafe { libc::sched_getscheduler(0) };
+        let mut param = libc::sched_param { sched_priority: 0 };
+        // SAFETY: as above.
+        unsafe { libc::sched_getparam(0, &mut param) };
+        // SAFETY: a zeroed cpu_set_t is a valid empty set; the size is its own.
+        let mut set: libc::cpu_set_t = unsafe { core::mem::zeroed() };
+        // SAFETY: valid set pointer and size.
+        let ok = unsafe {
+            libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set)
+        } == 0;
+        let cpus = if ok {
+            // SAFETY: `set` was filled by the kernel.
+            (0..libc::CPU_SETSIZE as usize)
+                .filter(|c| unsafe { libc::CPU_ISSET(*c, &set) })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let policy = match policy {
+            libc::SCHED_OTHER => "SCHED_OTHER".to_string(),
+            libc::SCHED_FIFO => "SCHED_FIFO".to_string(),
+            libc::SCHED_RR => "SCHED_RR".to_string(),
+            libc::SCHED_BATCH => "SCHED_BATCH".to_string(),
+            libc::SCHED_IDLE => "SCHED_IDLE".to_string(),
+            p => p.to_string(),
+        };
+        ThreadSched {
+            policy,
+            priority: param.sched_priority,
+            cpus,
         }
     }
 }
@@ -170,6 +220,70 @@ pub fn reset_to_normal_scheduling() {
     let param = libc::sched_param { sched_priority: 0 };
     // SAFETY: valid sched_param.
     unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+}
+
+/// The RT knobs of the three processes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RtPlan {
+    /// The supervisor's.
+    pub supervisor: RtRequest,
+    /// The plant's.
+    pub plant: RtRequest,
+    /// The controller's.
+    pub controller: RtRequest,
+}
+
+impl RtPlan {
+    /// The plan of a scenario's `[realtime]` section, with `overrides` applied.
+    pub fn from_scenario(s: &Scenario, o: &RtOverrides) -> Self {
+        let r = &s.realtime;
+        let fifo = o.sched_fifo.unwrap_or(r.sched_fifo);
+        let pin = o.pin.unwrap_or(r.pin);
+        let mlock = o.mlockall.unwrap_or(r.mlockall);
+        let slack = o.timer_slack.unwrap_or(r.timer_slack);
+        let pm_qos = o.pm_qos.unwrap_or(r.pm_qos);
+        let req = |prio: i32, core: usize, qos: bool| RtRequest {
+            fifo_priority: fifo.then_some(prio),
+            core: pin.then_some(core),
+            mlockall: mlock,
+            timer_slack: slack,
+            pm_qos: qos,
+        };
+        RtPlan {
+            // One process holding /dev/cpu_dma_latency is enough for the whole machine.
+            supervisor: req(r.priority_supervisor, r.core_supervisor, pm_qos),
+            plant: req(r.priority_plant, r.core_plant, false),
+            controller: req(r.priority_controller, r.core_controller, false),
+        }
+    }
+}
+
+/// Command-line overrides of the scenario's RT knobs (`None`: the scenario's value).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RtOverrides {
+    /// SCHED_FIFO.
+    pub sched_fifo: Option<bool>,
+    /// Core pinning.
+    pub pin: Option<bool>,
+    /// mlockall.
+    pub mlockall: Option<bool>,
+    /// Timer slack 1 ns.
+    pub timer_slack: Option<bool>,
+    /// /dev/cpu_dma_latency at 0.
+    pub pm_qos: Option<bool>,
+}
+
+impl RtOverrides {
+    /// Every knob on or off.
+    pub fn all(on: bool) -> Self {
+        RtOverrides {
+            sched_fifo: Some(on),
+            pin: Some(on),
+            mlockall: Some(on),
+            timer_slack: Some(on),
+            pm_qos: Some(on),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -7,7 +7,6 @@
 use crate::faults::{self, FaultSpec};
 use crate::messages::ControllerKind;
 use crate::{Vec6, N_JOINTS};
-use puma_model::dynamics::mass_matrix;
 use puma_model::integrator::{JointState, PlantDynamics};
 use puma_model::kinematics::{IkBranch, Sign};
 use puma_model::model::Puma560;
@@ -92,7 +91,7 @@ pub enum ReferenceSpec {
     Butterfly(#[serde(with = "butterfly_spec")] Butterfly),
 }
 
-/// Field-by-field defaults for the joint-elliptic reference (NOTES.md values).
+/// Field-by-field defaults for the joint-elliptic reference (docs/paper.md values).
 mod elliptic_spec {
     use super::*;
     #[derive(Serialize, Deserialize)]
@@ -146,7 +145,7 @@ mod elliptic_spec {
     }
 }
 
-/// Field-by-field defaults for the butterfly reference (eq. 32 and NOTES.md values).
+/// Field-by-field defaults for the butterfly reference (eq. 32 and docs/paper.md values).
 mod butterfly_spec {
     use super::*;
     #[derive(Serialize, Deserialize)]
@@ -230,7 +229,7 @@ pub enum DisturbanceChoice {
     /// None.
     #[default]
     None,
-    /// Eq. 29 on every joint, as NOTES.md reads it.
+    /// Eq. 29 on every joint, as docs/paper.md reads it.
     Paper,
     /// Eq. 29 on every joint, as printed (constant second and third terms).
     PaperLiteral,
@@ -326,7 +325,7 @@ fn ansmc_eta() -> JointGains {
 }
 
 impl Default for AnsmcGains {
-    /// The gains of NOTES.md: alpha = 40, D = 200, eta = 20.
+    /// The gains docs/paper.md explains: alpha = 40, D = 200, eta = 20.
     fn default() -> Self {
         AnsmcGains {
             lambda: ansmc_lambda(),
@@ -356,7 +355,7 @@ fn smc_k() -> JointGains {
 }
 
 impl Default for SmcGains {
-    /// The gains of NOTES.md: Lambda = 40, K' = [5, 5, 5, 30, 30, 30] V.
+    /// The gains docs/paper.md explains: Lambda = 40, K' = [5, 5, 5, 30, 30, 30] V.
     fn default() -> Self {
         SmcGains {
             lambda: smc_lambda(),
@@ -677,7 +676,7 @@ impl Scenario {
         self.validate_reference(&model)?;
         self.validate_plant()?;
         self.validate_model()?;
-        self.validate_gains(&model)?;
+        self.validate_gains()?;
         self.validate_realtime()?;
         for (i, f) in self.faults.iter().enumerate() {
             self.validate_fault_time(f, &format!("fault[{i}]"))?;
@@ -881,7 +880,7 @@ impl Scenario {
         Ok(())
     }
 
-    fn validate_gains(&self, model: &Puma560) -> Result<(), ScenarioError> {
+    fn validate_gains(&self) -> Result<(), ScenarioError> {
         let a = &self.controller.ansmc;
         let s = &self.controller.smc;
         for (key, g) in [
@@ -902,81 +901,7 @@ impl Scenario {
                 ));
             }
         }
-        let limit = self.learning_rate_limit(model);
-        for i in 0..N_JOINTS {
-            if a.eta.0[i] >= limit.eta_max[i] {
-                return Err(self.error(
-                    "controller.ansmc.eta",
-                    format!(
-                        "joint {} = {} is beyond the discrete-time stability limit Ts*eta*h^2 < 2 \
-                         (h = (M_hat^-1 K)_{}{} up to {:.3} along the reference, Ts = {} s): accepted eta < {:.1} \
-                         (and below {:.1} to stay stable with this D)",
-                        i + 1,
-                        a.eta.0[i],
-                        i + 1,
-                        i + 1,
-                        limit.h_max[i],
-                        self.dt_s,
-                        limit.eta_max[i],
-                        limit.eta_practical[i]
-                    ),
-                ));
-            }
-        }
         Ok(())
-    }
-
-    /// The ADALINE learning-rate stability limits.
-    ///
-    /// NOTES.md gives the hard discrete-time limit `Ts eta h^2 < 2` with `h = (M_hat^-1 K)_ii`
-    /// (the largest `h` along the reference is taken). Because `sigma_dot` is a backward
-    /// difference, a change of the command moves `sigma_dot + D sigma` by `(1 + Ts D) GB` times
-    /// it, which lowers the limit to `Ts eta h^2 (1 + Ts D) < 2`: on `joint-uncertain` this
-    /// predicts 32.8 for joint 3 and the loop diverges between eta = 32 and 33.
-    pub fn learning_rate_limit(&self, model: &Puma560) -> LearningRateLimit {
-        let reference = self.reference.reference();
-        let mut h_max = [0.0f64; N_JOINTS];
-        let ticks = self.ticks();
-        let stride = (ticks / 200).max(1);
-        for k in (0..ticks).step_by(stride as usize) {
-            let Ok(r) = reference.sample(model, k as f64 * self.dt_s) else {
-                continue;
-            };
-            let m = mass_matrix(model, &r.q);
-            if let Some(inv) = m.try_inverse() {
-                for i in 0..N_JOINTS {
-                    h_max[i] = h_max[i].max(inv[(i, i)] * model.actuators.gain[i]);
-                }
-            }
-        }
-        let eta_max = h_max.map(|h| 2.0 / (self.dt_s * h * h));
-        let d = self.controller.ansmc.d.0;
-        let eta_practical = core::array::from_fn(|i| eta_max[i] / (1.0 + self.dt_s * d[i]));
-        LearningRateLimit {
-            h_max,
-            eta_max,
-            eta_practical,
-        }
-    }
-
-    /// Values that are accepted but deserve a warning (printed by the supervisor).
-    pub fn warnings(&self) -> Vec<String> {
-        let mut out = Vec::new();
-        let limit = self.learning_rate_limit(&self.nominal_model());
-        let eta = self.controller.ansmc.eta.0;
-        for i in 0..N_JOINTS {
-            if eta[i] >= limit.eta_practical[i] {
-                out.push(format!(
-                    "scenario {}: controller.ansmc.eta: joint {} = {} is above the practical stability \
-                     limit Ts*eta*h^2*(1 + Ts*D) < 2 (eta < {:.1}); the ANSMC is expected to diverge",
-                    self.path.display(),
-                    i + 1,
-                    eta[i],
-                    limit.eta_practical[i]
-                ));
-            }
-        }
-        out
     }
 
     /// Number of ticks of the run: `round(duration / dt)`.
@@ -1048,18 +973,6 @@ impl Scenario {
     }
 }
 
-/// The learning-rate limit per joint.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LearningRateLimit {
-    /// Largest `(M_hat^-1 K)_ii` along the reference.
-    pub h_max: [f64; N_JOINTS],
-    /// The hard limit of NOTES.md, `2 / (Ts h_max^2)`: larger values are rejected.
-    pub eta_max: [f64; N_JOINTS],
-    /// The refined limit `2 / (Ts h_max^2 (1 + Ts D))`: larger values are accepted with a
-    /// warning (the loop is expected to diverge).
-    pub eta_practical: [f64; N_JOINTS],
-}
-
 fn line_of(text: &str, span: Option<std::ops::Range<usize>>) -> String {
     match span {
         Some(s) => {
@@ -1121,7 +1034,6 @@ kind = "joint-elliptic"
             ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\nalpha = 1.5\n", "reference.alpha", "0 < alpha < 1"),
             ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\neta = [1, 2]\n", "controller.ansmc.eta", "array of 6 numbers"),
             ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\nd = -3\n", "controller.ansmc.d", "accepted a finite number > 0"),
-            ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\neta = 1000\n", "controller.ansmc.eta", "stability limit"),
             ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller]\nkind = \"pid\"\n", "controller.kind", "unknown variant `pid`"),
             ("duration_s = 1.0\n[reference]\nkind = \"butterfly\"\ncentre_x_m = 2.0\n", "reference", "out of the arm's reach"),
             ("duration_s = 1.0\n[reference\n", "-", "TOML syntax error (line 2)"),

@@ -80,3 +80,47 @@ impl LatencyHistogram {
         self.0.reset();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_convert_ns_to_us() {
+        let mut h = LatencyHistogram::new();
+        for v in 1..=1000u64 {
+            h.record_ns(v * 1000);
+        }
+        let p = h.percentiles();
+        assert_eq!(p.count, 1000);
+        // 3 significant digits: within 0.1 %.
+        let close = |a: f64, b: f64| (a - b).abs() <= b * 1e-3 + 1e-9;
+        assert!(close(p.p50, 500.0), "{p:?}");
+        assert!(close(p.p90, 900.0), "{p:?}");
+        assert!(close(p.p99, 990.0), "{p:?}");
+        assert!(close(p.p999, 999.0), "{p:?}");
+        assert!(close(p.max, 1000.0), "{p:?}");
+    }
+
+    #[test]
+    fn empty_histogram_gives_zeros() {
+        assert_eq!(
+            LatencyHistogram::new().percentiles(),
+            Percentiles::default()
+        );
+    }
+
+    #[test]
+    fn huge_values_saturate_and_merge_adds() {
+        let mut h = LatencyHistogram::new();
+        h.record_ns(u64::MAX);
+        assert_eq!(h.percentiles().count, 1);
+        assert!(h.percentiles().max >= HIST_MAX_NS as f64 / 1000.0 * 0.999);
+        let mut other = LatencyHistogram::new();
+        other.record_ns(0);
+        h.merge(&other);
+        assert_eq!(h.percentiles().count, 2);
+        h.clear();
+        assert_eq!(h.percentiles(), Percentiles::default());
+    }
+}
