@@ -100,6 +100,8 @@ fn config(
         child_exe: Some(std::env::current_exe()?),
         run_id: None,
         progress: None,
+        keep_record: false,
+        snapshot: None,
     })
 }
 

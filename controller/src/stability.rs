@@ -30,7 +30,8 @@ pub struct LearningRateLimit {
 pub fn learning_rate_limit(scenario: &Scenario, model: &Puma560) -> LearningRateLimit {
     let reference = scenario.reference.reference();
     let mut h_max = [0.0f64; N_JOINTS];
-    let ticks = scenario.ticks();
+    // Along the reference over the run (at most its first hour: the references repeat or hold).
+    let ticks = scenario.ticks().min((3600.0 / scenario.dt_s) as u64);
     let stride = (ticks / 200).max(1);
     for k in (0..ticks).step_by(stride as usize) {
         let Ok(r) = reference.sample(model, k as f64 * scenario.dt_s) else {

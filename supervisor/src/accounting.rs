@@ -1,8 +1,11 @@
-//! The supervisor's per-tick bookkeeping of a process run: every sample stored by `seq`,
-//! deadline misses, skipped ticks, latency histograms and the events to log. Everything is
-//! allocated before the loop; the per-tick methods never allocate.
+//! The supervisor's per-tick bookkeeping of a process run: the samples of the ticks in flight in
+//! a fixed ring, deadline misses, skipped ticks, latency histograms and the events to log. Each
+//! tick, once complete, goes to the run's [`RunTally`] and leaves the ring, so memory does not
+//! grow with the run. Everything is allocated before the loop; the per-tick methods never
+//! allocate.
 
-use crate::record::{RunMeta, RunRecord, TickRecord};
+use crate::record::TickRecord;
+use crate::tally::RunTally;
 use puma_runtime::messages::{State, Tick, Voltage, NO_SEQ};
 pub use puma_runtime::stats::{LatencyHistogram, Percentiles};
 use serde::Serialize;
@@ -31,17 +34,48 @@ pub enum Event {
     },
 }
 
+/// Ticks in flight the accountant holds (a power of two; 8 s at 1 kHz). A tick leaves the ring
+/// when a later state completes it; one still waiting when its slot is needed again is settled
+/// then (its latency samples as lost).
+pub const RING: usize = 8192;
+
+/// The samples of one tick in flight.
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    /// The tick this slot holds (`u64::MAX`: none).
+    seq: u64,
+    tick: Option<Tick>,
+    state: Option<State>,
+    voltage: Option<Voltage>,
+    /// The controller answered (a voltage, or a withheld one's marker).
+    answered: bool,
+    /// Release time, ns (0: no clock).
+    release: u64,
+    /// One of the run's ticks (not a safe-stop or shutdown tick).
+    counted: bool,
+}
+
+const EMPTY: Slot = Slot {
+    seq: u64::MAX,
+    tick: None,
+    state: None,
+    voltage: None,
+    answered: false,
+    release: 0,
+    counted: false,
+};
+
 /// Bookkeeping of one run.
 pub struct Accountant {
-    ticks: Vec<Option<Tick>>,
-    states: Vec<Option<State>>,
-    voltages: Vec<Option<Voltage>>,
-    /// Whether the controller answered each tick.
-    answered: Vec<bool>,
-    /// Release time of each released tick, ns (0: not released).
-    releases: Vec<u64>,
-    /// Whether each released tick is one of the run's ticks (not safe stop or shutdown).
-    counted: Vec<bool>,
+    ring: Vec<Slot>,
+    /// Ticks `< limit` are the run's record (`u64::MAX`: a run without an end).
+    limit: u64,
+    /// The first tick not yet handed to the tally.
+    emit_cursor: u64,
+    /// Where complete ticks go.
+    pub tally: RunTally,
+    /// The controller's real-time knobs, from its newest voltage.
+    pub controller_rt_bits: Option<u32>,
     /// Overshoot of the supervisor's timer sleep at each release (return minus requested wake
     /// time, before any spin).
     pub wake: LatencyHistogram,
@@ -109,21 +143,20 @@ pub struct Missed {
 const MAX_EVENTS: usize = 8192;
 
 impl Accountant {
-    /// Room for `ticks` ticks (plus the final accounting tick), without a clock.
-    pub fn new(ticks: u64) -> Self {
-        Self::with_period(ticks, 0)
+    /// A run of `ticks` ticks without a clock, handing complete ticks to `tally`.
+    pub fn new(ticks: u64, tally: RunTally) -> Self {
+        Self::with_period(ticks, 0, tally)
     }
 
-    /// Room for `ticks` ticks on a clock of period `period_ns` (0: none).
-    pub fn with_period(ticks: u64, period_ns: u64) -> Self {
-        let n = ticks as usize + 2;
+    /// A run of `ticks` ticks (`u64::MAX`: without an end) on a clock of period `period_ns`
+    /// (0: none), handing complete ticks to `tally`.
+    pub fn with_period(ticks: u64, period_ns: u64, tally: RunTally) -> Self {
         Accountant {
-            ticks: vec![None; n],
-            states: vec![None; n],
-            voltages: vec![None; n],
-            answered: vec![false; n],
-            releases: vec![0; n],
-            counted: vec![false; n],
+            ring: vec![EMPTY; RING],
+            limit: ticks,
+            emit_cursor: 0,
+            tally,
+            controller_rt_bits: None,
             wake: LatencyHistogram::new(),
             release_error: LatencyHistogram::new(),
             wake_over_100us: 0,
@@ -170,15 +203,102 @@ impl Accountant {
     /// counted again.
     #[inline]
     pub fn released(&mut self, t: &Tick, release_ns: u64, counted: bool) {
-        let i = t.seq as usize;
-        if i < self.ticks.len() && self.ticks[i].is_none() {
-            self.ticks[i] = Some(*t);
-            self.releases[i] = release_ns;
-            self.counted[i] = counted;
-            if counted {
-                self.released += 1;
+        let Some(slot) = self.claim(t.seq, release_ns) else {
+            return;
+        };
+        if slot.tick.is_some() {
+            // A repeat (the start-up hello): the first release counts.
+            return;
+        }
+        slot.tick = Some(*t);
+        slot.release = release_ns;
+        slot.counted = counted;
+        if counted {
+            self.released += 1;
+        }
+        self.last_released = self.last_released.max(Some(t.seq));
+    }
+
+    /// Everything before `seq` leaves the ring: handed to the tally if complete, latency
+    /// samples of at least a period (at `now_ns`) if still waiting.
+    fn settle_before(&mut self, seq: u64, now_ns: u64) {
+        self.emit_before(seq);
+        while self.loop_cursor < seq {
+            self.lost_voltage(self.loop_cursor, now_ns);
+            self.loop_cursor += 1;
+        }
+        while self.state_cursor < seq {
+            self.lost_state(self.state_cursor, now_ns);
+            self.state_cursor += 1;
+        }
+    }
+
+    /// Hand every complete tick before `seq` (and of the run's record) to the tally.
+    #[inline]
+    fn emit_before(&mut self, seq: u64) {
+        let end = seq.min(self.limit);
+        while self.emit_cursor < end {
+            let k = self.emit_cursor;
+            if let Some(slot) = self.slot(k) {
+                if let (Some(tick), Some(state)) = (slot.tick, slot.state) {
+                    if tick.mode() == Some(puma_runtime::messages::TickMode::Shutdown) {
+                        // The end of the run, not one of its ticks (as in the recording).
+                        self.emit_cursor += 1;
+                        continue;
+                    }
+                    let rec = TickRecord {
+                        tick,
+                        state,
+                        voltage: slot.voltage,
+                    };
+                    self.tally.push(&rec);
+                }
             }
-            self.last_released = self.last_released.max(Some(t.seq));
+            self.emit_cursor += 1;
+        }
+    }
+
+    /// The slot of tick `seq`, if the ring still holds it.
+    #[inline]
+    fn slot(&self, seq: u64) -> Option<&Slot> {
+        let s = &self.ring[seq as usize % RING];
+        (s.seq == seq).then_some(s)
+    }
+
+    #[inline]
+    fn slot_mut(&mut self, seq: u64) -> Option<&mut Slot> {
+        let s = &mut self.ring[seq as usize % RING];
+        (s.seq == seq).then_some(s)
+    }
+
+    /// The slot of tick `seq`, taking it over if it holds an older tick (settled first: its
+    /// samples as lost at `now_ns`); `None` for a tick older than the ring holds.
+    #[inline]
+    fn claim(&mut self, seq: u64, now_ns: u64) -> Option<&mut Slot> {
+        let i = seq as usize % RING;
+        let held = self.ring[i].seq;
+        if held != seq {
+            if held != u64::MAX && held > seq {
+                return None;
+            }
+            if held != u64::MAX {
+                // RING ticks old and still not complete: settle it now.
+                self.settle_before(held + 1, now_ns);
+            }
+            self.ring[i] = Slot { seq, ..EMPTY };
+        }
+        Some(&mut self.ring[i])
+    }
+
+    /// The run's numbers so far, without allocating.
+    #[inline]
+    pub fn snapshot(&self) -> crate::tally::Snapshot {
+        crate::tally::Snapshot {
+            ticks_released: self.released,
+            skipped_ticks: self.skipped,
+            deadline_misses: self.deadline_misses,
+            voltages_lost: self.voltages_lost,
+            ..self.tally.snapshot()
         }
     }
 
@@ -217,24 +337,26 @@ impl Accountant {
     /// A voltage sample arrived (or the marker of a withheld one).
     #[inline]
     pub fn voltage(&mut self, v: &Voltage) {
-        let i = v.seq as usize;
-        if i < self.voltages.len() {
-            if !v.carries_voltage() {
-                self.answered[i] = true;
-                return;
-            }
-            if self.voltages[i].is_none() {
-                self.controller_compute.record_ns(v.compute_ns);
-            }
-            self.voltages[i] = Some(*v);
-            self.answered[i] = true;
+        let carries = v.carries_voltage();
+        let Some(slot) = self.claim(v.seq, v.t_sent_ns) else {
+            return;
+        };
+        slot.answered = true;
+        if !carries {
+            return;
         }
+        let first = slot.voltage.is_none();
+        slot.voltage = Some(*v);
+        if first {
+            self.controller_compute.record_ns(v.compute_ns);
+        }
+        self.controller_rt_bits = Some(v.rt_granted);
     }
 
     /// Whether voltage `seq` was received in time for a release at `deadline_ns` (0: no clock).
     #[inline]
     pub fn has_voltage(&self, seq: u64, deadline_ns: u64) -> bool {
-        match self.voltages.get(seq as usize).copied().flatten() {
+        match self.voltage_of(seq) {
             Some(v) => deadline_ns == 0 || v.t_sent_ns <= deadline_ns,
             None => false,
         }
@@ -243,25 +365,56 @@ impl Accountant {
     /// Whether the controller answered tick `seq` at all (a voltage, or a withheld one's marker).
     #[inline]
     pub fn has_answer(&self, seq: u64) -> bool {
-        self.answered.get(seq as usize).copied().unwrap_or(false)
+        self.slot(seq).is_some_and(|s| s.answered)
     }
 
     /// Voltage `seq`, if received.
     pub fn voltage_of(&self, seq: u64) -> Option<Voltage> {
-        self.voltages.get(seq as usize).copied().flatten()
+        self.slot(seq).and_then(|s| s.voltage)
     }
 
     /// Whether state `seq` was received.
     #[inline]
     pub fn has_state(&self, seq: u64) -> bool {
-        self.states.get(seq as usize).is_some_and(|s| s.is_some())
+        self.slot(seq).is_some_and(|s| s.state.is_some())
     }
 
     /// Whether tick `i` takes latency samples: one of the run's ticks, released on the clock.
     #[inline]
     fn clocked(&self, i: u64) -> bool {
-        let i = i as usize;
-        i < self.counted.len() && self.counted[i] && self.releases[i] != 0
+        self.slot(i).is_some_and(|s| s.counted && s.release != 0)
+    }
+
+    /// The release time of tick `i` (0: none or no longer held).
+    #[inline]
+    fn release_of(&self, i: u64) -> u64 {
+        self.slot(i).map_or(0, |s| s.release)
+    }
+
+    /// Whether tick `i` is one of the run's ticks.
+    #[inline]
+    fn counted(&self, i: u64) -> bool {
+        self.slot(i).is_some_and(|s| s.counted)
+    }
+
+    /// Tick `i`'s voltage never reached the plant: a sample of at least a period.
+    #[inline]
+    fn lost_voltage(&mut self, i: u64, now_ns: u64) {
+        if self.clocked(i) {
+            let late = now_ns.saturating_sub(self.release_of(i));
+            self.loop_latency.record_ns(late.max(self.period_ns));
+            self.voltages_lost += 1;
+        }
+    }
+
+    /// Tick `i`'s state never came: a sample of at least a period.
+    #[inline]
+    fn lost_state(&mut self, i: u64, now_ns: u64) {
+        if self.clocked(i) {
+            let late = now_ns.saturating_sub(self.release_of(i));
+            self.state.record_ns(late.max(self.period_ns));
+            self.states_lost += 1;
+        }
     }
 
     /// Evidence that voltage `seq` reached the plant at `received_ns` (applied or too late):
@@ -270,18 +423,13 @@ impl Accountant {
     #[inline]
     fn voltage_reached_plant(&mut self, seq: u64, received_ns: u64) {
         while self.loop_cursor < seq {
-            let i = self.loop_cursor;
-            if self.clocked(i) {
-                let late = received_ns.saturating_sub(self.releases[i as usize]);
-                self.loop_latency.record_ns(late.max(self.period_ns));
-                self.voltages_lost += 1;
-            }
+            self.lost_voltage(self.loop_cursor, received_ns);
             self.loop_cursor += 1;
         }
         if self.loop_cursor == seq {
             if self.clocked(seq) {
                 self.loop_latency
-                    .record_ns(received_ns.saturating_sub(self.releases[seq as usize]));
+                    .record_ns(received_ns.saturating_sub(self.release_of(seq)));
             }
             self.loop_cursor += 1;
         }
@@ -292,18 +440,13 @@ impl Accountant {
     #[inline]
     fn state_published(&mut self, seq: u64, sent_ns: u64) {
         while self.state_cursor < seq {
-            let i = self.state_cursor;
-            if self.clocked(i) {
-                let late = sent_ns.saturating_sub(self.releases[i as usize]);
-                self.state.record_ns(late.max(self.period_ns));
-                self.states_lost += 1;
-            }
+            self.lost_state(self.state_cursor, sent_ns);
             self.state_cursor += 1;
         }
         if self.state_cursor == seq {
             if self.clocked(seq) {
                 self.state
-                    .record_ns(sent_ns.saturating_sub(self.releases[seq as usize]));
+                    .record_ns(sent_ns.saturating_sub(self.release_of(seq)));
             }
             self.state_cursor += 1;
         }
@@ -349,17 +492,16 @@ impl Accountant {
             }
             if s.seq == last {
                 // A repeated start-up answer: keep the newest (it has seen every command).
-                if let Some(slot) = self.states.get_mut(s.seq as usize) {
-                    *slot = Some(*s);
+                if let Some(slot) = self.slot_mut(s.seq) {
+                    slot.state = Some(*s);
                 }
                 return None;
             }
         }
-        let i = s.seq as usize;
-        if i >= self.states.len() {
-            return None;
-        }
-        self.states[i] = Some(*s);
+        // Every tick before this state is complete now.
+        self.emit_before(s.seq);
+        let slot = self.claim(s.seq, s.t_sent_ns)?;
+        slot.state = Some(*s);
         self.state_published(s.seq, s.t_sent_ns);
         self.plant_compute.record_ns(s.compute_ns);
         // What reached the plant, lower seq first (a higher one proves the lower ones lost).
@@ -379,12 +521,12 @@ impl Accountant {
             // Released ticks the plant never answered (it found a newer tick waiting and merged
             // them into this step): their voltages were never applied.
             for t in prev + 1..s.seq {
-                if (t as usize) < self.counted.len() && self.counted[t as usize] {
+                if self.counted(t) {
                     self.decided(t, false, &mut missed);
                 }
             }
             // The voltage of the previous answered tick was due for this step.
-            if self.counted[prev as usize] {
+            if self.counted(prev) {
                 let on_time = s.applied_voltage_seq == prev && s.applied_voltage_seq != NO_SEQ;
                 self.decided(prev, on_time, &mut missed);
             }
@@ -410,28 +552,10 @@ impl Accountant {
     /// The run is over at `end_ns`: every released tick still waiting for a sample gets one of
     /// at least a period (its voltage or state never came).
     pub fn finish(&mut self, end_ns: u64) {
-        let Some(last) = self.last_released else {
+        let Some(last) = self.last_released.max(self.last_state_seq) else {
             return;
         };
-        let end = (last + 1).min(self.counted.len() as u64);
-        while self.loop_cursor < end {
-            let i = self.loop_cursor;
-            if self.clocked(i) {
-                let late = end_ns.saturating_sub(self.releases[i as usize]);
-                self.loop_latency.record_ns(late.max(self.period_ns));
-                self.voltages_lost += 1;
-            }
-            self.loop_cursor += 1;
-        }
-        while self.state_cursor < end {
-            let i = self.state_cursor;
-            if self.clocked(i) {
-                let late = end_ns.saturating_sub(self.releases[i as usize]);
-                self.state.record_ns(late.max(self.period_ns));
-                self.states_lost += 1;
-            }
-            self.state_cursor += 1;
-        }
+        self.settle_before(last + 1, end_ns);
     }
 
     /// The seq of the newest tick released.
@@ -443,21 +567,6 @@ impl Accountant {
     pub fn last_state_seq(&self) -> Option<u64> {
         self.last_state_seq
     }
-
-    /// The record of the run: every tick `< ticks` that was released, with its state and voltage.
-    pub fn take_record(&mut self, meta: RunMeta, ticks: u64) -> RunRecord {
-        let mut record = RunRecord::with_capacity(meta, ticks as usize);
-        for i in 0..(ticks as usize).min(self.ticks.len()) {
-            if let (Some(tick), Some(state)) = (self.ticks[i], self.states[i]) {
-                record.ticks.push(TickRecord {
-                    tick,
-                    state,
-                    voltage: self.voltages[i],
-                });
-            }
-        }
-        record
-    }
 }
 
 #[cfg(test)]
@@ -467,6 +576,20 @@ mod tests {
     use puma_model::Vec6;
     use puma_runtime::alloc_counter::count_allocations;
     use puma_runtime::messages::{ControllerKind, TickMode};
+
+    fn tally() -> RunTally {
+        let meta = crate::record::RunMeta {
+            scenario: "test".into(),
+            controller: ControllerKind::Ansmc,
+            mode: "realtime".into(),
+            dt_s: 1e-3,
+            seed: 1,
+            cartesian: false,
+        };
+        let mut t = RunTally::new(meta, puma_model::Puma560::plant(), &Default::default());
+        t.record = None;
+        t
+    }
 
     fn tick(k: u64) -> Tick {
         let r = ReferenceSample {
@@ -489,7 +612,7 @@ mod tests {
     #[test]
     fn every_released_tick_has_one_latency_sample_late_and_lost_ones_included() {
         let ms = 1_000_000u64;
-        let mut a = Accountant::with_period(20, ms);
+        let mut a = Accountant::with_period(20, ms, tally());
         let r = |k: u64| 10 * ms + k * ms;
         a.released(&tick(0), 0, true);
         a.state(&state(0, NO_SEQ));
@@ -531,7 +654,7 @@ mod tests {
 
     #[test]
     fn every_released_tick_is_accounted_and_nothing_allocates() {
-        let mut a = Accountant::new(100);
+        let mut a = Accountant::new(100, tally());
         let (_, n) = count_allocations(|| {
             for k in 0..10u64 {
                 a.released(&tick(k), 0, true);
@@ -553,7 +676,7 @@ mod tests {
         assert_eq!(a.max_consecutive_misses, 1);
         assert_eq!(a.events(), &[Event::DeadlineMiss { seq: 4, run: 1 }]);
         // A released tick the plant merged into the next step counts as a miss.
-        let mut b = Accountant::new(10);
+        let mut b = Accountant::new(10, tally());
         for k in 0..4u64 {
             b.released(&tick(k), 0, true);
         }

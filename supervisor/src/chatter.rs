@@ -297,13 +297,14 @@ impl ChatterMeter {
 
 /// `control.hf_rms_v` of a record: the applied voltage reported by every state (`v_applied`,
 /// from the first recorded tick, normally tick 0 at rest), skipped ticks filled with the held
-/// voltage, through [`ChatterMeter`].
+/// voltage, through [`ChatterMeter`] (the one [`crate::online::OnlineControl`] holds, so a run's
+/// on-line summary and this agree).
 pub fn hf_rms(record: &RunRecord) -> [f64; N_JOINTS] {
-    let mut meter = ChatterMeter::new(record.meta.dt_s);
+    let mut control = crate::online::OnlineControl::new(record.meta.dt_s);
     for t in &record.ticks {
-        meter.on_sample(t.state.seq, &t.state.v_applied);
+        control.push(t);
     }
-    meter.rms()
+    control.hf_rms()
 }
 
 #[cfg(test)]

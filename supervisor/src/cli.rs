@@ -158,6 +158,19 @@ impl From<ControllerArg> for ControllerChoice {
     }
 }
 
+/// `--duration`: a positive number of seconds or `forever` (infinity).
+pub fn parse_duration(s: &str) -> Result<f64, String> {
+    if s == "forever" {
+        return Ok(f64::INFINITY);
+    }
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!(
+            "{s:?} is not a duration; accepted > 0 (seconds), or forever"
+        )),
+    }
+}
+
 /// Options shared by `run` and `compare`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct CommonArgs {
@@ -167,8 +180,9 @@ pub struct CommonArgs {
     /// Output folder (default: runs/<UTC time>-<scenario>-<controller>/).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Override the scenario's duration, s of simulated time.
-    #[arg(long)]
+    /// Override the scenario's duration: seconds of simulated time (any positive number), or
+    /// `forever` (run until SIGINT/SIGTERM, which then end the run as a normal stop).
+    #[arg(long, value_parser = parse_duration, value_name = "SECONDS|forever")]
     pub duration: Option<f64>,
     /// Skip writing the PNG plots.
     #[arg(long)]

@@ -7,8 +7,9 @@ use crate::mcap_log::{self, LogInfo, LogRecord, Logger};
 use crate::metrics::{comparison_table, RunSummary};
 use crate::outcome::{Outcome, Pids};
 use crate::output::{ensure_writable, run_dir, write_atomic, BadInput};
-use crate::record::RunRecord;
+use crate::record::RunMeta;
 use crate::stack::{self, ProcessMode, StackConfig, StopFlag};
+use crate::tally::RunTally;
 use crate::{inprocess, plots, scenarios};
 use anyhow::{Context, Result};
 use puma_runtime::rt::RtPlan;
@@ -27,7 +28,8 @@ pub struct SummaryFile {
     pub run: RunSummary,
     /// Scenario file the run used.
     pub scenario_file: String,
-    /// `completed`, `safe-stop` or `interrupted`.
+    /// `completed`, `safe-stop`, `interrupted`, or `stopped` (a `--duration forever` run ended
+    /// by SIGINT/SIGTERM, its normal end).
     pub status: String,
     /// Why the run stopped early (one line), if it did.
     pub stop_reason: Option<String>,
@@ -55,18 +57,140 @@ pub struct SummaryFile {
     pub voltages_rejected: u64,
     /// Voltage samples the plant ignored as stale or out of order.
     pub voltages_stale: u64,
+    /// While the run goes (`status: "running"`, rewritten at least every 10 s): its counters so
+    /// far. Absent from the final file.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub running: Option<RunningCounters>,
+}
+
+/// The counters of a run still going.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct RunningCounters {
+    /// Ticks released so far (process runs).
+    pub ticks_released: u64,
+    /// Ticks skipped so far.
+    pub skipped_ticks: u64,
+    /// Deadline misses so far.
+    pub deadline_misses: u64,
+    /// Voltages that never reached the plant so far.
+    pub voltages_lost: u64,
+}
+
+/// How often a run rewrites its `summary.json` while it goes.
+pub const SUMMARY_EVERY: Duration = Duration::from_secs(5);
+
+/// The summary of a run still going: its numbers so far, `status: "running"`.
+fn running_file(
+    meta: &RunMeta,
+    snap: &crate::tally::Snapshot,
+    scenario_file: &str,
+    mcap: &str,
+    log_dropped: u64,
+) -> SummaryFile {
+    let run = crate::online::OnlineSummary::from_parts(meta.clone(), snap.tracking, snap.control)
+        .summary();
+    SummaryFile {
+        run,
+        scenario_file: scenario_file.to_string(),
+        status: "running".into(),
+        stop_reason: None,
+        brakes_engaged: false,
+        timing: None,
+        processes: None,
+        run_id: None,
+        warnings: Vec::new(),
+        events: Vec::new(),
+        mcap: mcap.to_string(),
+        log_dropped,
+        mcap_messages: 0,
+        faults: Vec::new(),
+        voltages_rejected: 0,
+        voltages_stale: 0,
+        running: Some(RunningCounters {
+            ticks_released: snap.ticks_released,
+            skipped_ticks: snap.skipped_ticks,
+            deadline_misses: snap.deadline_misses,
+            voltages_lost: snap.voltages_lost,
+        }),
+    }
+}
+
+/// The thread that rewrites `summary.json` during a process run (an ordinary thread, off the
+/// loop: it asks the loop for a [`crate::tally::Snapshot`] and writes the file itself).
+struct RunningSummary {
+    done: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl RunningSummary {
+    fn start(
+        path: std::path::PathBuf,
+        meta: RunMeta,
+        slot: std::sync::Arc<crate::tally::SnapshotSlot>,
+        scenario_file: String,
+        mcap: String,
+        log: mcap_log::LogSender,
+    ) -> Self {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let done = std::sync::Arc::new(AtomicBool::new(false));
+        let d = done.clone();
+        let thread = std::thread::Builder::new()
+            .name("summary".into())
+            .spawn(move || {
+                let mut next = std::time::Instant::now() + SUMMARY_EVERY;
+                while !d.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(50));
+                    if std::time::Instant::now() < next {
+                        continue;
+                    }
+                    slot.request();
+                    next = std::time::Instant::now() + SUMMARY_EVERY;
+                    // The loop answers within a tick or two.
+                    let asked = std::time::Instant::now();
+                    let snap = loop {
+                        if let Some(s) = slot.take() {
+                            break Some(s);
+                        }
+                        if d.load(Ordering::Relaxed) || asked.elapsed() > Duration::from_secs(2) {
+                            break None;
+                        }
+                        std::thread::sleep(Duration::from_millis(5));
+                    };
+                    if let Some(snap) = snap {
+                        let f = running_file(&meta, &snap, &scenario_file, &mcap, log.dropped());
+                        if let Ok(json) = serde_json::to_vec_pretty(&f) {
+                            if d.load(Ordering::Relaxed) {
+                                break;
+                            }
+                            let _ = write_atomic(&path, &json);
+                        }
+                    }
+                }
+            })
+            .ok();
+        RunningSummary { done, thread }
+    }
+
+    fn stop(mut self) {
+        self.done.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
 }
 
 /// The result of one run.
 pub struct RunOutput {
-    /// Every tick's samples.
-    pub record: RunRecord,
+    /// What the run kept of its ticks (fixed size).
+    pub tally: RunTally,
     /// Its metrics.
     pub summary: RunSummary,
     /// How it ended.
     pub outcome: Outcome,
     /// What went into summary.json.
     pub file: SummaryFile,
+    /// A run without an end (`--duration forever`): a signal is its normal stop.
+    pub forever: bool,
 }
 
 impl RunOutput {
@@ -74,6 +198,7 @@ impl RunOutput {
     pub fn exit_code(&self) -> ExitCode {
         match &self.outcome {
             Outcome::Completed => ExitCode::SUCCESS,
+            Outcome::Interrupted { .. } if self.forever => ExitCode::SUCCESS,
             Outcome::SafeStop { .. } => ExitCode::from(1),
             Outcome::Interrupted { signal, .. } => ExitCode::from((128 + signal).min(255) as u8),
         }
@@ -161,11 +286,67 @@ pub fn execute(
     let run_id = puma_runtime::topology::Topology::fresh_run_id();
     let info = log_info(scenario, controller, common, &run_id);
     let mut logger = None;
-    let (record, outcome, timing, processes, run_id, events) = match common.mode {
+    let mut messages_inprocess = None;
+    let snapshot = std::sync::Arc::new(crate::tally::SnapshotSlot::default());
+    let (tally, outcome, timing, processes, run_id, events) = match common.mode {
         Mode::Inprocess => {
-            let record =
-                inprocess::run_with(scenario, controller, schedule).context("in-process run")?;
-            (record, Outcome::Completed, None, None, None, Vec::new())
+            let meta = RunMeta {
+                scenario: scenario.name.clone(),
+                controller: controller.kind(),
+                mode: "inprocess".into(),
+                dt_s: scenario.dt_s,
+                seed: scenario.seed,
+                cartesian: scenario.reference().is_cartesian(),
+            };
+            let mut tally = RunTally::new(meta.clone(), scenario.nominal_model(), schedule);
+            // The recording is written as the run goes: nothing is dropped, nothing piles up.
+            let mut writer =
+                mcap_log::RecordWriter::create(&mcap_path, &info, &meta, &schedule.log)
+                    .with_context(|| format!("creating {}", mcap_path.display()))?;
+            let mut interrupted = None;
+            let mut next_summary = std::time::Instant::now() + SUMMARY_EVERY;
+            let summary_path = dir.join("summary.json");
+            let (scenario_path, mcap_text) = (
+                scenario.path.display().to_string(),
+                mcap_path.display().to_string(),
+            );
+            inprocess::run_each(scenario, controller, schedule, &mut |r| -> Result<
+                bool,
+                mcap_log::LogError,
+            > {
+                tally.push(r);
+                writer.push(r)?;
+                if r.tick.seq % 1024 == 0 && std::time::Instant::now() >= next_summary {
+                    next_summary = std::time::Instant::now() + SUMMARY_EVERY;
+                    let f = running_file(&meta, &tally.snapshot(), &scenario_path, &mcap_text, 0);
+                    if let Ok(json) = serde_json::to_vec_pretty(&f) {
+                        let _ = write_atomic(&summary_path, &json);
+                    }
+                }
+                if let Some(signal) = stop.signal() {
+                    interrupted = Some(Outcome::Interrupted {
+                        tick: r.tick.seq,
+                        signal,
+                    });
+                    return Ok(false);
+                }
+                Ok(true)
+            })
+            .map_err(|e| match e {
+                inprocess::EachError::Run(e) => anyhow::Error::new(e).context("in-process run"),
+                inprocess::EachError::Sink(e) => {
+                    anyhow::Error::new(e).context(format!("writing {}", mcap_path.display()))
+                }
+            })?;
+            let outcome = interrupted.unwrap_or(Outcome::Completed);
+            let mut end = std::collections::BTreeMap::new();
+            end.insert("outcome".to_string(), serde_json::to_string(&outcome)?);
+            messages_inprocess = Some(
+                writer
+                    .finish(&format!("run stop: {}", outcome_text(&outcome)), end)
+                    .with_context(|| format!("writing {}", mcap_path.display()))?,
+            );
+            (tally, outcome, None, None, None, Vec::new())
         }
         Mode::Realtime | Mode::Lockstep => {
             // The writer thread first: it must not inherit the supervisor's RT policy.
@@ -202,6 +383,8 @@ pub fn execute(
                 child_exe: None,
                 run_id: Some(run_id.clone()),
                 progress: None,
+                keep_record: false,
+                snapshot: Some(snapshot.clone()),
             };
             let mut cfg = cfg;
             let expected_s = match cfg.mode {
@@ -210,7 +393,24 @@ pub fn execute(
             };
             let progress = Progress::start(expected_s, scenario.ticks());
             cfg.progress = progress.as_ref().map(|p| p.tick.clone());
+            let meta = RunMeta {
+                scenario: scenario.name.clone(),
+                controller: controller.kind(),
+                mode: common.mode.name().to_string(),
+                dt_s: scenario.dt_s,
+                seed: scenario.seed,
+                cartesian: scenario.reference().is_cartesian(),
+            };
+            let running = RunningSummary::start(
+                dir.join("summary.json"),
+                meta,
+                snapshot.clone(),
+                scenario.path.display().to_string(),
+                mcap_path.display().to_string(),
+                log.clone(),
+            );
             let run = stack::run(scenario, &cfg, stop, &log, schedule);
+            running.stop();
             let progress_sched = progress.as_ref().and_then(|p| p.sched());
             drop(progress);
             let run = run.context("process run")?;
@@ -238,7 +438,24 @@ pub fn execute(
             end.insert("timing".to_string(), serde_json::to_string(&timing)?);
             end.insert("processes".to_string(), serde_json::to_string(&run.pids)?);
             log.send(LogRecord::Metadata("run_result".into(), end));
-            let last = run.record.ticks.last().map(|t| t.tick.seq).unwrap_or(0);
+            if let Some((first, last)) = log.dropped_span() {
+                // Loud, never silent: what the recording lacks, on the terminal and in /log.
+                let text = format!(
+                    "recording incomplete: {} record(s) dropped because the writer fell behind, between ticks {first} and {last} (t = {:.3} s to {:.3} s)",
+                    log.dropped(),
+                    first as f64 * scenario.dt_s,
+                    last as f64 * scenario.dt_s
+                );
+                eprintln!("warning: {text}");
+                log.send_blocking(LogRecord::Message {
+                    tick: last,
+                    level: mcap_log::Level::Warning,
+                    text: text.clone(),
+                    flush: true,
+                });
+                warnings.push(text);
+            }
+            let last = run.accountant.tally.last.map(|t| t.tick.seq).unwrap_or(0);
             log.send(LogRecord::Message {
                 tick: last,
                 level: mcap_log::Level::Info,
@@ -247,7 +464,7 @@ pub fn execute(
             });
             drop(log);
             (
-                run.record,
+                run.accountant.tally,
                 run.outcome,
                 Some(timing),
                 Some(run.pids),
@@ -260,27 +477,23 @@ pub fn execute(
         Some(l) => l
             .finish()
             .with_context(|| format!("finishing {}", mcap_path.display()))?,
-        None => {
-            let mut end = std::collections::BTreeMap::new();
-            end.insert(
-                "outcome".to_string(),
-                "{\"status\":\"completed\"}".to_string(),
-            );
-            let messages = mcap_log::write_record(&record, &mcap_path, &info, end, &schedule.log)
-                .with_context(|| format!("writing {}", mcap_path.display()))?;
-            mcap_log::LogStats {
-                messages,
-                log_dropped: 0,
-            }
-        }
+        None => mcap_log::LogStats {
+            messages: messages_inprocess.unwrap_or(0),
+            log_dropped: 0,
+        },
     };
     let summary = RunSummary {
         mode: common.mode.name().to_string(),
-        ..RunSummary::of(&record, &scenario.nominal_model())
+        ..tally.summary()
     };
-    let faults = crate::faults::effects(&record, schedule, outcome == Outcome::Completed);
+    let faults = tally.fault_reports(outcome == Outcome::Completed);
+    let forever = scenario.duration_s.is_infinite();
     let (status, stop_reason) = match &outcome {
         Outcome::Completed => ("completed", None),
+        // A run without an end ends by a signal: its normal stop.
+        Outcome::Interrupted { signal, .. } if forever => {
+            ("stopped", Some(format!("signal {signal}")))
+        }
         Outcome::SafeStop { reason, .. } => ("safe-stop", Some(reason.clone())),
         Outcome::Interrupted { signal, .. } => ("interrupted", Some(format!("signal {signal}"))),
     };
@@ -289,9 +502,8 @@ pub fn execute(
         scenario_file: scenario.path.display().to_string(),
         status: status.to_string(),
         stop_reason,
-        brakes_engaged: record
-            .ticks
-            .last()
+        brakes_engaged: tally
+            .last
             .is_some_and(|t| t.state.flags & puma_runtime::messages::STATE_FLAG_BRAKED != 0),
         timing,
         processes,
@@ -302,25 +514,19 @@ pub fn execute(
         log_dropped: stats.log_dropped,
         mcap_messages: stats.messages,
         faults,
-        voltages_rejected: record
-            .ticks
-            .last()
-            .map(|t| t.state.rejected_voltages)
-            .unwrap_or(0),
-        voltages_stale: record
-            .ticks
-            .last()
-            .map(|t| t.state.stale_voltages)
-            .unwrap_or(0),
+        voltages_rejected: tally.last.map(|t| t.state.rejected_voltages).unwrap_or(0),
+        voltages_stale: tally.last.map(|t| t.state.stale_voltages).unwrap_or(0),
+        running: None,
     };
     let json = serde_json::to_vec_pretty(&file)?;
     write_atomic(&dir.join("summary.json"), &json)
         .with_context(|| format!("writing {}", dir.join("summary.json").display()))?;
-    if !common.no_plots && record.ticks.len() > 1 {
-        plots::plot_run(&record, dir).context("writing the plots")?;
+    if !common.no_plots && tally.ticks > 1 {
+        tally.plot(dir).context("writing the plots")?;
     }
     Ok(RunOutput {
-        record,
+        forever,
+        tally,
         summary,
         outcome,
         file,
@@ -486,7 +692,7 @@ pub fn compare(args: &CompareArgs) -> Result<ExitCode> {
         &serde_json::to_vec_pretty(&file)?,
     )?;
     if !args.common.no_plots {
-        plots::plot_compare(&a.record, &b.record, &dir).context("writing the comparison plots")?;
+        RunTally::plot_compare(&a.tally, &b.tally, &dir).context("writing the comparison plots")?;
     }
     print!("{}", comparison_table(&a.summary, &b.summary));
     for (o, name) in [(a, "ANSMC"), (b, "SMC")] {
@@ -750,7 +956,7 @@ impl Progress {
     fn start(expected_s: f64, ticks: u64) -> Option<Self> {
         use std::io::IsTerminal;
         use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-        if !(std::io::stdout().is_terminal() && expected_s > 2.0) {
+        if !(std::io::stdout().is_terminal() && expected_s > 2.0 && expected_s.is_finite()) {
             return None;
         }
         let tick = std::sync::Arc::new(AtomicU64::new(0));

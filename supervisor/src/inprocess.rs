@@ -38,26 +38,7 @@ pub fn run_with(
     controller: ControllerChoice,
     schedule: &Schedule,
 ) -> Result<RunRecord, InprocessError> {
-    let model = scenario.nominal_model();
     let reference = scenario.reference();
-    let mut plant = Plant::from_scenario(scenario);
-    let mut node = ControllerNode::from_scenario(scenario, Some(controller));
-    for c in &schedule.disturbances {
-        plant
-            .command_disturbance(c)
-            .map_err(|e| InprocessError::Fault(e.to_string()))?;
-    }
-    for f in &schedule.plant_faults {
-        plant.command_fault(f)?;
-    }
-    for f in &schedule.controller_faults {
-        if !node.add_fault(f) {
-            return Err(InprocessError::Fault(format!(
-                "controller fault {} rejected",
-                f.seq
-            )));
-        }
-    }
     let ticks = scenario.ticks();
     let meta = RunMeta {
         scenario: scenario.name.clone(),
@@ -67,22 +48,79 @@ pub fn run_with(
         seed: scenario.seed,
         cartesian: reference.is_cartesian(),
     };
-    let mut record = RunRecord::with_capacity(meta, ticks as usize);
-    for k in 0..ticks {
-        let tick = make_tick(scenario, &model, &reference, k)?;
+    let mut record = RunRecord::with_capacity(meta, (ticks as usize).min(1 << 22));
+    run_each(scenario, controller, schedule, &mut |r: &TickRecord| {
+        record.ticks.push(*r);
+        Ok::<_, std::convert::Infallible>(true)
+    })
+    .map_err(|e| match e {
+        EachError::Run(e) => e,
+        EachError::Sink(never) => match never {},
+    })?;
+    Ok(record)
+}
+
+/// Why [`run_each`] stopped early.
+#[derive(Debug)]
+pub enum EachError<E> {
+    /// The run failed.
+    Run(InprocessError),
+    /// The sink failed.
+    Sink(E),
+}
+
+/// Run a scenario in one process with a fault schedule, handing each tick's samples to `sink`
+/// as soon as they are complete (memory does not grow with the run). The sink returns `false`
+/// to stop the run there (e.g. on a signal). Returns the ticks run.
+pub fn run_each<E>(
+    scenario: &Scenario,
+    controller: ControllerChoice,
+    schedule: &Schedule,
+    sink: &mut dyn FnMut(&TickRecord) -> Result<bool, E>,
+) -> Result<u64, EachError<E>> {
+    let model = scenario.nominal_model();
+    let reference = scenario.reference();
+    let mut plant = Plant::from_scenario(scenario);
+    let mut node = ControllerNode::from_scenario(scenario, Some(controller));
+    let fault = |e: String| EachError::Run(InprocessError::Fault(e));
+    for c in &schedule.disturbances {
+        plant
+            .command_disturbance(c)
+            .map_err(|e| fault(e.to_string()))?;
+    }
+    for f in &schedule.plant_faults {
+        plant
+            .command_fault(f)
+            .map_err(|e| EachError::Run(e.into()))?;
+    }
+    for f in &schedule.controller_faults {
+        if !node.add_fault(f) {
+            return Err(fault(format!("controller fault {} rejected", f.seq)));
+        }
+    }
+    let ticks = scenario.ticks();
+    let mut k = 0;
+    while k < ticks {
+        let tick =
+            make_tick(scenario, &model, &reference, k).map_err(|e| EachError::Run(e.into()))?;
         let state = plant.on_tick(&tick, 0, || 0);
         if let Some(e) = plant.fault() {
-            return Err(e.into());
+            return Err(EachError::Run(e.into()));
         }
         let voltage = node.on_state(&tick, &state, 0, || 0).voltage().copied();
         if let Some(v) = &voltage {
             plant.receive_voltage(v, 0);
         }
-        record.ticks.push(TickRecord {
+        k += 1;
+        let go_on = sink(&TickRecord {
             tick,
             state,
             voltage,
-        });
+        })
+        .map_err(EachError::Sink)?;
+        if !go_on {
+            break;
+        }
     }
-    Ok(record)
+    Ok(k)
 }

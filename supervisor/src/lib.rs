@@ -13,12 +13,14 @@ pub mod inprocess;
 pub mod mcap_log;
 pub mod mcap_read;
 pub mod metrics;
+pub mod online;
 pub mod outcome;
 pub mod output;
 pub mod plots;
 pub mod record;
 pub mod scenarios;
 pub mod stack;
+pub mod tally;
 pub mod tick;
 
 /// Unit tests count allocations (the per-tick paths must not allocate).

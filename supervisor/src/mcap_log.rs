@@ -701,34 +701,50 @@ impl<W: Write + Seek> McapSink<W> {
     }
 }
 
-/// Write the MCAP of an in-process run from its record, with the fault log lines at their ticks.
-pub fn write_record(
-    record: &RunRecord,
-    path: &Path,
-    info: &LogInfo,
-    end: BTreeMap<String, String>,
-    log: &[(u64, LogRecord)],
-) -> Result<u64, LogError> {
-    let mut sink = McapSink::create(path, info)?;
-    sink.write_run_metadata("\"none: in-process run, no real-time knobs\"".into())?;
-    sink.write_log(
-        0,
-        Level::Info,
-        &format!(
-            "run start: {} with {} ({})",
-            record.meta.scenario,
-            record.meta.controller.name(),
-            record.meta.mode
-        ),
-    )?;
-    let mut lines = log.iter().peekable();
-    let mut rejected = 0;
-    for TickRecord {
-        tick,
-        state,
-        voltage,
-    } in &record.ticks
-    {
+/// The recording of an in-process run, written tick by tick as the run goes (memory does not
+/// grow with the run), with the scenario's fault log lines at their ticks.
+pub struct RecordWriter<'a> {
+    sink: McapSink<BufWriter<File>>,
+    lines: std::iter::Peekable<std::slice::Iter<'a, (u64, LogRecord)>>,
+    rejected: u64,
+    last: u64,
+}
+
+impl<'a> RecordWriter<'a> {
+    /// Create the file and write the start of the run.
+    pub fn create(
+        path: &Path,
+        info: &LogInfo,
+        meta: &crate::record::RunMeta,
+        log: &'a [(u64, LogRecord)],
+    ) -> Result<Self, LogError> {
+        let mut sink = McapSink::create(path, info)?;
+        sink.write_run_metadata("\"none: in-process run, no real-time knobs\"".into())?;
+        sink.write_log(
+            0,
+            Level::Info,
+            &format!(
+                "run start: {} with {} ({})",
+                meta.scenario,
+                meta.controller.name(),
+                meta.mode
+            ),
+        )?;
+        Ok(RecordWriter {
+            sink,
+            lines: log.iter().peekable(),
+            rejected: 0,
+            last: 0,
+        })
+    }
+
+    /// One tick.
+    pub fn push(&mut self, rec: &TickRecord) -> Result<(), LogError> {
+        let TickRecord {
+            tick,
+            state,
+            voltage,
+        } = rec;
         while let Some((
             _,
             LogRecord::Message {
@@ -737,40 +753,81 @@ pub fn write_record(
                 text,
                 ..
             },
-        )) = lines.next_if(|(t, _)| *t <= tick.seq)
+        )) = self.lines.next_if(|(t, _)| *t <= tick.seq)
         {
-            sink.write_log(*t, *level, text)?;
+            self.sink.write_log(*t, *level, text)?;
         }
-        if state.rejected_voltages > rejected {
-            sink.write_log(
+        if state.rejected_voltages > self.rejected {
+            self.sink.write_log(
                 tick.seq,
                 Level::Warning,
                 &format!(
                     "the plant rejected {} non-finite voltage sample(s); it held the last voltage",
-                    state.rejected_voltages - rejected
+                    state.rejected_voltages - self.rejected
                 ),
             )?;
-            rejected = state.rejected_voltages;
+            self.rejected = state.rejected_voltages;
         }
-        sink.write_bundle(&Bundle {
+        self.sink.write_bundle(&Bundle {
             tick: *tick,
             state: *state,
             voltage: *voltage,
             timing: None,
         })?;
+        self.last = tick.seq;
+        Ok(())
     }
-    let last = record.ticks.last().map(|t| t.tick.seq).unwrap_or(0);
-    sink.write_log(last, Level::Info, "run stop: completed")?;
-    sink.write_metadata("run_result", end)?;
-    sink.finish()
+
+    /// End the run (`stop`: the last `/log` line, e.g. "run stop: completed") and finish the
+    /// file; returns the messages written.
+    pub fn finish(mut self, stop: &str, end: BTreeMap<String, String>) -> Result<u64, LogError> {
+        self.sink.write_log(self.last, Level::Info, stop)?;
+        self.sink.write_metadata("run_result", end)?;
+        self.sink.finish()
+    }
 }
 
-/// The sending side of the writer thread's queue: never blocks, never allocates for `Copy`
-/// records; a full queue drops the record and counts it.
+/// The recording of a whole in-process record (see [`RecordWriter`]).
+pub fn write_record(
+    record: &RunRecord,
+    path: &Path,
+    info: &LogInfo,
+    end: BTreeMap<String, String>,
+    log: &[(u64, LogRecord)],
+) -> Result<u64, LogError> {
+    let mut w = RecordWriter::create(path, info, &record.meta, log)?;
+    for r in &record.ticks {
+        w.push(r)?;
+    }
+    w.finish("run stop: completed", end)
+}
+
+/// The sending side of the writer thread's queue; never allocates for `Copy` records. Lossless
+/// (lock-step: no deadline) it waits for queue space, so nothing is ever dropped; lossy
+/// (realtime: the loop never waits) a full queue drops the record and counts it, with the
+/// first and last tick it concerned.
 #[derive(Clone)]
 pub struct LogSender {
     tx: Option<SyncSender<LogRecord>>,
     dropped: Arc<AtomicU64>,
+    lossless: bool,
+    /// Tick of the first and of the last dropped record (`u64::MAX` / 0: none).
+    dropped_span: Arc<(AtomicU64, AtomicU64)>,
+}
+
+impl LogRecord {
+    /// The tick a record belongs to, if any.
+    fn tick(&self) -> Option<u64> {
+        match self {
+            LogRecord::Tick(t) => Some(t.seq),
+            LogRecord::State(s) => Some(s.seq),
+            LogRecord::Voltage(v) => Some(v.seq),
+            LogRecord::Woke { seq, .. } | LogRecord::Miss { seq, .. } => Some(*seq),
+            LogRecord::Skipped { first, .. } => Some(*first),
+            LogRecord::Message { tick, .. } => Some(*tick),
+            _ => None,
+        }
+    }
 }
 
 impl LogSender {
@@ -779,6 +836,8 @@ impl LogSender {
         LogSender {
             tx: None,
             dropped: Arc::new(AtomicU64::new(0)),
+            lossless: false,
+            dropped_span: Arc::new((AtomicU64::new(u64::MAX), AtomicU64::new(0))),
         }
     }
 
@@ -786,7 +845,26 @@ impl LogSender {
     #[inline]
     pub fn send(&self, r: LogRecord) {
         if let Some(tx) = &self.tx {
-            if tx.try_send(r).is_err() {
+            let tick = r.tick();
+            let lost = if self.lossless {
+                tx.send(r).is_err()
+            } else {
+                tx.try_send(r).is_err()
+            };
+            if lost {
+                self.dropped.fetch_add(1, Ordering::Relaxed);
+                if let Some(t) = tick {
+                    self.dropped_span.0.fetch_min(t, Ordering::Relaxed);
+                    self.dropped_span.1.fetch_max(t, Ordering::Relaxed);
+                }
+            }
+        }
+    }
+
+    /// Hand a record to the writer thread, waiting for queue space (off the tick path only).
+    pub fn send_blocking(&self, r: LogRecord) {
+        if let Some(tx) = &self.tx {
+            if tx.send(r).is_err() {
                 self.dropped.fetch_add(1, Ordering::Relaxed);
             }
         }
@@ -795,6 +873,15 @@ impl LogSender {
     /// Records dropped so far because the queue was full.
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// The first and last tick of the dropped records, if any.
+    pub fn dropped_span(&self) -> Option<(u64, u64)> {
+        let (a, b) = (
+            self.dropped_span.0.load(Ordering::Relaxed),
+            self.dropped_span.1.load(Ordering::Relaxed),
+        );
+        (a != u64::MAX).then_some((a, b))
     }
 }
 
@@ -844,6 +931,9 @@ impl Logger {
             sender: LogSender {
                 tx: Some(tx),
                 dropped,
+                // No deadline in lock-step: the loop may wait for the writer.
+                lossless: lockstep,
+                dropped_span: Arc::new((AtomicU64::new(u64::MAX), AtomicU64::new(0))),
             },
             thread: Some(thread),
             sched,

@@ -1,5 +1,7 @@
 //! The numbers that compare the controllers (docs/paper.md, "What is measured"),
-//! computed from a [`RunRecord`] alone, and the readable tables printed after a run.
+//! computed from a [`RunRecord`] alone (or tick by tick, in fixed memory, by
+//! [`crate::online::OnlineSummary`], which is what computes them here too), and the readable
+//! tables printed after a run.
 //!
 //! - tracking: RMS and max of `e = q_d - q` per joint; for Cartesian references the wrist-centre
 //!   distance to the butterfly point, mm;
@@ -8,6 +10,7 @@
 //!   variation `sum |V_k - V_(k-1)| / duration`, and the chattering measure: the RMS of V after
 //!   a causal 4th-order Butterworth high-pass at 50 Hz, computed tick by tick ([`crate::chatter`]).
 
+use crate::online::{OnlineControl, OnlineSummary, OnlineTracking};
 use crate::record::RunRecord;
 use puma_model::{Puma560, N_JOINTS};
 use serde::{Deserialize, Serialize};
@@ -58,60 +61,22 @@ impl Control {
     }
 }
 
-/// The tracking error of a record.
+/// The tracking error of a record (its ticks through [`OnlineTracking`]).
 pub fn tracking(record: &RunRecord, model: &Puma560) -> Tracking {
-    let n = record.ticks.len().max(1) as f64;
-    let mut sq = [0.0; N_JOINTS];
-    let mut max = [0.0f64; N_JOINTS];
-    let mut cart_sq = 0.0;
-    let mut cart_max = 0.0f64;
-    let mut cart_n = 0usize;
-    for k in 0..record.ticks.len() {
-        let e = record.error(k);
-        for i in 0..N_JOINTS {
-            sq[i] += e[i] * e[i];
-            max[i] = max[i].max(e[i].abs());
-        }
-        if let Some((desired, actual)) = record.wrist_centres(model, k) {
-            let d_mm = (desired - actual).norm() * 1e3;
-            cart_sq += d_mm * d_mm;
-            cart_max = cart_max.max(d_mm);
-            cart_n += 1;
-        }
+    let mut t = OnlineTracking::new(record.meta.cartesian, *model);
+    for r in &record.ticks {
+        t.push(r);
     }
-    let cartesian = record.meta.cartesian && cart_n > 0;
-    Tracking {
-        rms_rad: sq.map(|s| (s / n).sqrt()),
-        max_rad: max,
-        cartesian_rms_mm: cartesian.then(|| (cart_sq / cart_n as f64).sqrt()),
-        cartesian_max_mm: cartesian.then_some(cart_max),
-    }
+    t.tracking()
 }
 
-/// The control-effort metrics of a record.
+/// The control-effort metrics of a record (its ticks through [`OnlineControl`]).
 pub fn control(record: &RunRecord) -> Control {
-    let dt = record.meta.dt_s;
-    let duration = record.duration_s().max(dt);
-    let series: Vec<([f64; N_JOINTS], u32)> =
-        record.applied_voltages().map(|(_, v, m)| (v, m)).collect();
-    let steps = series.len().max(1) as f64;
-    let mut c = Control {
-        peak_abs_v: [0.0; N_JOINTS],
-        saturated_fraction: [0.0; N_JOINTS],
-        energy_v2s: [0.0; N_JOINTS],
-        total_variation_v_per_s: [0.0; N_JOINTS],
-        hf_rms_v: crate::chatter::hf_rms(record),
-    };
-    for i in 0..N_JOINTS {
-        let v: Vec<f64> = series.iter().map(|(v, _)| v[i]).collect();
-        let saturated = series.iter().filter(|(_, m)| m & (1 << i) != 0).count();
-        c.peak_abs_v[i] = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-        c.saturated_fraction[i] = saturated as f64 / steps;
-        c.energy_v2s[i] = v.iter().map(|x| x * x * dt).sum();
-        c.total_variation_v_per_s[i] =
-            v.windows(2).map(|w| (w[1] - w[0]).abs()).sum::<f64>() / duration;
+    let mut c = OnlineControl::new(record.meta.dt_s);
+    for r in &record.ticks {
+        c.push(r);
     }
-    c
+    c.control()
 }
 
 /// The first keys of `summary.json` (later keys are added by other parts of the supervisor).
@@ -138,19 +103,10 @@ pub struct RunSummary {
 }
 
 impl RunSummary {
-    /// Compute the summary of a record.
+    /// Compute the summary of a record: its ticks pushed through an [`OnlineSummary`] (the one
+    /// implementation of the metrics; a run can read the same numbers at any moment).
     pub fn of(record: &RunRecord, model: &Puma560) -> Self {
-        RunSummary {
-            scenario: record.meta.scenario.clone(),
-            controller: record.meta.controller.name().to_string(),
-            mode: record.meta.mode.clone(),
-            ticks: record.ticks.len() as u64,
-            dt_s: record.meta.dt_s,
-            duration_s: record.duration_s(),
-            seed: record.meta.seed,
-            tracking: tracking(record, model),
-            control: control(record),
-        }
+        OnlineSummary::of_record(record, *model).summary()
     }
 
     /// Largest per-joint RMS error, rad.

@@ -7,9 +7,11 @@
 //!
 //! The plots are robust to degenerate data: no tick at all or a single one (an empty figure
 //! saying "no data" is written), constant signals (the y range is padded), NaN values (skipped,
-//! the line is broken there) and huge values (ranges are clamped to stay finite). Long series
-//! are decimated for drawing (min/max per pixel column), which keeps the envelope of a
-//! chattering signal.
+//! the line is broken there) and huge values (ranges are clamped to stay finite). The figures
+//! are drawn from a [`PlotEnvelope`] (fixed size, built tick by tick or from a record): at most
+//! [`crate::online::ENVELOPE_BUCKETS`] buckets of first/min/max/last per series, and decimated
+//! again for drawing (min/max per pixel column), which keeps the envelope of a chattering
+//! signal. The axes are those of the full data (the envelope's bounds are exact).
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -22,6 +24,7 @@ use plotters::style::{register_font, FontStyle};
 use puma_model::{Puma560, N_JOINTS};
 use puma_runtime::messages::ControllerKind;
 
+use crate::online::{PlotEnvelope, Series, XyPath};
 use crate::record::RunRecord;
 
 /// Why a figure could not be written.
@@ -171,18 +174,26 @@ struct LegendEntry {
 /// - `cartesian_error.png` (Cartesian runs only): the wrist-centre distance |x_d - x| (mm) over
 ///   time.
 ///
-/// A record with no tick (or one) gives figures that say "no data" rather than an error.
+/// A record with no tick (or one) gives figures that say "no data" rather than an error. The
+/// figures are drawn from the record's [`PlotEnvelope`] ([`plot_envelope`]).
 pub fn plot_run(record: &RunRecord, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     check_dir(dir)?;
-    let meta = &record.meta;
+    plot_envelope(&PlotEnvelope::of_record(record, Puma560::plant()), dir)
+}
+
+/// The figures of [`plot_run`] from the envelope of a run (built tick by tick during the run,
+/// in fixed memory): the same files, titles and axes. Each time series is drawn through the
+/// first, lowest, highest and last value of every bucket, which is a band between min and max
+/// where the signal is dense (chattering) and a line where it is smooth.
+pub fn plot_envelope(env: &PlotEnvelope, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
+    check_dir(dir)?;
+    let meta = env.meta();
     let who = format!("{} · {}", meta.scenario, controller_label(meta.controller));
-    let t_range = time_range(&[record]);
+    let t_range = time_range(&[env]);
     let mut written = Vec::new();
 
     // Joint positions.
     let path = dir.join("joints.png");
-    let desired = joint_series(record, |r, k| r.ticks[k].tick.q_d);
-    let actual = joint_series(record, |r, k| r.ticks[k].state.q);
     let panels = (0..N_JOINTS)
         .map(|j| Panel {
             title: Some(format!("joint {}", j + 1)),
@@ -190,11 +201,11 @@ pub fn plot_run(record: &RunRecord, dir: &Path) -> Result<Vec<PathBuf>, PlotErro
             y_desc: "q (rad)".into(),
             lines: vec![
                 Line {
-                    points: actual[j].clone(),
+                    points: env.points(Series::Q(j)),
                     style: LineStyle::actual(),
                 },
                 Line {
-                    points: desired[j].clone(),
+                    points: env.points(Series::DesiredQ(j)),
                     style: LineStyle::desired(),
                 },
             ],
@@ -221,15 +232,14 @@ pub fn plot_run(record: &RunRecord, dir: &Path) -> Result<Vec<PathBuf>, PlotErro
 
     // Tracking errors.
     let path = dir.join("errors.png");
-    let errors = error_series(record);
-    let (scale, unit) = error_unit(&[&errors]);
+    let (scale, unit) = error_unit(&[env]);
     let panels = (0..N_JOINTS)
         .map(|j| Panel {
             title: Some(format!("joint {}", j + 1)),
             x_desc: "t (s)".into(),
             y_desc: format!("e ({unit})"),
             lines: vec![Line {
-                points: scaled(&errors[j], scale),
+                points: scaled(&env.points(Series::Error(j)), scale),
                 style: LineStyle::actual(),
             }],
         })
@@ -249,14 +259,13 @@ pub fn plot_run(record: &RunRecord, dir: &Path) -> Result<Vec<PathBuf>, PlotErro
 
     // Voltages.
     let path = dir.join("voltages.png");
-    let volts = voltage_series(record);
     let panels = (0..N_JOINTS)
         .map(|j| Panel {
             title: Some(format!("joint {}", j + 1)),
             x_desc: "t (s)".into(),
             y_desc: "V (V)".into(),
             lines: vec![Line {
-                points: volts[j].clone(),
+                points: env.points(Series::Voltage(j)),
                 style: LineStyle::actual(),
             }],
         })
@@ -275,9 +284,6 @@ pub fn plot_run(record: &RunRecord, dir: &Path) -> Result<Vec<PathBuf>, PlotErro
     written.push(path);
 
     if meta.cartesian {
-        let model = Puma560::plant();
-        let paths = cartesian_paths(record, &model);
-
         let path = dir.join("butterfly.png");
         let legend = [
             LegendEntry {
@@ -291,11 +297,11 @@ pub fn plot_run(record: &RunRecord, dir: &Path) -> Result<Vec<PathBuf>, PlotErro
         ];
         let lines = vec![
             Line {
-                points: paths.actual,
+                points: env.path_points(XyPath::Actual),
                 style: LineStyle::actual(),
             },
             Line {
-                points: paths.desired,
+                points: env.path_points(XyPath::Desired),
                 style: LineStyle::desired(),
             },
         ];
@@ -304,6 +310,7 @@ pub fn plot_run(record: &RunRecord, dir: &Path) -> Result<Vec<PathBuf>, PlotErro
             &format!("{who} · wrist-centre path, x-y plane"),
             &legend,
             lines,
+            path_bounds(&[(env, XyPath::Actual), (env, XyPath::Desired)]),
         )?;
         written.push(path);
 
@@ -317,7 +324,7 @@ pub fn plot_run(record: &RunRecord, dir: &Path) -> Result<Vec<PathBuf>, PlotErro
             x_desc: "t (s)".into(),
             y_desc: "|x_d - x| (mm)".into(),
             lines: vec![Line {
-                points: paths.distance,
+                points: env.points(Series::CartesianError),
                 style: LineStyle::actual(),
             }],
         };
@@ -343,14 +350,30 @@ pub fn plot_run(record: &RunRecord, dir: &Path) -> Result<Vec<PathBuf>, PlotErro
 ///
 /// The ANSMC is drawn in blue on top, the SMC in semi-transparent red underneath (its voltage
 /// chatters into a dense band that must not hide the ANSMC line). Two runs of the same law are
-/// told apart by a suffix, the first in blue.
+/// told apart by a suffix, the first in blue. Drawn from the records' envelopes
+/// ([`plot_compare_envelopes`]).
 pub fn plot_compare(a: &RunRecord, b: &RunRecord, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     check_dir(dir)?;
+    plot_compare_envelopes(
+        &PlotEnvelope::of_record(a, Puma560::plant()),
+        &PlotEnvelope::of_record(b, Puma560::plant()),
+        dir,
+    )
+}
+
+/// The figures of [`plot_compare`] from the envelopes of the two runs.
+pub fn plot_compare_envelopes(
+    a: &PlotEnvelope,
+    b: &PlotEnvelope,
+    dir: &Path,
+) -> Result<Vec<PathBuf>, PlotError> {
+    check_dir(dir)?;
+    let (ma, mb) = (a.meta(), b.meta());
     let runs = compare_order(a, b);
-    let scenario = if a.meta.scenario == b.meta.scenario {
-        a.meta.scenario.clone()
+    let scenario = if ma.scenario == mb.scenario {
+        ma.scenario.clone()
     } else {
-        format!("{} / {}", a.meta.scenario, b.meta.scenario)
+        format!("{} / {}", ma.scenario, mb.scenario)
     };
     let who = format!("{scenario} · {} vs {}", runs[0].label, runs[1].label);
     let t_range = time_range(&[a, b]);
@@ -367,10 +390,6 @@ pub fn plot_compare(a: &RunRecord, b: &RunRecord, dir: &Path) -> Result<Vec<Path
 
     // Voltages.
     let path = dir.join("compare-voltages.png");
-    let volts = [
-        voltage_series(runs[0].record),
-        voltage_series(runs[1].record),
-    ];
     let panels = (0..N_JOINTS)
         .map(|j| Panel {
             title: Some(format!("joint {}", j + 1)),
@@ -379,7 +398,7 @@ pub fn plot_compare(a: &RunRecord, b: &RunRecord, dir: &Path) -> Result<Vec<Path
             lines: draw_order
                 .iter()
                 .map(|&i| Line {
-                    points: volts[i][j].clone(),
+                    points: runs[i].env.points(Series::Voltage(j)),
                     style: runs[i].style,
                 })
                 .collect(),
@@ -396,8 +415,7 @@ pub fn plot_compare(a: &RunRecord, b: &RunRecord, dir: &Path) -> Result<Vec<Path
 
     // Tracking errors.
     let path = dir.join("compare-errors.png");
-    let errors = [error_series(runs[0].record), error_series(runs[1].record)];
-    let (scale, unit) = error_unit(&[&errors[0], &errors[1]]);
+    let (scale, unit) = error_unit(&[runs[0].env, runs[1].env]);
     let panels = (0..N_JOINTS)
         .map(|j| Panel {
             title: Some(format!("joint {}", j + 1)),
@@ -406,7 +424,7 @@ pub fn plot_compare(a: &RunRecord, b: &RunRecord, dir: &Path) -> Result<Vec<Path
             lines: draw_order
                 .iter()
                 .map(|&i| Line {
-                    points: scaled(&errors[i][j], scale),
+                    points: scaled(&runs[i].env.points(Series::Error(j)), scale),
                     style: runs[i].style,
                 })
                 .collect(),
@@ -421,30 +439,30 @@ pub fn plot_compare(a: &RunRecord, b: &RunRecord, dir: &Path) -> Result<Vec<Path
     )?;
     written.push(path);
 
-    if a.meta.cartesian || b.meta.cartesian {
+    if ma.cartesian || mb.cartesian {
         let path = dir.join("compare-butterfly.png");
-        let model = Puma560::plant();
-        let paths = [
-            cartesian_paths(runs[0].record, &model),
-            cartesian_paths(runs[1].record, &model),
-        ];
         // The desired path of the first run that has one.
-        let desired = if paths[0].desired.iter().any(|p| p.0.is_finite()) {
-            paths[0].desired.clone()
+        let desired_from = if runs[0].env.has_desired_path() {
+            runs[0].env
         } else {
-            paths[1].desired.clone()
+            runs[1].env
         };
         let mut lines = draw_order
             .iter()
             .map(|&i| Line {
-                points: paths[i].actual.clone(),
+                points: runs[i].env.path_points(XyPath::Actual),
                 style: runs[i].style,
             })
             .collect::<Vec<_>>();
         lines.push(Line {
-            points: desired,
+            points: desired_from.path_points(XyPath::Desired),
             style: LineStyle::desired(),
         });
+        let bounds = path_bounds(&[
+            (runs[1].env, XyPath::Actual),
+            (runs[0].env, XyPath::Actual),
+            (desired_from, XyPath::Desired),
+        ]);
         let mut legend_path = vec![LegendEntry {
             label: "desired".into(),
             style: LineStyle::desired(),
@@ -458,6 +476,7 @@ pub fn plot_compare(a: &RunRecord, b: &RunRecord, dir: &Path) -> Result<Vec<Path
             &format!("{who} · wrist-centre path, x-y plane"),
             &legend_path,
             lines,
+            bounds,
         )?;
         written.push(path);
     }
@@ -474,23 +493,23 @@ fn controller_label(kind: ControllerKind) -> String {
 
 /// A run of a comparison with its legend label and style.
 struct CompareRun<'a> {
-    record: &'a RunRecord,
+    env: &'a PlotEnvelope,
     label: String,
     style: LineStyle,
 }
 
 /// The two runs, the one to draw in blue (on top) first: the ANSMC if there is exactly one.
-fn compare_order<'a>(a: &'a RunRecord, b: &'a RunRecord) -> [CompareRun<'a>; 2] {
-    let (first, second) = if a.meta.controller != ControllerKind::Ansmc
-        && b.meta.controller == ControllerKind::Ansmc
+fn compare_order<'a>(a: &'a PlotEnvelope, b: &'a PlotEnvelope) -> [CompareRun<'a>; 2] {
+    let (first, second) = if a.meta().controller != ControllerKind::Ansmc
+        && b.meta().controller == ControllerKind::Ansmc
     {
         (b, a)
     } else {
         (a, b)
     };
     let (mut l1, mut l2) = (
-        controller_label(first.meta.controller),
-        controller_label(second.meta.controller),
+        controller_label(first.meta().controller),
+        controller_label(second.meta().controller),
     );
     if l1 == l2 {
         l1.push_str(" (1)");
@@ -498,12 +517,12 @@ fn compare_order<'a>(a: &'a RunRecord, b: &'a RunRecord) -> [CompareRun<'a>; 2] 
     }
     [
         CompareRun {
-            record: first,
+            env: first,
             label: l1,
             style: LineStyle::actual(),
         },
         CompareRun {
-            record: second,
+            env: second,
             label: l2,
             style: LineStyle::other(),
         },
@@ -525,50 +544,12 @@ fn check_dir(dir: &Path) -> Result<(), PlotError> {
     }
 }
 
-/// Per joint, `(t, f(record, k)[j])` for every tick.
-fn joint_series(
-    record: &RunRecord,
-    f: impl Fn(&RunRecord, usize) -> [f64; N_JOINTS],
-) -> Vec<Vec<(f64, f64)>> {
-    let mut out = (0..N_JOINTS)
-        .map(|_| Vec::with_capacity(record.ticks.len()))
-        .collect::<Vec<_>>();
-    for k in 0..record.ticks.len() {
-        let t = record.time(k);
-        let v = f(record, k);
-        for j in 0..N_JOINTS {
-            out[j].push((t, v[j]));
-        }
-    }
-    out
-}
-
-/// Per joint, the tracking error `q_d - q`, rad.
-fn error_series(record: &RunRecord) -> Vec<Vec<(f64, f64)>> {
-    joint_series(record, |r, k| r.error(k).into())
-}
-
-/// Per joint, the applied voltage, V.
-fn voltage_series(record: &RunRecord) -> Vec<Vec<(f64, f64)>> {
-    let mut out = (0..N_JOINTS)
-        .map(|_| Vec::with_capacity(record.ticks.len()))
-        .collect::<Vec<_>>();
-    for (t, v, _) in record.applied_voltages() {
-        for j in 0..N_JOINTS {
-            out[j].push((t, v[j]));
-        }
-    }
-    out
-}
-
-/// Scale of the error axis: mrad when every error is below 0.1 rad.
-fn error_unit(sets: &[&Vec<Vec<(f64, f64)>>]) -> (f64, &'static str) {
-    let max = sets
+/// Scale of the error axis: mrad when every (finite) error is below 0.1 rad.
+fn error_unit(envs: &[&PlotEnvelope]) -> (f64, &'static str) {
+    let max = envs
         .iter()
-        .flat_map(|s| s.iter())
-        .flat_map(|s| s.iter())
-        .map(|p| p.1.abs())
-        .filter(|v| v.is_finite())
+        .flat_map(|e| (0..N_JOINTS).filter_map(|j| e.bounds(Series::Error(j))))
+        .map(|(lo, hi)| lo.abs().max(hi.abs()))
         .fold(0.0f64, f64::max);
     if max < 0.1 {
         (1e3, "mrad")
@@ -581,56 +562,35 @@ fn scaled(points: &[(f64, f64)], scale: f64) -> Vec<(f64, f64)> {
     points.iter().map(|&(t, v)| (t, v * scale)).collect()
 }
 
-/// The wrist-centre paths of a Cartesian run, mm.
-struct CartesianPaths {
-    /// Desired (x, y).
-    desired: Vec<(f64, f64)>,
-    /// Actual (x, y).
-    actual: Vec<(f64, f64)>,
-    /// (t, |x_d - x|).
-    distance: Vec<(f64, f64)>,
-}
+/// `(min, max)` of some data, `None` when there is none.
+type Bounds = Option<(f64, f64)>;
 
-fn cartesian_paths(record: &RunRecord, model: &Puma560) -> CartesianPaths {
-    let n = record.ticks.len();
-    let mut p = CartesianPaths {
-        desired: Vec::with_capacity(n),
-        actual: Vec::with_capacity(n),
-        distance: Vec::with_capacity(n),
+/// The x and y bounds of x-y paths (clamped to the plotted magnitudes), `None` when none has a
+/// finite point.
+fn path_bounds(paths: &[(&PlotEnvelope, XyPath)]) -> (Bounds, Bounds) {
+    let union = |acc: Bounds, (lo, hi): (f64, f64)| {
+        let (lo, hi) = (clamp_value(lo), clamp_value(hi));
+        Some(match acc {
+            None => (lo, hi),
+            Some((a, b)) => (a.min(lo), b.max(hi)),
+        })
     };
-    for k in 0..n {
-        let t = record.time(k);
-        match record.wrist_centres(model, k) {
-            Some((d, a)) => {
-                p.desired.push((d.x * 1e3, d.y * 1e3));
-                p.actual.push((a.x * 1e3, a.y * 1e3));
-                p.distance.push((t, (d - a).norm() * 1e3));
-            }
-            None => {
-                // A tick without a Cartesian reference breaks the lines.
-                p.desired.push((f64::NAN, f64::NAN));
-                p.actual.push((f64::NAN, f64::NAN));
-                p.distance.push((t, f64::NAN));
-            }
+    let mut out = (None, None);
+    for (env, p) in paths {
+        if let Some((xb, yb)) = env.path_bounds(*p) {
+            out = (union(out.0, xb), union(out.1, yb));
         }
     }
-    p
+    out
 }
 
-/// The time axis covering every tick of `records` (tick `k` covers `[t_k, t_k + dt)`), s.
-fn time_range(records: &[&RunRecord]) -> (f64, f64) {
+/// The time axis covering every tick of the runs (tick `k` covers `[t_k, t_k + dt)`), s.
+fn time_range(envs: &[&PlotEnvelope]) -> (f64, f64) {
     let mut lo = f64::INFINITY;
     let mut hi = f64::NEG_INFINITY;
-    for r in records {
-        let dt = r.meta.dt_s;
-        let dt = if dt.is_finite() && dt > 0.0 { dt } else { 0.0 };
-        for k in 0..r.ticks.len() {
-            let t = r.time(k);
-            if t.is_finite() {
-                lo = lo.min(t);
-                hi = hi.max(t + dt);
-            }
-        }
+    for (l, h) in envs.iter().filter_map(|e| e.time_bounds()) {
+        lo = lo.min(l);
+        hi = hi.max(h);
     }
     if !lo.is_finite() {
         return (0.0, 1.0);
@@ -640,9 +600,9 @@ fn time_range(records: &[&RunRecord]) -> (f64, f64) {
         (lo, hi)
     } else {
         // A single instant: a window around it.
-        let pad = records
+        let pad = envs
             .iter()
-            .map(|r| r.meta.dt_s)
+            .map(|e| e.meta().dt_s)
             .find(|d| d.is_finite() && *d > 0.0)
             .unwrap_or(1.0)
             .max(lo.abs() * 1e-9);
@@ -1123,19 +1083,10 @@ fn path_figure(
     title: &str,
     legend: &[LegendEntry],
     lines: Vec<Line>,
+    (xb, yb): (Bounds, Bounds),
 ) -> Result<(), PlotError> {
     render(path, PATH_SIZE, |root| {
         let body = header(root, title, legend)?;
-        let xb = finite_bounds(
-            lines
-                .iter()
-                .flat_map(|l| l.points.iter().filter(|p| p.1.is_finite()).map(|p| p.0)),
-        );
-        let yb = finite_bounds(
-            lines
-                .iter()
-                .flat_map(|l| l.points.iter().filter(|p| p.0.is_finite()).map(|p| p.1)),
-        );
         let (x0, x1) = padded_range(xb);
         let (y0, y1) = padded_range(yb);
         // Labels of the widened range may be a little longer: some slack.
@@ -1166,7 +1117,7 @@ fn path_figure(
             yr,
             (PATH_LABELS, PATH_LABELS),
         )?;
-        if has_data(&lines) {
+        if xb.is_some() {
             draw_lines(&chart, &lines, false)?;
         } else {
             no_data(&chart)?;

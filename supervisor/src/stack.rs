@@ -21,7 +21,8 @@ use crate::children::{child_executable, describe, manual_command, ChildProcess};
 use crate::faults::Schedule;
 use crate::mcap_log::{Level, LogRecord, LogSender};
 use crate::outcome::{Outcome, Pids, RtByProcess};
-use crate::record::{RunMeta, RunRecord};
+use crate::record::RunMeta;
+use crate::tally::RunTally;
 use crate::tick::make_tick;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -86,13 +87,15 @@ pub struct StackConfig {
     pub run_id: Option<String>,
     /// Where the loop stores the tick it is at (for a progress indicator on another thread).
     pub progress: Option<Arc<std::sync::atomic::AtomicU64>>,
+    /// Also keep every tick's samples in `accountant.tally.record` (memory grows with the run).
+    pub keep_record: bool,
+    /// Where the loop leaves the run's numbers when asked (the summary written during a run).
+    pub snapshot: Option<Arc<crate::tally::SnapshotSlot>>,
 }
 
 /// The result of a process run.
 pub struct StackRun {
-    /// Every tick's samples.
-    pub record: RunRecord,
-    /// Counters and histograms.
+    /// Counters, histograms and the run's tally of its ticks (`accountant.tally`).
     pub accountant: Accountant,
     /// How it ended.
     pub outcome: Outcome,
@@ -189,6 +192,11 @@ impl Ports {
     ) -> Result<(), StackError> {
         // A receive error means a dead publisher whose resources were cleaned up: the liveness
         // checks report it and the run goes on to its safe stop.
+        // Voltages first: a state completes the ticks before it, with their voltages in.
+        drain(&self.voltages, |v| {
+            acc.voltage(&v);
+            log.send(LogRecord::Voltage(v));
+        });
         drain(&self.states, |s| {
             if let Some(m) = acc.state(&s) {
                 // The plant's deadline decisions, one `/log` line per missed voltage.
@@ -201,10 +209,6 @@ impl Ports {
             if latest.is_none_or(|l| s.seq >= l.seq) {
                 *latest = Some(s);
             }
-        });
-        drain(&self.voltages, |v| {
-            acc.voltage(&v);
-            log.send(LogRecord::Voltage(v));
         });
         Ok(())
     }
@@ -365,7 +369,19 @@ fn run_here(
         ProcessMode::Realtime => puma_runtime::clock::dt_ns(scenario.dt_s),
         ProcessMode::Lockstep => 0,
     };
-    let mut acc = Accountant::with_period(ticks_scheduled, period_ns);
+    let meta = RunMeta {
+        scenario: scenario.name.clone(),
+        controller: cfg.controller.kind(),
+        mode: cfg.mode.name().to_string(),
+        dt_s: scenario.dt_s,
+        seed: scenario.seed,
+        cartesian: reference.is_cartesian(),
+    };
+    let mut tally = RunTally::new(meta, model, schedule);
+    if cfg.keep_record {
+        tally = tally.keeping_record(ticks_scheduled as usize);
+    }
+    let mut acc = Accountant::with_period(ticks_scheduled, period_ns, tally);
     let lockstep_flag = if cfg.mode == ProcessMode::Lockstep {
         TICK_FLAG_LOCKSTEP
     } else {
@@ -497,6 +513,7 @@ fn run_here(
         progress: cfg.progress.as_deref(),
         final_release_ns: 0,
         dead_nodes: &dead_nodes,
+        snapshot: cfg.snapshot.as_deref(),
     };
     let loop_start = Instant::now();
     let stopped = match cfg.mode {
@@ -506,31 +523,23 @@ fn run_here(
     let loop_wall_s = loop_start.elapsed().as_secs_f64();
     ctx.shutdown(&stopped)?;
     let outcome = stopped.unwrap_or(Outcome::Completed);
-    let Loop {
-        mut acc, latest, ..
-    } = ctx;
-    let meta = RunMeta {
-        scenario: scenario.name.clone(),
-        controller: cfg.controller.kind(),
-        mode: cfg.mode.name().to_string(),
-        dt_s: scenario.dt_s,
-        seed: scenario.seed,
-        cartesian: reference.is_cartesian(),
-    };
-    let record = acc.take_record(meta, ticks_scheduled);
+    let Loop { acc, latest, .. } = ctx;
     // The children's knobs travel in their samples.
     if let Some(s) = latest {
         rt_by.plant = RtGranted::from_bits(s.rt_granted);
     }
-    if let Some(v) = record.ticks.iter().rev().find_map(|t| t.voltage) {
-        rt_by.controller = RtGranted::from_bits(v.rt_granted);
+    if let Some(bits) = acc.controller_rt_bits {
+        rt_by.controller = RtGranted::from_bits(bits);
     }
     let accountant = acc;
     if cfg.verbose {
-        print_breakdown(&record);
+        for (name, p) in accountant.tally.hops.percentiles() {
+            if p.count > 0 {
+                eprintln!("{name:<32} p50 {:8.1} us  p99 {:8.1} us", p.p50, p.p99);
+            }
+        }
     }
     Ok(StackRun {
-        record,
         accountant,
         outcome,
         pids,
@@ -652,6 +661,8 @@ struct Loop<'a, F: Fn(u64, TickMode) -> Result<Tick, StackError>> {
     final_release_ns: u64,
     /// The dead-node scans of a miss streak.
     dead_nodes: &'a DeadNodeWatch,
+    /// Where to leave the run's numbers when asked.
+    snapshot: Option<&'a crate::tally::SnapshotSlot>,
 }
 
 impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
@@ -813,6 +824,9 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
                 woke_ns: slept,
                 released_ns: woke,
             });
+            if let Some(slot) = self.snapshot {
+                slot.offer(|| self.acc.snapshot());
+            }
             prev = k;
             k += 1;
         }
@@ -834,6 +848,9 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
             let sent = self.ports.publish(&tick, false)?;
             self.acc.released(&sent, 0, true);
             self.log.send(LogRecord::Tick(sent));
+            if let Some(slot) = self.snapshot {
+                slot.offer(|| self.acc.snapshot());
+            }
             let mut silent = 0u32;
             loop {
                 let woke = self
@@ -971,43 +988,4 @@ pub fn describe_events(events: &[Event], dt_s: f64, limit: usize) -> Vec<String>
             Event::StateMissing { seq } => format!("state {seq} not received before the next release"),
         })
         .collect()
-}
-
-/// Median of each hop of a tick, µs (with `--verbose`).
-fn print_breakdown(record: &RunRecord) {
-    let mut hops: [Vec<f64>; 6] = Default::default();
-    let d = |a: u64, b: u64| (a as f64 - b as f64) / 1000.0;
-    for w in record.ticks.windows(2) {
-        let (t, s) = (&w[0].tick, &w[0].state);
-        let Some(v) = &w[0].voltage else { continue };
-        if t.t_release_ns == 0 {
-            continue;
-        }
-        hops[0].push(d(t.t_sent_ns, t.t_release_ns));
-        hops[1].push(d(s.t_tick_received_ns, t.t_sent_ns));
-        hops[2].push(d(s.t_sent_ns, s.t_tick_received_ns));
-        hops[3].push(d(v.t_state_received_ns, s.t_sent_ns));
-        hops[4].push(d(v.t_sent_ns, v.t_state_received_ns));
-        if w[1].state.t_voltage_received_ns != 0 {
-            hops[5].push(d(w[1].state.t_voltage_received_ns, v.t_sent_ns));
-        }
-    }
-    let names = [
-        "release -> tick sent",
-        "tick sent -> plant woke",
-        "plant step -> state sent",
-        "state sent -> controller woke",
-        "controller -> voltage sent",
-        "voltage sent -> plant got it",
-    ];
-    for (name, h) in names.iter().zip(hops.iter_mut()) {
-        h.sort_by(|a, b| a.total_cmp(b));
-        if !h.is_empty() {
-            eprintln!(
-                "{name:<32} p50 {:8.1} us  p99 {:8.1} us",
-                h[h.len() / 2],
-                h[h.len() * 99 / 100]
-            );
-        }
-    }
 }

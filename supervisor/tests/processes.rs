@@ -48,6 +48,8 @@ fn config(s: &Scenario, mode: ProcessMode, controller: ControllerChoice) -> Stac
         child_exe: Some(PathBuf::from(EXE)),
         run_id: None,
         progress: None,
+        keep_record: true,
+        snapshot: None,
     }
 }
 
@@ -117,7 +119,11 @@ fn lockstep_reproduces_the_in_process_run_bit_for_bit() {
         .unwrap();
         assert_eq!(run.outcome, Outcome::Completed);
         let reference = inprocess::run(&s, c).unwrap();
-        assert_same_physics(&run.record, &reference, name);
+        assert_same_physics(
+            run.accountant.tally.record.as_ref().unwrap(),
+            &reference,
+            name,
+        );
         assert_eq!(run.accountant.deadline_misses, 0);
         assert_eq!(run.accountant.voltages_applied, run.accountant.released);
     }
@@ -152,9 +158,11 @@ fn a_realtime_run_accounts_for_every_tick() {
         "released + skipped = scheduled"
     );
     assert_eq!(a.reordered_states, 0);
-    // Every released tick has its state, in order, none twice.
-    assert_eq!(run.record.ticks.len() as u64, a.released);
-    for w in run.record.ticks.windows(2) {
+    // Every released tick has its state, in order, none twice — but for the ticks a stalled
+    // plant merged into a later step, which are counted as states lost.
+    let record = run.accountant.tally.record.as_ref().unwrap();
+    assert_eq!(record.ticks.len() as u64 + a.states_lost, a.released);
+    for w in record.ticks.windows(2) {
         assert!(
             w[1].state.seq > w[0].state.seq,
             "state {} after {}",

@@ -15,7 +15,9 @@ fn main() {
     for k in 0..2000 {
         let v = (target - x.q) * kp - x.qd * kd;
         let (v, _) = plant.saturate(&v);
-        x = plant.rk4_step(&x, &v, &NoDisturbance, k as f64 * dt, dt).expect("finite");
+        x = plant
+            .rk4_step(&x, &v, &NoDisturbance, k as f64 * dt, dt)
+            .expect("finite");
     }
     println!("after 2 s: q = {:.4?} rad", x.q.as_slice());
     println!("error      = {:.2e} rad", (target - x.q).norm());

@@ -556,9 +556,9 @@ pub struct Scenario {
 
 /// Largest step accepted, s.
 pub const MAX_DT_S: f64 = 0.01;
-/// Longest run accepted, s: a run's samples are kept in memory (about 1 KB per tick) for the
-/// summary and the plots.
-pub const MAX_DURATION_S: f64 = 3600.0;
+/// Longest run accepted, s: none (a run's memory does not grow with its length); `inf` runs
+/// until a signal stops it.
+pub const MAX_DURATION_S: f64 = f64::INFINITY;
 
 impl Scenario {
     /// Read and validate a scenario file.
@@ -661,7 +661,16 @@ impl Scenario {
                 ))
             }
         };
-        positive("duration_s", self.duration_s, MAX_DURATION_S, "s")?;
+        // Any positive length; `inf` (`--duration forever`) runs until a signal stops it.
+        if self.duration_s.is_nan() || self.duration_s <= 0.0 {
+            return Err(self.error(
+                "duration_s",
+                format!(
+                    "{} is out of range: accepted > 0 s (or inf: run until stopped)",
+                    self.duration_s
+                ),
+            ));
+        }
         positive("dt_s", self.dt_s, MAX_DT_S, "s")?;
         if self.duration_s < self.dt_s {
             return Err(self.error(
