@@ -2,10 +2,11 @@
 //!
 //! Latency, jitter and throughput of the puma-rt stack, each next to a baseline measured in the
 //! same run on the same machine: a bare absolute-deadline timer loop ([`timer`]), IPC transports
-//! ([`ipc`]), the full three-process stack ([`stackbench`]) and the model's functions
-//! ([`dynamics`]).
+//! ([`ipc`]), the full three-process stack ([`stackbench`]), the model's functions
+//! ([`dynamics`]) and the MCAP recorder's throughput ([`record`]).
 
 pub mod dynamics;
 pub mod ipc;
+pub mod record;
 pub mod stackbench;
 pub mod timer;

@@ -5,7 +5,7 @@ use anyhow::{bail, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use puma_bench::stackbench::{self, StackOptions};
-use puma_bench::{dynamics, timer};
+use puma_bench::{dynamics, record, timer};
 use puma_runtime::child::ChildArgs;
 use puma_runtime::rt::RtRequest;
 use serde::Serialize;
@@ -73,8 +73,23 @@ enum Cmd {
         #[arg(long, default_value_t = 2_000)]
         warmup: usize,
     },
-    /// Everything above in one invocation (dynamics, sim, ipc, loop with its timer), as one
-    /// table: the README's Performance table.
+    /// Throughput of the MCAP recorder: real records of an in-process run, with the per-tick
+    /// records of a real-time run (Tick, Woke, State, Voltage), pushed as fast as possible
+    /// through the supervisor's writer thread into a temporary file (lossless: the sender waits
+    /// for queue space). The file is deleted afterwards.
+    Record {
+        /// Simulated length, s (1000 ticks per second at 1 kHz).
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// Scenario (file or built-in name).
+        #[arg(long, default_value = "joint-uncertain")]
+        scenario: String,
+        /// Run the writer as in a lock-step run (its `/timing` rows carry no clock fields).
+        #[arg(long)]
+        lockstep: bool,
+    },
+    /// Everything above in one invocation (dynamics, sim, record, ipc, loop with its timer), as
+    /// one table: the README's Performance table.
     All {
         /// Length of each part of `loop`, s.
         #[arg(long, default_value_t = 10.0)]
@@ -164,6 +179,7 @@ fn pct_header() -> String {
 fn performance_table(
     dynamics: &std::collections::BTreeMap<&'static str, f64>,
     sim: &stackbench::SimReport,
+    rec: &record::RecordReport,
     ipc: &[puma_bench::ipc::IpcEntry],
     lp: &stackbench::LoopReport,
     machine: &puma_runtime::system::Machine,
@@ -261,6 +277,11 @@ fn performance_table(
             sim.ticks, sim.scenario, v.ticks_per_s, v.x_real_time
         );
     }
+    let _ = writeln!(
+        s,
+        "| recorder: MCAP writer throughput ({} records, {} ticks of {}, lossless) | {:.0} records/s | | | | {:.1}x real time at 1 kHz ({:.0} ticks/s) | |",
+        rec.records, rec.ticks, rec.scenario, rec.records_per_s, rec.x_real_time_1khz, rec.ticks_per_s
+    );
     for (k, v) in dynamics {
         let _ = writeln!(s, "| {k} (per call, median) | {v:.0} ns | | | | | |");
     }
@@ -363,6 +384,29 @@ fn run(cli: &Cli) -> Result<()> {
                 s
             })
         }
+        Cmd::Record {
+            seconds,
+            scenario,
+            lockstep,
+        } => {
+            let pb = progress_bar(3.0);
+            let r = record::run(
+                &record::RecordOptions {
+                    scenario: scenario.clone(),
+                    seconds: *seconds,
+                    lockstep: *lockstep,
+                },
+                &|f| {
+                    if let Some(pb) = &pb {
+                        pb.set_position((f * 1000.0) as u64)
+                    }
+                },
+            )?;
+            if let Some(pb) = pb {
+                pb.finish_and_clear();
+            }
+            emit(cli.json, "record", cli.rt, r, record::table)
+        }
         Cmd::Dynamics => {
             #[derive(Serialize)]
             struct D {
@@ -444,12 +488,13 @@ fn run(cli: &Cli) -> Result<()> {
             struct All {
                 dynamics: std::collections::BTreeMap<&'static str, f64>,
                 sim: stackbench::SimReport,
+                record: record::RecordReport,
                 ipc: Vec<ipc::IpcEntry>,
                 ipc_rt_granted: Vec<ipc::RtReport>,
                 #[serde(rename = "loop")]
                 loop_: stackbench::LoopReport,
             }
-            let pb = progress_bar(2.0 * seconds + 30.0);
+            let pb = progress_bar(2.0 * seconds + 32.0);
             let set = |f: f64| {
                 if let Some(pb) = &pb {
                     pb.set_position((f * 1000.0) as u64)
@@ -470,6 +515,14 @@ fn run(cli: &Cli) -> Result<()> {
                 5,
                 &|f| set(0.05 + 0.05 * f),
             )?;
+            let rec = record::run(
+                &record::RecordOptions {
+                    scenario: "joint-uncertain".into(),
+                    seconds: 60.0,
+                    lockstep: false,
+                },
+                &|f| set(0.1 + 0.02 * f),
+            )?;
             let entries = ipc::run(
                 &IpcOptions {
                     iterations: *iterations,
@@ -483,7 +536,7 @@ fn run(cli: &Cli) -> Result<()> {
                     ],
                     placements: vec![Placement::SameCore, Placement::CrossCore],
                 },
-                &mut |d, t| set(0.1 + 0.3 * d as f64 / t.max(1) as f64),
+                &mut |d, t| set(0.12 + 0.28 * d as f64 / t.max(1) as f64),
             )?;
             let lp = stackbench::run_loop(&opts, &|f| set(0.4 + 0.6 * f))?;
             if let Some(pb) = pb {
@@ -492,12 +545,21 @@ fn run(cli: &Cli) -> Result<()> {
             let all = All {
                 dynamics,
                 sim,
+                record: rec,
                 ipc: entries,
                 ipc_rt_granted: ipc::last_rt_granted(),
                 loop_: lp,
             };
             emit(cli.json, "all", cli.rt, all, |a| {
-                performance_table(&a.dynamics, &a.sim, &a.ipc, &a.loop_, &machine, *seconds)
+                performance_table(
+                    &a.dynamics,
+                    &a.sim,
+                    &a.record,
+                    &a.ipc,
+                    &a.loop_,
+                    &machine,
+                    *seconds,
+                )
             })
         }
         Cmd::Plant(_) | Cmd::Controller(_) => bail!("internal subcommand"),

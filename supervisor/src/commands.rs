@@ -757,6 +757,10 @@ pub struct ReviewFile {
     pub truncated: bool,
     /// Timing percentiles from `/timing` (process runs).
     pub timing: Option<ReviewTiming>,
+    /// Runs of ticks missing from the recording that the supervisor did not skip (records lost
+    /// on the way to the writer): `{first_tick, ticks, t_s}`. Not counted as deadline misses
+    /// or skipped ticks.
+    pub recording_gaps: Vec<crate::mcap_read::TickSpan>,
 }
 
 /// Percentiles from `/timing`.
@@ -772,14 +776,21 @@ pub struct ReviewTiming {
     pub plant_compute_us: crate::accounting::Percentiles,
     /// Controller compute.
     pub controller_compute_us: crate::accounting::Percentiles,
-    /// Deadline misses.
+    /// Deadline misses the recording decides (none inferred from a gap).
     pub deadline_misses: u64,
-    /// Skipped ticks.
+    /// Ticks the supervisor skipped (not the ticks missing from the recording).
     pub skipped_ticks: u64,
+    /// Released ticks the plant never answered (no state: missing from the recording, not a
+    /// gap of it; their voltages missed).
+    pub unanswered_ticks: u64,
+    /// `/timing` rows whose deadline the recording cannot decide (the state after them may be
+    /// in a gap).
+    pub undecided_ticks: u64,
 }
 
-fn review_timing(rows: &[crate::mcap_read::TimingIn]) -> Option<ReviewTiming> {
+fn review_timing(run: &crate::mcap_read::LoadedRun) -> Option<ReviewTiming> {
     use crate::accounting::LatencyHistogram;
+    let rows = &run.timing;
     if rows.is_empty() {
         return None;
     }
@@ -798,8 +809,13 @@ fn review_timing(rows: &[crate::mcap_read::TimingIn]) -> Option<ReviewTiming> {
         loop_latency_us: hist(&|r| r.loop_latency_us),
         plant_compute_us: hist(&|r| r.plant_compute_us),
         controller_compute_us: hist(&|r| r.controller_compute_us),
-        deadline_misses: rows.iter().filter(|r| r.miss).count() as u64,
-        skipped_ticks: rows.iter().map(|r| r.skipped_ticks).sum(),
+        deadline_misses: run.coverage.deadline_misses,
+        skipped_ticks: run.skipped_ticks(),
+        unanswered_ticks: run.unanswered_ticks(),
+        undecided_ticks: rows
+            .iter()
+            .filter(|r| r.miss_undecided == Some(true))
+            .count() as u64,
     })
 }
 
@@ -822,7 +838,7 @@ pub fn review(file: &Path, out: Option<&Path>) -> Result<ExitCode> {
         &run.record,
         &puma_model::Puma560::plant_with_motors(&model_motors(&run.metadata)),
     );
-    let timing = review_timing(&run.timing);
+    let timing = review_timing(&run);
     if run.record.ticks.len() > 1 {
         plots::plot_run(&run.record, &dir).context("writing the plots")?;
     }
@@ -831,6 +847,7 @@ pub fn review(file: &Path, out: Option<&Path>) -> Result<ExitCode> {
         mcap: file.display().to_string(),
         truncated: run.truncated,
         timing: timing.clone(),
+        recording_gaps: run.coverage.gaps.clone(),
     };
     write_atomic(
         &dir.join("review.json"),
@@ -842,11 +859,70 @@ pub fn review(file: &Path, out: Option<&Path>) -> Result<ExitCode> {
     if let Some(t) = &timing {
         println!("timing from /timing: loop latency p50 {:.1} us, p99 {:.1} us; {} deadline misses, {} skipped ticks", t.loop_latency_us.p50, t.loop_latency_us.p99, t.deadline_misses, t.skipped_ticks);
     }
+    for line in run.incomplete_lines() {
+        println!("{line}");
+    }
+    for g in &run.coverage.gaps {
+        println!("{}", gap_text(g));
+    }
+    if run.unanswered_ticks() > 0 {
+        println!(
+            "{} released tick(s) the plant never answered (no state, so not in the recording; not a gap of it)",
+            run.unanswered_ticks()
+        );
+    }
+    if !run.coverage.gaps.is_empty() {
+        println!(
+            "the recording lacks {} tick(s) in {} gap(s) (their records never reached the file): not counted as deadline misses or skipped ticks{}",
+            run.gap_ticks(),
+            run.coverage.gaps.len(),
+            timing
+                .as_ref()
+                .filter(|t| t.undecided_ticks > 0)
+                .map(|t| format!(
+                    "; the deadline of {} tick(s) right before them is undecided",
+                    t.undecided_ticks
+                ))
+                .unwrap_or_default()
+        );
+    }
+    if let Some(note) = run_counts_note(&run, timing.as_ref()) {
+        println!("{note}");
+    }
     if run.truncated {
         println!("note: the recording is truncated (a killed run); the review covers its {} complete ticks", run.record.ticks.len());
     }
     println!("wrote {} (report.md, review.json, plots)", dir.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// When the run's own counts (its `run_result`) differ from what the recording shows: the
+/// rest happened in the gaps (a skip or a miss whose records were lost).
+fn run_counts_note(run: &crate::mcap_read::LoadedRun, t: Option<&ReviewTiming>) -> Option<String> {
+    let ((misses, skipped), t) = (run.run_counts?, t?);
+    ((misses, skipped) != (t.deadline_misses, t.skipped_ticks)).then(|| {
+        format!(
+            "note: the run itself counted {misses} deadline misses and {skipped} skipped ticks (its run_result); the recording shows {} and {}{}",
+            t.deadline_misses,
+            t.skipped_ticks,
+            if run.coverage.gaps.is_empty() {
+                String::new()
+            } else {
+                "; the others fall in its gaps".into()
+            }
+        )
+    })
+}
+
+/// "recording gap: N ticks from tick A (t = … s)".
+fn gap_text(g: &crate::mcap_read::TickSpan) -> String {
+    format!(
+        "recording gap: {} tick{} from tick {} (t = {:.3} s)",
+        g.ticks,
+        if g.ticks == 1 { "" } else { "s" },
+        g.first_tick,
+        g.t_s
+    )
 }
 
 /// The motor constants a recording's effective configuration names (the wrist-centre error
@@ -914,8 +990,54 @@ fn review_report(
         }
         let _ = writeln!(
             r,
-            "\nDeadline misses: {}; skipped ticks: {}.\n",
-            t.deadline_misses, t.skipped_ticks
+            "\nDeadline misses: {}; skipped ticks: {}{}.\n",
+            t.deadline_misses,
+            t.skipped_ticks,
+            if t.undecided_ticks > 0 {
+                format!(
+                    "; undecided (the state after them is missing from the recording): {}",
+                    t.undecided_ticks
+                )
+            } else {
+                String::new()
+            }
+        );
+    }
+    if let Some(note) = run_counts_note(run, t) {
+        let _ = writeln!(r, "{}.\n", note.trim_start_matches("note: "));
+    }
+    let _ = writeln!(r, "## Recording gaps\n");
+    let incomplete: Vec<&str> = run.incomplete_lines().collect();
+    if run.coverage.gaps.is_empty() && incomplete.is_empty() {
+        let _ = writeln!(
+            r,
+            "None: every tick up to the last one is in the recording or was skipped by the supervisor.\n"
+        );
+    } else {
+        for line in &incomplete {
+            let _ = writeln!(r, "- `/log`: {line}");
+        }
+        for g in &run.coverage.gaps {
+            let _ = writeln!(r, "- {}", gap_text(g));
+        }
+        let _ = writeln!(
+            r,
+            "\n{} tick(s) missing from the recording in {} gap(s) (their records never reached the file: lost on the way to the writer, or cut out); not counted as deadline misses or skipped ticks, and left out of every number above.\n",
+            run.gap_ticks(),
+            run.coverage.gaps.len()
+        );
+    }
+    if run.unanswered_ticks() > 0 {
+        let _ = writeln!(
+            r,
+            "Not gaps: {} released tick(s) the plant never answered (no state ever existed; their voltages missed): {}.\n",
+            run.unanswered_ticks(),
+            run.coverage
+                .unanswered
+                .iter()
+                .map(|u| format!("{} from tick {}", u.ticks, u.first_tick))
+                .collect::<Vec<_>>()
+                .join(", ")
         );
     }
     let _ = writeln!(r, "## Log\n");

@@ -20,6 +20,14 @@ fn child(code: Result<i32, impl std::fmt::Display>, who: &str) -> ExitCode {
 }
 
 fn main() -> ExitCode {
+    // A fixed mmap threshold: glibc's adaptive one lets the recorder's chunk buffers move into
+    // the heap, which then grows with the run (measured); with it fixed, large buffers go back
+    // to the system when freed and the supervisor's memory stays flat.
+    // SAFETY: mallopt only changes the allocator's parameters.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 256 * 1024);
+    }
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Run(a) => commands::run(a),

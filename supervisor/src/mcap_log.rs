@@ -292,10 +292,26 @@ pub struct TimingRow {
     pub plant_compute_us: Option<f64>,
     /// Control law, µs.
     pub controller_compute_us: Option<f64>,
-    /// The voltage missed its deadline.
+    /// The voltage missed its deadline (false when `miss_undecided`).
     pub miss: bool,
-    /// Ticks skipped right before this one.
+    /// Ticks the supervisor skipped right before this one (its `Skipped` records: their release
+    /// came more than a period late).
     pub skipped_ticks: u64,
+    /// Ticks missing from the recording right before this one that the supervisor did not skip
+    /// and the plant answered, as far as the writer knows: their records were lost on the way
+    /// (queue full).
+    #[serde(default)]
+    pub recording_gap_ticks: u64,
+    /// Ticks released right before this one whose state never came although no record had
+    /// been lost yet: the plant never answered them (their voltages missed). Missing from the
+    /// recording, but not a loss of it.
+    #[serde(default)]
+    pub unanswered_ticks: u64,
+    /// Whether voltage k made its deadline is not known from the recording: the state that
+    /// decides it (the one right after tick k, past any skipped ticks) is not in it, records
+    /// were lost, and no deadline-miss record came either; `miss` is then false.
+    #[serde(default)]
+    pub miss_undecided: bool,
 }
 
 #[derive(Serialize)]
@@ -399,6 +415,9 @@ impl<W: Write + Seek> McapSink<W> {
         let mut writer = WriteOptions::new()
             .compression(Some(Compression::Zstd))
             .compression_threads(0)
+            // Measured: 4 MiB chunks make the writer's heap grow (fragmentation), 256 KiB keep
+            // a 600 s lock-step run's memory flat; the chunk index the file keeps until its end
+            // grows with the number of chunks.
             .chunk_size(Some(256 * 1024))
             .library(concat!("puma-rt ", env!("CARGO_PKG_VERSION")))
             .create(w)
@@ -980,17 +999,34 @@ struct Partial {
     wake_overshoot_ns: Option<u64>,
     /// When the tick was released, ns.
     released_ns: Option<u64>,
+    /// The supervisor decided that voltage k missed its deadline (a `Miss` record).
+    missed: bool,
 }
 
 /// Joins the samples of each tick and decides when a tick is complete: when its tick and state
 /// are in and a later state tells whether its voltage made it (or at the end).
+///
+/// The loop sends every record of a tick before the state that follows it (states come in
+/// order), so once a later state is in, a tick still lacking its tick or state never gets it:
+/// it is missing from the recording. The `/timing` row of the next written tick tells the
+/// ticks before it the supervisor skipped (`Skipped` records) and those the plant never
+/// answered (no record lost so far: the state never existed) apart from those lost on the way.
 #[derive(Debug, Default)]
 struct Joiner {
     pending: BTreeMap<u64, Partial>,
     last_emitted: Option<u64>,
+    /// Ticks below this one are done (written, or given up): a late sample of one of them (a
+    /// voltage after its deadline) is dropped instead of holding up the ticks after it.
+    floor: u64,
+    /// The supervisor's skips not yet accounted to a written tick: first tick -> count.
+    skips: BTreeMap<u64, u64>,
     lockstep: bool,
     /// Ticks never completed (a sample was lost).
     lost: u64,
+    /// Released ticks the plant never answered (no state, no record lost yet).
+    unanswered: u64,
+    /// Of those, the ones after the last written tick.
+    unanswered_since: u64,
 }
 
 impl Joiner {
@@ -998,24 +1034,52 @@ impl Joiner {
         self.pending.entry(seq).or_default()
     }
 
-    /// Complete bundles, in order; `all`: the run is over, emit what can be.
-    fn ready(&mut self, all: bool, out: &mut VecDeque<Bundle>) {
-        loop {
-            let Some((&k, p)) = self.pending.iter().next() else {
-                return;
-            };
-            let p = *p;
+    /// The supervisor skipped `count` ticks from `first`.
+    fn skipped(&mut self, first: u64, count: u64) {
+        if count > 0 {
+            self.skips.insert(first, count);
+        }
+    }
+
+    /// The tick whose state decides voltage `k`: the next one the supervisor released.
+    fn next_released(&self, k: u64) -> u64 {
+        let mut e = k + 1;
+        while let Some(&c) = self.skips.get(&e) {
+            e += c;
+        }
+        e
+    }
+
+    /// Complete bundles, in order; `all`: the run is over, emit what can be. `dropped`: the
+    /// records lost on the way so far (read after the records were taken from the queue, so
+    /// it counts every loss before them).
+    fn ready(&mut self, all: bool, dropped: u64, out: &mut VecDeque<Bundle>) {
+        while let Some((&k, &p)) = self.pending.iter().next() {
+            if k < self.floor {
+                self.pending.remove(&k);
+                continue;
+            }
             let next_state = self.pending.range(k + 1..).find_map(|(_, q)| q.state);
+            let overflow = self.pending.len() > 4 * QUEUE_CAPACITY;
             match (p.tick, p.state) {
                 (Some(tick), Some(state)) if next_state.is_some() || all => {
                     self.pending.remove(&k);
+                    self.floor = k + 1;
                     if tick.mode() == Some(TickMode::Shutdown) {
                         continue;
                     }
-                    let skipped = self
-                        .last_emitted
-                        .map(|l| k.saturating_sub(l + 1))
-                        .unwrap_or(0);
+                    // The ticks between the last written one and this one: skipped by the
+                    // supervisor, or missing from the recording.
+                    let from = self.last_emitted.map_or(0, |l| l + 1);
+                    let mut skipped = 0;
+                    while let Some(e) = self.skips.first_entry() {
+                        if *e.key() >= k {
+                            break;
+                        }
+                        skipped += e.remove();
+                    }
+                    let unanswered = std::mem::take(&mut self.unanswered_since);
+                    let gap = (k - from).saturating_sub(skipped + unanswered);
                     self.last_emitted = Some(k);
                     out.push_back(Bundle {
                         tick,
@@ -1024,20 +1088,27 @@ impl Joiner {
                         timing: Some(timing_row(
                             &tick,
                             &state,
-                            p.voltage.as_ref(),
+                            &p,
                             next_state.as_ref(),
-                            p.wake_overshoot_ns,
-                            p.released_ns,
-                            skipped,
+                            self.next_released(k),
+                            [skipped, gap, unanswered],
+                            dropped == 0,
                             self.lockstep,
                         )),
                     });
                 }
-                _ if all || self.pending.len() > 4 * QUEUE_CAPACITY => {
-                    // Never completed: a sample was lost on the way.
+                _ if all || overflow || next_state.is_some() => {
+                    // Never completed, and never will be: a sample was lost on the way, or,
+                    // if no record was lost so far, the plant never answered the tick.
                     self.pending.remove(&k);
+                    self.floor = k + 1;
                     if p.tick.is_some_and(|t| t.mode() != Some(TickMode::Shutdown)) {
-                        self.lost += 1;
+                        if dropped == 0 && p.state.is_none() {
+                            self.unanswered += 1;
+                            self.unanswered_since += 1;
+                        } else {
+                            self.lost += 1;
+                        }
                     }
                 }
                 _ => return,
@@ -1050,23 +1121,32 @@ fn us(ns: u64) -> f64 {
     ns as f64 / 1000.0
 }
 
+/// The `/timing` row of tick `p.tick`: `next` is the next state in the recording, `due` the
+/// tick whose state decides the voltage (the next one released); the ticks right before it
+/// that are not in the recording: skipped, lost on the way, never answered. `complete`: no
+/// record was lost so far, so `next` is the next state the supervisor got.
 #[allow(clippy::too_many_arguments)] // one value per column of the row
 fn timing_row(
     tick: &Tick,
     state: &State,
-    voltage: Option<&Voltage>,
+    p: &Partial,
     next: Option<&State>,
-    wake_overshoot_ns: Option<u64>,
-    released_ns: Option<u64>,
-    skipped: u64,
+    due: u64,
+    [skipped, gap, unanswered]: [u64; 3],
+    complete: bool,
     lockstep: bool,
 ) -> TimingRow {
     let r = tick.t_release_ns;
     let clocked = r != 0 && !lockstep;
     let applied = next.is_some_and(|n| n.applied_voltage_seq == tick.seq);
+    // The next state the supervisor got decides (as its accountant does): the state right
+    // after the tick, or any next one while nothing was lost. Otherwise the deciding state may
+    // be missing from the recording (unless the supervisor's own decision, a miss, came).
+    let decided = next.is_some_and(|n| n.seq == due || complete);
     TimingRow {
-        wake_latency_us: wake_overshoot_ns.filter(|_| clocked).map(us),
-        release_error_us: released_ns
+        wake_latency_us: p.wake_overshoot_ns.filter(|_| clocked).map(us),
+        release_error_us: p
+            .released_ns
             .filter(|_| clocked)
             .map(|w| us(w.saturating_sub(r))),
         state_latency_us: clocked.then(|| us(state.t_sent_ns.saturating_sub(r))),
@@ -1074,9 +1154,12 @@ fn timing_row(
             .filter(|n| clocked && applied && n.t_voltage_received_ns != 0)
             .map(|n| us(n.t_voltage_received_ns.saturating_sub(r))),
         plant_compute_us: Some(us(state.compute_ns)),
-        controller_compute_us: voltage.map(|v| us(v.compute_ns)),
-        miss: next.is_some() && !applied,
+        controller_compute_us: p.voltage.map(|v| us(v.compute_ns)),
+        miss: p.missed || (decided && !applied),
         skipped_ticks: skipped,
+        recording_gap_ticks: gap,
+        unanswered_ticks: unanswered,
+        miss_undecided: !p.missed && !decided,
     }
 }
 
@@ -1119,6 +1202,7 @@ fn writer_thread(
                         e.released_ns = Some(released_ns);
                     }
                     LogRecord::Miss { seq, run } => {
+                        joiner.entry(seq).missed = true;
                         sink.write_log(seq, Level::Warning, &format!("deadline miss: voltage {seq} did not reach the plant before the next release ({run} in a row); the last voltage is held"))?;
                         if last_miss_flush.elapsed() >= Duration::from_millis(100) {
                             important = true;
@@ -1126,6 +1210,7 @@ fn writer_thread(
                         }
                     }
                     LogRecord::Skipped { first, count } => {
+                        joiner.skipped(first, count);
                         sink.write_log(first, Level::Warning, &format!("release more than a period late: {count} tick(s) skipped from tick {first}"))?;
                     }
                     LogRecord::Message {
@@ -1151,7 +1236,7 @@ fn writer_thread(
                 }
             }
         }
-        joiner.ready(finished, &mut out);
+        joiner.ready(finished, dropped.load(Ordering::Relaxed), &mut out);
         while let Some(b) = out.pop_front() {
             if b.state.rejected_voltages > rejected {
                 sink.write_log(b.tick.seq, Level::Warning, &format!("the plant rejected {} non-finite voltage sample(s); it held the last voltage", b.state.rejected_voltages - rejected))?;
@@ -1179,6 +1264,16 @@ fn writer_thread(
             &format!("log_dropped: {log_dropped} record(s) never reached the log"),
         )?;
     }
+    if joiner.unanswered > 0 {
+        sink.write_log(
+            joiner.last_emitted.unwrap_or(0),
+            Level::Warning,
+            &format!(
+                "{} released tick(s) never answered by the plant: no state, so not in the recording (not a loss of it)",
+                joiner.unanswered
+            ),
+        )?;
+    }
     if sink.non_finite > 0 {
         sink.write_log(
             joiner.last_emitted.unwrap_or(0),
@@ -1197,4 +1292,134 @@ fn writer_thread(
         messages,
         log_dropped,
     })
+}
+
+#[cfg(test)]
+mod joiner_tests {
+    use super::*;
+    use puma_model::trajectory::ReferenceSample;
+    use puma_runtime::messages::NO_SEQ;
+
+    fn tick(seq: u64) -> Tick {
+        let reference = ReferenceSample {
+            q: Vec6::zeros(),
+            qd: Vec6::zeros(),
+            qdd: Vec6::zeros(),
+            cartesian: None,
+        };
+        Tick::new(seq, TickMode::Run, seq * 1_000_000, &reference)
+    }
+
+    /// State `seq`, produced with voltage `applied`.
+    fn state(seq: u64, applied: u64) -> State {
+        let mut s = State::zeroed(seq);
+        s.applied_voltage_seq = applied;
+        s
+    }
+
+    fn rows(j: &mut Joiner, all: bool, dropped: u64) -> BTreeMap<u64, TimingRow> {
+        let mut out = VecDeque::new();
+        j.ready(all, dropped, &mut out);
+        out.into_iter()
+            .map(|b| (b.tick.seq, b.timing.expect("a process run has timing")))
+            .collect()
+    }
+
+    /// Ticks 0..=12 released except 7 and 8 (skipped); no state of 5; voltage 3 missed; every
+    /// other voltage made it. `dropped`: records lost on the way so far.
+    fn run(dropped: u64) -> (Joiner, BTreeMap<u64, TimingRow>) {
+        let mut j = Joiner::default();
+        let released: Vec<u64> = (0..=12).filter(|k| !(7..=8).contains(k)).collect();
+        let mut prev = None;
+        for &k in &released {
+            if k == 9 {
+                j.skipped(7, 2);
+            }
+            j.entry(k).tick = Some(tick(k));
+            if k == 4 {
+                j.entry(3).missed = true;
+            }
+            if k != 5 {
+                // The plant applied the previous voltage (4 over the step to 6 if it never
+                // answered 5).
+                let prev = if k == 6 && dropped == 0 {
+                    Some(4)
+                } else {
+                    prev
+                };
+                let applied = prev.filter(|&p| p != 3).unwrap_or(NO_SEQ);
+                j.entry(k).state = Some(state(k, applied));
+            }
+            j.entry(k).voltage = Some(Voltage::zeroed(k, ControllerKind::Ansmc));
+            prev = Some(k);
+        }
+        let mut got = rows(&mut j, false, dropped);
+        // A late voltage of a tick already written does not hold up the ones after it.
+        j.entry(2).voltage = Some(Voltage::zeroed(2, ControllerKind::Ansmc));
+        let mut shutdown = tick(13);
+        shutdown.mode = TickMode::Shutdown as u32;
+        j.entry(13).tick = Some(shutdown);
+        j.entry(13).state = Some(state(13, 12));
+        got.extend(rows(&mut j, false, dropped));
+        assert!(got.contains_key(&12), "tick 12 waits for nothing: {got:?}");
+        got.extend(rows(&mut j, true, dropped));
+        let keys: Vec<u64> = got.keys().copied().collect();
+        assert_eq!(keys, [0, 1, 2, 3, 4, 6, 9, 10, 11, 12]);
+        let r = |k: u64| got[&k];
+        assert!(r(3).miss && !r(3).miss_undecided, "the supervisor's miss");
+        assert!(
+            !r(6).miss && !r(6).miss_undecided,
+            "state 9 decides 6 (7, 8 skipped)"
+        );
+        assert_eq!(
+            (
+                r(9).skipped_ticks,
+                r(9).recording_gap_ticks,
+                r(9).unanswered_ticks
+            ),
+            (2, 0, 0)
+        );
+        for k in [0, 1, 2, 9, 10, 11, 12] {
+            assert!(!r(k).miss && !r(k).miss_undecided, "tick {k}: {:?}", r(k));
+            assert_eq!(r(k).recording_gap_ticks, 0);
+        }
+        (j, got)
+    }
+
+    #[test]
+    fn a_state_lost_on_the_way_is_a_gap_and_leaves_the_miss_undecided() {
+        let (j, got) = run(1);
+        assert_eq!((j.lost, j.unanswered), (1, 0), "tick 5 lost on the way");
+        let r = |k: u64| got[&k];
+        assert!(
+            !r(4).miss && r(4).miss_undecided,
+            "state 5 is missing: 4 undecided"
+        );
+        assert_eq!(
+            (
+                r(6).skipped_ticks,
+                r(6).recording_gap_ticks,
+                r(6).unanswered_ticks
+            ),
+            (0, 1, 0)
+        );
+    }
+
+    #[test]
+    fn a_tick_without_a_state_and_nothing_lost_was_never_answered() {
+        let (j, got) = run(0);
+        assert_eq!((j.lost, j.unanswered), (0, 1), "the plant never answered 5");
+        assert!(
+            !got[&4].miss && !got[&4].miss_undecided,
+            "state 6 is the next the supervisor got: it decides 4"
+        );
+        assert_eq!(
+            (
+                got[&6].skipped_ticks,
+                got[&6].recording_gap_ticks,
+                got[&6].unanswered_ticks
+            ),
+            (0, 0, 1)
+        );
+    }
 }

@@ -9,8 +9,8 @@ use mcap::records::{Metadata, Record};
 use mcap::Writer;
 use puma_model::N_JOINTS;
 use puma_runtime::messages::{ControllerKind, State, Tick, TickMode, Voltage, TICK_FLAG_CARTESIAN};
-use serde::Deserialize;
-use std::collections::BTreeMap;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
@@ -382,8 +382,60 @@ struct DisturbanceIn {
     d: [f64; N_JOINTS],
 }
 
-/// A `/timing` row (process runs), as the recorder wrote it.
-pub type TimingIn = crate::mcap_log::TimingRow;
+/// A `/timing` row (process runs), as the recorder wrote it (older recordings lack the fields
+/// that are `Option`s here).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+pub struct TimingIn {
+    /// Tick k.
+    pub seq: u64,
+    /// Overshoot of the supervisor's timer sleep, µs.
+    pub wake_latency_us: Option<f64>,
+    /// Actual minus scheduled release, µs.
+    #[serde(default)]
+    pub release_error_us: Option<f64>,
+    /// Release -> state published, µs.
+    pub state_latency_us: Option<f64>,
+    /// Release -> voltage received at the plant, µs.
+    pub loop_latency_us: Option<f64>,
+    /// Plant step, µs.
+    pub plant_compute_us: Option<f64>,
+    /// Control law, µs.
+    pub controller_compute_us: Option<f64>,
+    /// The voltage missed its deadline.
+    pub miss: bool,
+    /// Ticks the supervisor skipped right before this one (older recordings: every tick missing
+    /// from the recording right before this one).
+    pub skipped_ticks: u64,
+    /// Ticks missing from the recording right before this one that the supervisor did not skip,
+    /// lost on the way (`None`: an older recording, which did not tell them apart).
+    #[serde(default)]
+    pub recording_gap_ticks: Option<u64>,
+    /// Ticks released right before this one that the plant never answered (`None`: an older
+    /// recording).
+    #[serde(default)]
+    pub unanswered_ticks: Option<u64>,
+    /// The recording cannot tell whether the voltage missed (`None`: an older recording).
+    #[serde(default)]
+    pub miss_undecided: Option<bool>,
+}
+
+/// A run of ticks: `ticks` ticks from `first_tick`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TickSpan {
+    /// The first tick.
+    pub first_tick: u64,
+    /// How many.
+    pub ticks: u64,
+    /// Simulated time of the first tick, s.
+    pub t_s: f64,
+}
+
+/// The `/log` line the writer adds for every supervisor skip (`LogRecord::Skipped`).
+const SKIP_LINE: &str = "release more than a period late: ";
+/// The `/log` line the writer adds for every deadline miss (`LogRecord::Miss`).
+const MISS_LINE: &str = "deadline miss: voltage ";
+/// The `/log` line a run adds when its writer's queue dropped records.
+const INCOMPLETE_LINE: &str = "recording incomplete";
 
 /// A run rebuilt from its recording.
 #[derive(Debug, Clone)]
@@ -392,12 +444,294 @@ pub struct LoadedRun {
     pub record: RunRecord,
     /// The `run` metadata.
     pub metadata: BTreeMap<String, String>,
-    /// `/timing` rows by tick (process runs).
+    /// `/timing` rows of the ticks in `record`, in tick order (process runs).
     pub timing: Vec<TimingIn>,
     /// `/log` lines.
     pub log: Vec<(u64, u8, String)>,
     /// The file had no summary (a killed writer); the record stops at the last closed chunk.
     pub truncated: bool,
+    /// What the recording covers of the run's ticks.
+    pub coverage: Coverage,
+    /// The run's own (deadline misses, skipped ticks), from its `run_result` metadata (process
+    /// runs that finished their file).
+    pub run_counts: Option<(u64, u64)>,
+}
+
+/// The ticks of a run, from tick 0 to the last one recorded (or the last one scheduled, for a
+/// completed run), that are not in its recording, and why; and its deadline misses.
+#[derive(Debug, Clone, Default)]
+pub struct Coverage {
+    /// Ticks the supervisor skipped (its `/log` lines, or the `/timing` rows' counts).
+    pub skipped: Vec<TickSpan>,
+    /// Released ticks the plant never answered (no state ever existed): the supervisor logged
+    /// their deadline miss outside the ticks whose records were dropped, or the writer saw no
+    /// record lost before them.
+    pub unanswered: Vec<TickSpan>,
+    /// The recording's gaps: the other missing ticks, whose records were lost on the way to
+    /// the writer (or cut out of the file). Neither skipped ticks nor deadline misses.
+    pub gaps: Vec<TickSpan>,
+    /// The deadline misses the recording shows: the supervisor's own (its `/log` lines, one
+    /// per miss) and the `/timing` rows that decided one. Never inferred from a gap: an older
+    /// recording's `miss` right before a gap is not counted.
+    pub deadline_misses: u64,
+}
+
+fn total(spans: &[TickSpan]) -> u64 {
+    spans.iter().map(|s| s.ticks).sum()
+}
+
+impl LoadedRun {
+    /// Ticks the supervisor skipped.
+    pub fn skipped_ticks(&self) -> u64 {
+        total(&self.coverage.skipped)
+    }
+
+    /// Released ticks the plant never answered.
+    pub fn unanswered_ticks(&self) -> u64 {
+        total(&self.coverage.unanswered)
+    }
+
+    /// Ticks in the recording's gaps.
+    pub fn gap_ticks(&self) -> u64 {
+        total(&self.coverage.gaps)
+    }
+
+    /// The `/log` lines that say the recording is incomplete (the run's own warning).
+    pub fn incomplete_lines(&self) -> impl Iterator<Item = &str> {
+        self.log
+            .iter()
+            .map(|(_, _, t)| t.as_str())
+            .filter(|t| t.starts_with(INCOMPLETE_LINE))
+    }
+}
+
+/// Disjoint, sorted half-open tick ranges.
+#[derive(Debug, Default)]
+struct Ranges(BTreeMap<u64, u64>);
+
+impl Ranges {
+    fn add(&mut self, first: u64, end: u64) {
+        if end <= first {
+            return;
+        }
+        let (mut a, mut b) = (first, end);
+        // Absorb every range that overlaps or touches [a, b).
+        let touching: Vec<(u64, u64)> = self
+            .0
+            .range(..=b)
+            .rev()
+            .take_while(|(_, &e)| e >= a)
+            .map(|(&s, &e)| (s, e))
+            .collect();
+        for (s, e) in touching {
+            self.0.remove(&s);
+            a = a.min(s);
+            b = b.max(e);
+        }
+        self.0.insert(a, b);
+    }
+
+    fn contains(&self, t: u64) -> bool {
+        self.0.range(..=t).next_back().is_some_and(|(_, &e)| t < e)
+    }
+
+    /// Ticks of [first, end) in these ranges.
+    fn count_in(&self, first: u64, end: u64) -> u64 {
+        self.0
+            .range(..end)
+            .rev()
+            .take_while(|(_, &e)| e > first)
+            .map(|(&s, &e)| e.min(end).saturating_sub(s.max(first)))
+            .sum()
+    }
+
+    /// The parts of [first, end) outside these ranges.
+    fn outside(&self, first: u64, end: u64, out: &mut Vec<(u64, u64)>) {
+        let mut at = first;
+        // From the range that holds `first`, if one does.
+        let from = self
+            .0
+            .range(..=first)
+            .next_back()
+            .map_or(first, |(&s, _)| s);
+        for (&s, &e) in self.0.range(from..end.max(from)) {
+            if e <= at {
+                continue;
+            }
+            if s > at {
+                out.push((at, s));
+            }
+            at = at.max(e);
+        }
+        if at < end {
+            out.push((at, end));
+        }
+    }
+
+    /// The parts of [first, end) in these ranges.
+    fn inside(&self, first: u64, end: u64, out: &mut Vec<(u64, u64)>) {
+        let mut outside = Vec::new();
+        self.outside(first, end, &mut outside);
+        let mut at = first;
+        for (a, b) in outside.into_iter().chain(std::iter::once((end, end))) {
+            if a > at {
+                out.push((at, a));
+            }
+            at = b;
+        }
+    }
+
+    fn spans(&self, dt_s: f64) -> Vec<TickSpan> {
+        self.0
+            .iter()
+            .map(|(&s, &e)| TickSpan {
+                first_tick: s,
+                ticks: e - s,
+                // Divided (correctly rounded): 4.076, not 4.0760000000000005.
+                t_s: (s as f64 * (dt_s * 1e9).round()) / 1e9,
+            })
+            .collect()
+    }
+}
+
+/// `(first, count)` of a writer's skip line: "release more than a period late: N tick(s)
+/// skipped from tick F".
+fn skip_line(text: &str) -> Option<(u64, u64)> {
+    let rest = text.strip_prefix(SKIP_LINE)?;
+    let count = rest.split_whitespace().next()?.parse().ok()?;
+    let first = rest.split_whitespace().next_back()?.parse().ok()?;
+    Some((first, count))
+}
+
+/// The tick of a writer's deadline-miss line: "deadline miss: voltage K did not reach ...".
+fn miss_line(text: &str) -> Option<u64> {
+    text.strip_prefix(MISS_LINE)?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}
+
+/// The ticks "between ticks A and B" of a run's "recording incomplete" line: the first and the
+/// last tick whose records its writer's queue dropped.
+fn incomplete_line(text: &str) -> Option<(u64, u64)> {
+    let rest = text.strip_prefix(INCOMPLETE_LINE)?;
+    let span = &rest[rest.find("between ticks ")? + "between ticks ".len()..];
+    let mut words = span.split_whitespace();
+    let first = words.next()?.parse().ok()?;
+    let last = words.nth(1)?.parse().ok()?;
+    Some((first, last))
+}
+
+/// What the recording covers. `recorded`: the complete ticks, ascending; `rows`: every
+/// `/timing` row by tick; `last`: the last tick the run had, if known (else the last recorded
+/// one); `lossy`: records were dropped but the recording does not say of which ticks.
+fn coverage(
+    recorded: &[u64],
+    rows: &BTreeMap<u64, TimingIn>,
+    log: &[(u64, u8, String)],
+    last: Option<u64>,
+    lossy: bool,
+    dt_s: f64,
+) -> Coverage {
+    let mut skips = Ranges::default();
+    // Ticks whose records may have been dropped.
+    let mut dropped = Ranges::default();
+    let mut logged_misses = BTreeSet::new();
+    for (_, _, text) in log {
+        if let Some((first, count)) = skip_line(text) {
+            skips.add(first, first.saturating_add(count));
+        }
+        if let Some(k) = miss_line(text) {
+            logged_misses.insert(k);
+        }
+        if let Some((first, last)) = incomplete_line(text) {
+            dropped.add(first, last.saturating_add(1));
+        }
+    }
+    if lossy && dropped.0.is_empty() {
+        dropped.add(0, u64::MAX);
+    }
+    // A row accounts for the ticks between the tick written before it and itself: skipped
+    // (their `/log` lines, or right before it if those were cut out of the file), never
+    // answered (all of the others if none was lost on the way) and lost.
+    let mut unanswered = Ranges::default();
+    for (&k, r) in rows {
+        let (Some(gap), Some(unans)) = (r.recording_gap_ticks, r.unanswered_ticks) else {
+            // An older recording: `skipped_ticks` was every missing tick, skipped or not.
+            continue;
+        };
+        let from = k.saturating_sub(r.skipped_ticks + gap + unans);
+        let shown = skips.count_in(from, k);
+        if shown < r.skipped_ticks {
+            skips.add(k - (r.skipped_ticks - shown), k);
+        }
+        if unans > 0 && gap == 0 {
+            unanswered.add(from, k);
+        }
+    }
+    // A tick the supervisor logged as missed and whose records were not dropped: its state
+    // never existed.
+    for &k in &logged_misses {
+        if !dropped.contains(k) {
+            unanswered.add(k, k + 1);
+        }
+    }
+    let Some(&last_recorded) = recorded.last() else {
+        return Coverage {
+            skipped: skips.spans(dt_s),
+            deadline_misses: logged_misses.len() as u64,
+            ..Coverage::default()
+        };
+    };
+    let end = last.unwrap_or(0).max(last_recorded) + 1;
+    let mut missing = Vec::new();
+    let mut at = 0;
+    for &k in recorded.iter().chain(std::iter::once(&end)) {
+        if k > at {
+            skips.outside(at, k, &mut missing);
+        }
+        at = k + 1;
+    }
+    let (mut gap_parts, mut unanswered_parts) = (Vec::new(), Vec::new());
+    for &(a, b) in &missing {
+        unanswered.outside(a, b, &mut gap_parts);
+        unanswered.inside(a, b, &mut unanswered_parts);
+    }
+    let collect = |parts: Vec<(u64, u64)>| {
+        let mut r = Ranges::default();
+        for (a, b) in parts {
+            r.add(a, b);
+        }
+        r
+    };
+    let gaps = collect(gap_parts);
+    // The supervisor's own decisions, whether or not their ticks are in the recording.
+    let mut misses = logged_misses;
+    for &k in recorded {
+        let Some(r) = rows.get(&k) else { continue };
+        let decided = match r.miss_undecided {
+            Some(u) => !u,
+            // An older recording decided with the next state it had: only trust it when the
+            // next tick released is not in a gap.
+            None => {
+                let mut next = k + 1;
+                while skips.contains(next) {
+                    next += 1;
+                }
+                !gaps.contains(next)
+            }
+        };
+        if r.miss && decided {
+            misses.insert(k);
+        }
+    }
+    Coverage {
+        skipped: skips.spans(dt_s),
+        unanswered: collect(unanswered_parts).spans(dt_s),
+        gaps: gaps.spans(dt_s),
+        deadline_misses: misses.len() as u64,
+    }
 }
 
 fn parse<'a, T: Deserialize<'a>>(path: &Path, m: &'a Msg) -> Result<T, ReadError> {
@@ -414,7 +748,26 @@ fn parse<'a, T: Deserialize<'a>>(path: &Path, m: &'a Msg) -> Result<T, ReadError
 pub fn load_run(path: &Path) -> Result<LoadedRun, ReadError> {
     let bytes = read_file(path)?;
     let complete = mcap::Summary::read(&bytes).ok().flatten().is_some();
-    let metadata = stream_metadata(&bytes)
+    let all_metadata = stream_metadata(&bytes);
+    // A completed run had every scheduled tick (released or skipped): its last ticks missing
+    // from the recording are a gap too.
+    let result = |key: &str| {
+        all_metadata
+            .iter()
+            .find(|m| m.name == "run_result")
+            .and_then(|m| m.metadata.get(key))
+            .and_then(|o| serde_json::from_str::<serde_json::Value>(o).ok())
+    };
+    let completed = result("outcome").is_some_and(|o| o["status"] == "completed");
+    let run_counts = result("timing")
+        .and_then(|t| Some((t["deadline_misses"].as_u64()?, t["skipped_ticks"].as_u64()?)));
+    let all_log_dropped = all_metadata
+        .iter()
+        .find(|m| m.name == "log")
+        .and_then(|m| m.metadata.get("log_dropped"))
+        .and_then(|n| n.parse::<u64>().ok())
+        .unwrap_or(0);
+    let metadata = all_metadata
         .into_iter()
         .find(|m| m.name == "run")
         .map(|m| m.metadata)
@@ -560,15 +913,69 @@ pub fn load_run(path: &Path) -> Result<LoadedRun, ReadError> {
         });
     }
     let _ = JOINT_NAMES;
+    let recorded: Vec<u64> = record.ticks.iter().map(|t| t.tick.seq).collect();
+    let last = metadata
+        .get("ticks_scheduled")
+        .and_then(|n| n.parse::<u64>().ok())
+        .filter(|&n| complete && completed && n > 0)
+        .map(|n| n - 1);
+    // Records were dropped (the writer's count) but no line says of which ticks.
+    let lossy = all_log_dropped > 0;
+    let coverage = coverage(&recorded, &timing, &log, last, lossy, dt_s);
     Ok(LoadedRun {
-        timing: record
-            .ticks
+        timing: recorded
             .iter()
-            .filter_map(|t| timing.get(&t.tick.seq).copied())
+            .filter_map(|k| timing.get(k).copied())
             .collect(),
         record,
         metadata,
         log,
         truncated: !complete,
+        coverage,
+        run_counts,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges_merge_and_split() {
+        let mut r = Ranges::default();
+        r.add(10, 20);
+        r.add(30, 40);
+        r.add(20, 25); // touches the first
+        r.add(5, 6);
+        assert_eq!(
+            r.0.iter().map(|(&a, &b)| (a, b)).collect::<Vec<_>>(),
+            [(5, 6), (10, 25), (30, 40)]
+        );
+        r.add(24, 31); // bridges two
+        assert_eq!(
+            r.0.iter().map(|(&a, &b)| (a, b)).collect::<Vec<_>>(),
+            [(5, 6), (10, 40)]
+        );
+        assert!(r.contains(10) && r.contains(39) && !r.contains(40) && !r.contains(7));
+        assert_eq!(r.count_in(0, 12), 3);
+        let (mut out, mut inside) = (Vec::new(), Vec::new());
+        r.outside(3, 45, &mut out);
+        r.inside(3, 45, &mut inside);
+        assert_eq!(out, [(3, 5), (6, 10), (40, 45)]);
+        assert_eq!(inside, [(5, 6), (10, 40)]);
+        out.clear();
+        r.outside(12, 20, &mut out);
+        assert!(out.is_empty());
+    }
+
+    #[test]
+    fn the_writers_lines_parse() {
+        assert_eq!(
+            skip_line("release more than a period late: 13 tick(s) skipped from tick 918"),
+            Some((918, 13))
+        );
+        assert_eq!(miss_line("deadline miss: voltage 1684 did not reach the plant before the next release (1 in a row); the last voltage is held"), Some(1684));
+        assert_eq!(incomplete_line("recording incomplete: 7801 record(s) dropped because the writer fell behind, between ticks 4076 and 6029 (t = 4.076 s to 6.029 s)"), Some((4076, 6029)));
+        assert_eq!(skip_line("run start: x"), None);
+    }
 }

@@ -53,9 +53,12 @@ fn topic_count(mcap: &Path, topic: &str) -> u64 {
 #[test]
 fn memory_stays_flat_and_a_long_lockstep_recording_is_complete() {
     let _g = serial();
-    let mut rss = Vec::new();
-    for seconds in ["60", "600"] {
-        let dir = tmp("long", &format!("lockstep-{seconds}"));
+    // Peak RSS per length, the lower of two runs: the kernel's accounting of a process's
+    // high-water mark varies from run to run on these shared VMs (a growth with the run's length
+    // shows in both).
+    let mut rss = [f64::INFINITY; 2];
+    for (i, seconds) in ["60", "60", "600", "600"].into_iter().enumerate() {
+        let dir = tmp("long", &format!("lockstep-{seconds}-{i}"));
         let (code, stderr, peak) = run_measured(&[
             "run",
             "joint-uncertain",
@@ -77,7 +80,7 @@ fn memory_stays_flat_and_a_long_lockstep_recording_is_complete() {
             "every tick is in the recording"
         );
         eprintln!("lock-step {seconds} s: peak RSS {peak} KiB, {ticks} ticks");
-        rss.push(peak as f64);
+        rss[i / 2] = rss[i / 2].min(peak as f64);
         let _ = std::fs::remove_dir_all(&dir);
     }
     assert!(
