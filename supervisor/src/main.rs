@@ -25,7 +25,7 @@ fn main() -> ExitCode {
     // to the system when freed and the supervisor's memory stays flat.
     // SAFETY: mallopt only changes the allocator's parameters.
     unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 128 * 1024);
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 * 1024);
         libc::mallopt(libc::M_TRIM_THRESHOLD, 256 * 1024);
     }
     let cli = Cli::parse();

@@ -147,7 +147,7 @@ pub const KINDS: [KindDoc; 8] = [
             k("mass", true, "kg, > 0 and <= 50"),
             k("at", false, "s, >= 0; default 0"),
             k("com", false, "m along the flange axis, |com| <= 0.5; default 0.05"),
-            k("inertia", false, "kg m^2 about its centre of mass, >= 0; default that of a 5 cm solid sphere"),
+            k("inertia", false, "kg m^2 about its centre of mass, >= 0 and <= 10; default that of a 5 cm solid sphere"),
         ],
         example: "payload:mass=2.5,at=3",
     },
@@ -235,6 +235,9 @@ pub fn parse_inject(text: &str, seed: u64) -> Result<FaultSpec, FaultError> {
             .split_once('=')
             .ok_or_else(|| err("-", format!("{part:?} is not key=value")))?;
         let k = k.trim();
+        if k.is_empty() {
+            return Err(err("-", format!("{part:?} has no key before '='")));
+        }
         if map.insert(k.to_string(), v.trim().to_string()).is_some() {
             return Err(err(k, "given twice"));
         }
@@ -322,7 +325,8 @@ fn check_keys(kind: &KindDoc, map: &BTreeMap<String, String>) -> Result<(), Faul
     for key in map.keys() {
         if !kind.keys.iter().any(|k| k.key == key) {
             return Err(err(
-                key,
+                // An empty key (`"" = 1` in a `[[fault]]` table) is named as TOML spells it.
+                if key.is_empty() { "\"\"" } else { key },
                 format!(
                     "unknown key for {}; accepted: {}",
                     kind.kind,
@@ -409,8 +413,10 @@ fn build(kind: &str, map: &BTreeMap<String, String>, seed: u64) -> Result<FaultS
                 inertia: k.num(
                     "inertia",
                     Some(0.4 * mass * 0.05 * 0.05),
-                    "kg m^2, >= 0",
-                    |x| x >= 0.0,
+                    // Bounded: 10 kg m^2 is more than a 50 kg ring of radius 0.45 m; 1.8e19
+                    // made the plant's integration non-finite.
+                    "kg m^2, >= 0 and <= 10",
+                    |x| (0.0..=10.0).contains(&x),
                 )?,
                 at: time("at", Some(0.0))?,
             }

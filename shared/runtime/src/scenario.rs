@@ -554,6 +554,9 @@ pub struct Scenario {
     fault_tables: Vec<BTreeMap<String, toml::Value>>,
 }
 
+/// Motor constants (`model.km`, `model.ke`, `model.ra`) are accepted within this factor of the
+/// PUMA 560's.
+pub const MOTOR_RANGE: f64 = 10.0;
 /// Largest step accepted, s.
 pub const MAX_DT_S: f64 = 0.01;
 /// Longest run accepted, s: none (a run's memory does not grow with its length); `inf` runs
@@ -872,16 +875,32 @@ impl Scenario {
     }
 
     fn validate_model(&self) -> Result<(), ScenarioError> {
-        for (key, v) in [
-            ("model.km", self.model.km),
-            ("model.ke", self.model.ke),
-            ("model.ra", self.model.ra),
+        // Within a factor MOTOR_RANGE of the PUMA 560's own constants: beyond that the motor's
+        // back-EMF damping (g^2 km ke / ra) makes the plant's fixed-step integration diverge
+        // (e.g. ke = 7.6e16 on every joint gave a non-finite state at tick 2).
+        for (key, v, nominal) in [
+            ("model.km", self.model.km, PUMA560_MOTORS.km),
+            ("model.ke", self.model.ke, PUMA560_MOTORS.ke),
+            ("model.ra", self.model.ra, PUMA560_MOTORS.ra),
         ] {
             if let Some(v) = v {
-                if let Some(i) = v.iter().position(|x| !(x.is_finite() && *x > 0.0)) {
+                let ok = |i: usize| {
+                    v[i].is_finite()
+                        && v[i] >= nominal[i] / MOTOR_RANGE
+                        && v[i] <= nominal[i] * MOTOR_RANGE
+                };
+                if let Some(i) = (0..N_JOINTS).find(|&i| !ok(i)) {
                     return Err(self.error(
                         key,
-                        format!("joint {} = {} is out of range: accepted > 0", i + 1, v[i]),
+                        format!(
+                            "joint {} = {} is out of range: accepted {} to {} (the PUMA 560's {} \
+                             within a factor of {MOTOR_RANGE})",
+                            i + 1,
+                            v[i],
+                            nominal[i] / MOTOR_RANGE,
+                            nominal[i] * MOTOR_RANGE,
+                            nominal[i]
+                        ),
                     ));
                 }
             }
