@@ -290,14 +290,7 @@ pub fn execute(
     let snapshot = std::sync::Arc::new(crate::tally::SnapshotSlot::default());
     let (tally, outcome, timing, processes, run_id, events) = match common.mode {
         Mode::Inprocess => {
-            let meta = RunMeta {
-                scenario: scenario.name.clone(),
-                controller: controller.kind(),
-                mode: "inprocess".into(),
-                dt_s: scenario.dt_s,
-                seed: scenario.seed,
-                cartesian: scenario.reference().is_cartesian(),
-            };
+            let meta = RunMeta::of(scenario, controller.kind(), "inprocess");
             let mut tally = RunTally::new(meta.clone(), scenario.nominal_model(), schedule);
             // The recording is written as the run goes: nothing is dropped, nothing piles up.
             let mut writer =
@@ -393,14 +386,7 @@ pub fn execute(
             };
             let progress = Progress::start(expected_s, scenario.ticks());
             cfg.progress = progress.as_ref().map(|p| p.tick.clone());
-            let meta = RunMeta {
-                scenario: scenario.name.clone(),
-                controller: controller.kind(),
-                mode: common.mode.name().to_string(),
-                dt_s: scenario.dt_s,
-                seed: scenario.seed,
-                cartesian: scenario.reference().is_cartesian(),
-            };
+            let meta = RunMeta::of(scenario, controller.kind(), common.mode.name());
             let running = RunningSummary::start(
                 dir.join("summary.json"),
                 meta,

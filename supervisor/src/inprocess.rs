@@ -38,16 +38,8 @@ pub fn run_with(
     controller: ControllerChoice,
     schedule: &Schedule,
 ) -> Result<RunRecord, InprocessError> {
-    let reference = scenario.reference();
     let ticks = scenario.ticks();
-    let meta = RunMeta {
-        scenario: scenario.name.clone(),
-        controller: controller.kind(),
-        mode: "inprocess".into(),
-        dt_s: scenario.dt_s,
-        seed: scenario.seed,
-        cartesian: reference.is_cartesian(),
-    };
+    let meta = RunMeta::of(scenario, controller.kind(), "inprocess");
     let mut record = RunRecord::with_capacity(meta, (ticks as usize).min(1 << 22));
     run_each(scenario, controller, schedule, &mut |r: &TickRecord| {
         record.ticks.push(*r);

@@ -23,6 +23,24 @@ pub struct RunMeta {
     pub cartesian: bool,
 }
 
+impl RunMeta {
+    /// The identification of a run of `scenario` with `controller` in `mode`.
+    pub fn of(
+        scenario: &puma_runtime::scenario::Scenario,
+        controller: ControllerKind,
+        mode: &str,
+    ) -> Self {
+        RunMeta {
+            scenario: scenario.name.clone(),
+            controller,
+            mode: mode.to_string(),
+            dt_s: scenario.dt_s,
+            seed: scenario.seed,
+            cartesian: scenario.reference().is_cartesian(),
+        }
+    }
+}
+
 /// The samples of one tick `k`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TickRecord {

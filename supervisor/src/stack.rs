@@ -369,14 +369,7 @@ fn run_here(
         ProcessMode::Realtime => puma_runtime::clock::dt_ns(scenario.dt_s),
         ProcessMode::Lockstep => 0,
     };
-    let meta = RunMeta {
-        scenario: scenario.name.clone(),
-        controller: cfg.controller.kind(),
-        mode: cfg.mode.name().to_string(),
-        dt_s: scenario.dt_s,
-        seed: scenario.seed,
-        cartesian: reference.is_cartesian(),
-    };
+    let meta = RunMeta::of(scenario, cfg.controller.kind(), cfg.mode.name());
     let mut tally = RunTally::new(meta, model, schedule);
     if cfg.keep_record {
         tally = tally.keeping_record(ticks_scheduled as usize);

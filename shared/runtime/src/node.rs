@@ -162,13 +162,6 @@ struct Ports<N: ReactiveNode> {
     wake_supervisor: Notifier<Ipc>,
 }
 
-fn ice<E: core::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> TopologyError {
-    move |e| TopologyError::Iceoryx {
-        what: what.to_string(),
-        detail: format!("{e:?}"),
-    }
-}
-
 fn open_ports<N: ReactiveNode>(
     topo: &Topology,
     node: &Node<Ipc>,
@@ -184,12 +177,12 @@ fn open_ports<N: ReactiveNode>(
     let listener = retry(timeout, || topo.wake(node, own))?
         .listener_builder()
         .create()
-        .map_err(ice("creating the wake-up listener"))?;
+        .map_err(TopologyError::iceoryx("creating the wake-up listener"))?;
     let notifier = |who: Wake| -> Result<Notifier<Ipc>, TopologyError> {
         retry(timeout, || topo.wake(node, who))?
             .notifier_builder()
             .create()
-            .map_err(ice("creating a wake-up notifier"))
+            .map_err(TopologyError::iceoryx("creating a wake-up notifier"))
     };
     let wake_peer = notifier(N::PEER)?;
     let wake_supervisor = notifier(Wake::Supervisor)?;
