@@ -1636,7 +1636,7 @@ mod tests {
         let t = topology("9-1-ab").unwrap();
         assert_eq!(t.run_id(), "9-1-ab");
         assert_eq!(
-            t.config().global.prefix,
+            t.config().unwrap().global.prefix,
             config_with_prefix(b"pumabench_").unwrap().global.prefix
         );
     }

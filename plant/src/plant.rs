@@ -177,18 +177,19 @@ impl Plant {
     /// to the steps from its `at_tick` on.
     pub fn command_fault(&mut self, fault: &PlantFault) -> Result<(), PlantError> {
         self.commands_applied += 1;
-        let ok = match fault.kind {
-            k if k == PlantFaultKind::Payload as u32 => {
+        let ok = match PlantFaultKind::from_wire(fault.kind) {
+            Some(PlantFaultKind::Payload) => {
                 fault.mass.is_finite()
                     && fault.mass > 0.0
                     && fault.com_z.is_finite()
                     && fault.inertia.is_finite()
                     && fault.inertia >= 0.0
             }
-            k if k == PlantFaultKind::MotorGain as u32 => {
+            Some(PlantFaultKind::MotorGain) => {
                 (fault.joint as usize) < N_JOINTS && fault.factor.is_finite()
             }
-            _ => false,
+            Some(PlantFaultKind::Stall) => fault.stall_ms.is_finite() && fault.stall_ms > 0.0,
+            None => false,
         };
         if !ok {
             return Err(PlantError::InvalidFault { seq: fault.seq });
@@ -202,20 +203,40 @@ impl Plant {
         }
     }
 
-    /// Apply the faults due at step `j` (the step starting at tick `j`).
+    /// Apply the parameter changes due at step `j` (the step starting at tick `j`). Stalls are
+    /// not the physics' business: they wait for [`Plant::take_stall`].
     fn apply_due_faults(&mut self, j: u64) {
         for slot in self.pending_faults.iter_mut() {
             if let Some(f) = *slot {
-                if f.at_tick <= j {
-                    *slot = None;
-                    if f.kind == PlantFaultKind::Payload as u32 {
-                        add_payload(&mut self.dynamics.model, f.mass, f.com_z, f.inertia);
-                    } else {
-                        self.gain_factor[f.joint as usize] = f.factor;
-                    }
+                if f.at_tick > j {
+                    continue;
                 }
+                match PlantFaultKind::from_wire(f.kind) {
+                    Some(PlantFaultKind::Payload) => {
+                        add_payload(&mut self.dynamics.model, f.mass, f.com_z, f.inertia)
+                    }
+                    Some(PlantFaultKind::MotorGain) => {
+                        self.gain_factor[f.joint as usize] = f.factor
+                    }
+                    Some(PlantFaultKind::Stall) | None => continue,
+                }
+                *slot = None;
             }
         }
+    }
+
+    /// A `plant-stall` due at tick `seq` (scheduled for it or an earlier tick): how long the
+    /// plant process must not answer, ms. Each stall is taken once. The physics never sleeps:
+    /// the process does (the in-process runner never asks, so a stall has no effect there).
+    /// Does not allocate.
+    pub fn take_stall(&mut self, seq: u64) -> Option<f64> {
+        self.pending_faults.iter_mut().find_map(|slot| match *slot {
+            Some(f) if f.kind == PlantFaultKind::Stall as u32 && f.at_tick <= seq => {
+                *slot = None;
+                Some(f.stall_ms)
+            }
+            _ => None,
+        })
     }
 
     /// Current state.

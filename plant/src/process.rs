@@ -1,7 +1,8 @@
 //! The `puma-plant` process: the runtime's reactive node loop around [`Plant`]. Woken by the
 //! supervisor (a tick) or the controller (a voltage), it drains voltages (stamping their
 //! receipt), disturbance and fault commands and ticks, and answers tick `k` with state `k`.
-//! Simulated time is `seq * dt`; no wall-clock interval ever reaches the physics.
+//! Simulated time is `seq * dt`; no wall-clock interval ever reaches the physics. A
+//! `plant-stall` fault makes the process (never the physics) sleep before it answers its tick.
 
 use crate::plant::Plant;
 use puma_runtime::child::ChildArgs;
@@ -85,7 +86,9 @@ impl ReactiveNode for PlantNode {
             }
         });
         let mut fresh = None;
+        let mut safe_stop = false;
         drain(&inputs.ticks, |t| {
+            safe_stop |= t.mode() == Some(TickMode::SafeStop);
             // Keep the newest; an older or repeated seq is only answered again for the hello.
             if fresh.is_none_or(|f: Tick| t.seq >= f.seq) {
                 fresh = Some(t);
@@ -98,6 +101,17 @@ impl ReactiveNode for PlantNode {
             return Reply::idle();
         }
         self.newest_tick = Some(tick);
+        if tick.mode() == Some(TickMode::Run) {
+            if let Some(ms) = self.plant.take_stall(tick.seq) {
+                // A plant-stall fault: not answering for a while (the tick is answered after).
+                std::thread::sleep(Duration::from_secs_f64(ms * 1e-3));
+            }
+        }
+        if safe_stop && !self.plant.braked() {
+            // A safe stop overtaken by a newer tick (the plant was stalled): V = 0 and brakes
+            // first all the same, so the state that answers says so.
+            self.plant.engage_brakes();
+        }
         let had_fault = self.plant.fault().is_some();
         let state = self.plant.on_tick(&tick, now, now_ns);
         if let (false, Some(e)) = (had_fault, self.plant.fault()) {

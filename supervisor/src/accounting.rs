@@ -126,6 +126,8 @@ pub struct Accountant {
     /// Released ticks whose state never came (each a state-latency sample of at least one
     /// period).
     pub states_lost: u64,
+    /// [`Accountant::finish`] ran.
+    finished: bool,
 }
 
 /// Deadline misses the plant decided with one state (for the `/log` lines).
@@ -150,7 +152,9 @@ impl Accountant {
 
     /// A run of `ticks` ticks (`u64::MAX`: without an end) on a clock of period `period_ns`
     /// (0: none), handing complete ticks to `tally`.
-    pub fn with_period(ticks: u64, period_ns: u64, tally: RunTally) -> Self {
+    pub fn with_period(ticks: u64, period_ns: u64, mut tally: RunTally) -> Self {
+        // Every deadline decision goes to the faults' reports too.
+        tally.faults.count_misses();
         Accountant {
             ring: vec![EMPTY; RING],
             limit: ticks,
@@ -181,6 +185,7 @@ impl Accountant {
             state_cursor: 0,
             voltages_lost: 0,
             states_lost: 0,
+            finished: false,
         }
     }
 
@@ -455,6 +460,7 @@ impl Accountant {
     /// A deadline decision of the plant for released tick `seq`.
     #[inline]
     fn decided(&mut self, seq: u64, applied: bool, missed: &mut Option<Missed>) {
+        self.tally.faults.decided(seq, applied);
         if applied {
             self.voltages_applied += 1;
             self.consecutive_misses = 0;
@@ -518,17 +524,17 @@ impl Accountant {
         }
         let mut missed = None;
         if let Some(prev) = self.last_state_seq {
+            // In order of seq. The voltage of the previous answered tick was due for this step.
+            if self.counted(prev) {
+                let on_time = s.applied_voltage_seq == prev && s.applied_voltage_seq != NO_SEQ;
+                self.decided(prev, on_time, &mut missed);
+            }
             // Released ticks the plant never answered (it found a newer tick waiting and merged
             // them into this step): their voltages were never applied.
             for t in prev + 1..s.seq {
                 if self.counted(t) {
                     self.decided(t, false, &mut missed);
                 }
-            }
-            // The voltage of the previous answered tick was due for this step.
-            if self.counted(prev) {
-                let on_time = s.applied_voltage_seq == prev && s.applied_voltage_seq != NO_SEQ;
-                self.decided(prev, on_time, &mut missed);
             }
         }
         self.last_state_seq = Some(s.seq);
@@ -550,11 +556,23 @@ impl Accountant {
     }
 
     /// The run is over at `end_ns`: every released tick still waiting for a sample gets one of
-    /// at least a period (its voltage or state never came).
+    /// at least a period (its voltage or state never came), and every released tick the plant
+    /// never decided (no state came after it: the plant died or never woke again) is a deadline
+    /// miss, its voltage never applied — so `voltages_applied + deadline_misses = released`
+    /// holds for every run.
     pub fn finish(&mut self, end_ns: u64) {
         let Some(last) = self.last_released.max(self.last_state_seq) else {
             return;
         };
+        if !std::mem::replace(&mut self.finished, true) {
+            // The newest state decides nothing about its own tick: the next state would.
+            let mut missed = None;
+            for t in self.last_state_seq.unwrap_or(0)..=last {
+                if self.counted(t) {
+                    self.decided(t, false, &mut missed);
+                }
+            }
+        }
         self.settle_before(last + 1, end_ns);
     }
 
@@ -645,11 +663,46 @@ mod tests {
             "the late voltage at its real lateness: {l:?}"
         );
         assert_eq!(
-            a.deadline_misses, 2,
-            "voltages 2 and 3 (5 has no later state)"
+            a.deadline_misses, 3,
+            "voltages 2 and 3, and 5 (no later state applied it)"
         );
+        assert_eq!(a.voltages_applied + a.deadline_misses, a.released);
         assert_eq!(a.state.percentiles().count, 5);
         assert_eq!(a.states_lost, 0);
+    }
+
+    #[test]
+    fn ticks_a_dead_plant_never_decided_are_misses_and_reach_the_fault_reports() {
+        let sched = {
+            let scenario = puma_supervisor_test_scenario();
+            let f = puma_runtime::faults::parse_inject("plant-kill:at=0.003", 1).unwrap();
+            crate::faults::Schedule::build(&scenario, &[f])
+        };
+        let meta = tally().meta;
+        let mut t = RunTally::new(meta, puma_model::Puma560::plant(), &sched);
+        t.record = None;
+        let mut a = Accountant::new(100, t);
+        for k in 0..3u64 {
+            a.released(&tick(k), 0, true);
+            a.state(&state(k, if k == 0 { NO_SEQ } else { k - 1 }));
+        }
+        // Killed before tick 3: ticks 3 and 4 released, no state ever again.
+        a.released(&tick(3), 0, true);
+        a.released(&tick(4), 0, true);
+        a.finish(0);
+        assert_eq!(a.released, 5);
+        assert_eq!(a.voltages_applied, 2);
+        assert_eq!(a.deadline_misses, 3, "voltages 2, 3 and 4 never applied");
+        a.finish(0);
+        assert_eq!(a.deadline_misses, 3, "finish decides once");
+        let r = a.tally.fault_reports(false);
+        let kill = r.iter().find(|f| f.kind == "plant-kill").unwrap();
+        assert_eq!(kill.start_tick, 3);
+        assert_eq!(kill.effect.deadline_misses, Some(2), "ticks 3 and 4");
+    }
+
+    fn puma_supervisor_test_scenario() -> puma_runtime::scenario::Scenario {
+        crate::scenarios::resolve(Some("joint-nominal")).unwrap()
     }
 
     #[test]

@@ -6,7 +6,7 @@ use crate::faults::Schedule;
 use crate::mcap_log::{self, LogInfo, LogRecord, Logger};
 use crate::metrics::{comparison_table, RunSummary};
 use crate::outcome::{Outcome, Pids};
-use crate::output::{ensure_writable, run_dir, write_atomic, BadInput};
+use crate::output::{ensure_writable, run_dir, write_atomic, BadInput, ReservedJson};
 use crate::record::RunMeta;
 use crate::stack::{self, ProcessMode, StackConfig, StopFlag};
 use crate::tally::RunTally;
@@ -57,6 +57,12 @@ pub struct SummaryFile {
     pub voltages_rejected: u64,
     /// Voltage samples the plant ignored as stale or out of order.
     pub voltages_stale: u64,
+    /// Whether `run.mcap` holds the whole run: `complete` (no write failed, nothing dropped),
+    /// and after a failed write (a full disk) where it stopped (`stopped_at_s`,
+    /// `stopped_at_tick`: the last message in the file), the error and the records not written
+    /// after it (`records_lost`). The run itself goes on to its end: the other keys cover it
+    /// all.
+    pub recording: mcap_log::RecordingStatus,
     /// While the run goes (`status: "running"`, rewritten at least every 10 s): its counters so
     /// far. Absent from the final file.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -86,6 +92,7 @@ fn running_file(
     scenario_file: &str,
     mcap: &str,
     log_dropped: u64,
+    failure: Option<&mcap_log::RecorderFailure>,
 ) -> SummaryFile {
     let run = crate::online::OnlineSummary::from_parts(meta.clone(), snap.tracking, snap.control)
         .summary();
@@ -106,6 +113,7 @@ fn running_file(
         faults: Vec::new(),
         voltages_rejected: 0,
         voltages_stale: 0,
+        recording: mcap_log::RecordingStatus::of(failure, log_dropped),
         running: Some(RunningCounters {
             ticks_released: snap.ticks_released,
             skipped_ticks: snap.skipped_ticks,
@@ -124,7 +132,7 @@ struct RunningSummary {
 
 impl RunningSummary {
     fn start(
-        path: std::path::PathBuf,
+        file: ReservedJson,
         meta: RunMeta,
         slot: std::sync::Arc<crate::tally::SnapshotSlot>,
         scenario_file: String,
@@ -157,12 +165,22 @@ impl RunningSummary {
                         std::thread::sleep(Duration::from_millis(5));
                     };
                     if let Some(snap) = snap {
-                        let f = running_file(&meta, &snap, &scenario_file, &mcap, log.dropped());
+                        let failure = log.failure();
+                        let f = running_file(
+                            &meta,
+                            &snap,
+                            &scenario_file,
+                            &mcap,
+                            log.dropped(),
+                            failure.as_ref(),
+                        );
                         if let Ok(json) = serde_json::to_vec_pretty(&f) {
                             if d.load(Ordering::Relaxed) {
                                 break;
                             }
-                            let _ = write_atomic(&path, &json);
+                            // Atomic while there is room, else in the reserved space; a version
+                            // that cannot be written is skipped (the next one may be).
+                            let _ = file.write_running(&json);
                         }
                     }
                 }
@@ -191,11 +209,34 @@ pub struct RunOutput {
     pub file: SummaryFile,
     /// A run without an end (`--duration forever`): a signal is its normal stop.
     pub forever: bool,
+    /// Whether `summary.json` could be written (if not, its text went to stderr).
+    pub summary_written: bool,
 }
 
+/// Exit status of a run that completed but whose recording (or `summary.json`) is incomplete.
+pub const EXIT_RECORDING_INCOMPLETE: u8 = 3;
+
 impl RunOutput {
-    /// The exit status for this outcome: 0 completed, 1 safe stop, 128 + signal interrupted.
+    /// The exit status for this outcome:
+    /// - 0: completed (or a `--duration forever` run ended by its signal), with a complete
+    ///   recording and `summary.json` written;
+    /// - 3 ([`EXIT_RECORDING_INCOMPLETE`]): the same, but `run.mcap` does not hold the whole run
+    ///   (a write failed, e.g. a full disk, or records were dropped: `recording.complete` is
+    ///   false in `summary.json`), or `summary.json` itself could not be written (its text is
+    ///   then on stderr); the numbers of the run are whole;
+    /// - 1: safe stop (whatever the recording);
+    /// - 128 + n: interrupted by signal n.
+    ///
+    /// (2 is bad input, before a run starts; `main` returns it.)
     pub fn exit_code(&self) -> ExitCode {
+        let normal_end = match &self.outcome {
+            Outcome::Completed => true,
+            Outcome::Interrupted { .. } => self.forever,
+            Outcome::SafeStop { .. } => false,
+        };
+        if normal_end && !(self.file.recording.complete && self.summary_written) {
+            return ExitCode::from(EXIT_RECORDING_INCOMPLETE);
+        }
         match &self.outcome {
             Outcome::Completed => ExitCode::SUCCESS,
             Outcome::Interrupted { .. } if self.forever => ExitCode::SUCCESS,
@@ -204,13 +245,24 @@ impl RunOutput {
         }
     }
 
-    /// The one-line reason of an early stop.
+    /// The loud line of a recording that stopped at a failed write, if it did.
+    pub fn recording_line(&self) -> Option<String> {
+        recording_line(&self.file.recording, &self.file.mcap)
+    }
+
+    /// The one-line reason of an early stop. A safe stop says what the plant confirmed: V = 0
+    /// and brakes only if it did, nothing applied at all if it was dead.
     pub fn stop_line(&self, dt_s: f64) -> Option<String> {
         match &self.outcome {
             Outcome::Completed => None,
-            Outcome::SafeStop { tick, reason } => Some(format!(
-                "safe stop at tick {tick} (t = {:.3} s): {reason}; V = 0, brakes engaged",
-                *tick as f64 * dt_s
+            Outcome::SafeStop {
+                tick,
+                reason,
+                plant,
+            } => Some(format!(
+                "safe stop at tick {tick} (t = {:.3} s): {reason}; {}",
+                *tick as f64 * dt_s,
+                plant.consequence()
             )),
             Outcome::Interrupted { tick, signal } => Some(format!(
                 "interrupted by signal {signal} at tick {tick} (t = {:.3} s); plant, controller and supervisor stopped in order",
@@ -249,9 +301,10 @@ fn prepare(arg: Option<&str>, common: &CommonArgs) -> Result<Prepared> {
     if common.mode == Mode::Inprocess {
         if let Some(f) = schedule.needs_processes() {
             return Err(BadInput(format!(
-                "{}: {} needs the controller to be a process; accepted with --mode realtime or --mode lockstep",
+                "{}: {} needs {} to be a process; accepted with --mode realtime or --mode lockstep",
                 f.origin,
-                f.spec.kind()
+                f.spec.kind(),
+                f.needs_process().unwrap_or("the controller")
             ))
             .into());
         }
@@ -282,14 +335,26 @@ pub fn execute(
     let scenario_file = dir.join("scenario.toml");
     write_atomic(&scenario_file, scenario.source.as_bytes())
         .with_context(|| format!("writing {}", scenario_file.display()))?;
+    // The space of summary.json, set aside before the recording can fill the disk.
+    let summary_file = ReservedJson::reserve(&dir.join("summary.json"));
+    let _release = crate::output::ReleaseOnDrop(&summary_file);
     let mcap_path = dir.join("run.mcap");
     let run_id = puma_runtime::topology::Topology::fresh_run_id();
+    if common.mode != Mode::Inprocess {
+        // The name of every service of the run (a process started by hand needs it).
+        eprintln!(
+            "run id {run_id} (iceoryx2 root {})",
+            puma_runtime::ipc_root::root_candidate().display()
+        );
+    }
     let info = log_info(scenario, controller, common, &run_id);
     let mut logger = None;
-    let mut messages_inprocess = None;
+    let mut stats_inprocess = None;
     let snapshot = std::sync::Arc::new(crate::tally::SnapshotSlot::default());
     let (tally, outcome, timing, processes, run_id, events) = match common.mode {
         Mode::Inprocess => {
+            // No deadline: never in the way of a realtime run on the same machine.
+            let _ = puma_runtime::rt::pin_off_control_cores(scenario);
             let meta = RunMeta::of(scenario, controller.kind(), "inprocess");
             let mut tally = RunTally::new(meta.clone(), scenario.nominal_model(), schedule);
             // The recording is written as the run goes: nothing is dropped, nothing piles up.
@@ -298,22 +363,29 @@ pub fn execute(
                     .with_context(|| format!("creating {}", mcap_path.display()))?;
             let mut interrupted = None;
             let mut next_summary = std::time::Instant::now() + SUMMARY_EVERY;
-            let summary_path = dir.join("summary.json");
             let (scenario_path, mcap_text) = (
                 scenario.path.display().to_string(),
                 mcap_path.display().to_string(),
             );
             inprocess::run_each(scenario, controller, schedule, &mut |r| -> Result<
                 bool,
-                mcap_log::LogError,
+                std::convert::Infallible,
             > {
                 tally.push(r);
-                writer.push(r)?;
+                // A write that fails stops the recording, not the run.
+                writer.push(r);
                 if r.tick.seq % 1024 == 0 && std::time::Instant::now() >= next_summary {
                     next_summary = std::time::Instant::now() + SUMMARY_EVERY;
-                    let f = running_file(&meta, &tally.snapshot(), &scenario_path, &mcap_text, 0);
+                    let f = running_file(
+                        &meta,
+                        &tally.snapshot(),
+                        &scenario_path,
+                        &mcap_text,
+                        0,
+                        writer.failure(),
+                    );
                     if let Ok(json) = serde_json::to_vec_pretty(&f) {
-                        let _ = write_atomic(&summary_path, &json);
+                        let _ = summary_file.write_running(&json);
                     }
                 }
                 if let Some(signal) = stop.signal() {
@@ -327,18 +399,13 @@ pub fn execute(
             })
             .map_err(|e| match e {
                 inprocess::EachError::Run(e) => anyhow::Error::new(e).context("in-process run"),
-                inprocess::EachError::Sink(e) => {
-                    anyhow::Error::new(e).context(format!("writing {}", mcap_path.display()))
-                }
+                inprocess::EachError::Sink(never) => match never {},
             })?;
             let outcome = interrupted.unwrap_or(Outcome::Completed);
             let mut end = std::collections::BTreeMap::new();
             end.insert("outcome".to_string(), serde_json::to_string(&outcome)?);
-            messages_inprocess = Some(
-                writer
-                    .finish(&format!("run stop: {}", outcome_text(&outcome)), end)
-                    .with_context(|| format!("writing {}", mcap_path.display()))?,
-            );
+            stats_inprocess =
+                Some(writer.finish(&format!("run stop: {}", outcome_text(&outcome)), end));
             (tally, outcome, None, None, None, Vec::new())
         }
         Mode::Realtime | Mode::Lockstep => {
@@ -354,7 +421,7 @@ pub fn execute(
                     ProcessMode::Lockstep
                 },
                 controller,
-                rt: RtPlan::from_scenario(scenario, &common.rt.overrides()),
+                rt: rt_plan(scenario, common),
                 scenario_file: std::fs::canonicalize(&scenario_file)
                     .unwrap_or(scenario_file.clone()),
                 attach: common.attach.map(|a| match a {
@@ -388,7 +455,7 @@ pub fn execute(
             cfg.progress = progress.as_ref().map(|p| p.tick.clone());
             let meta = RunMeta::of(scenario, controller.kind(), common.mode.name());
             let running = RunningSummary::start(
-                dir.join("summary.json"),
+                summary_file.clone(),
                 meta,
                 snapshot.clone(),
                 scenario.path.display().to_string(),
@@ -459,15 +526,25 @@ pub fn execute(
             )
         }
     };
+    // A recording that failed is no error: it is reported (`recording`), the run is whole.
     let stats = match logger.take() {
         Some(l) => l
             .finish()
             .with_context(|| format!("finishing {}", mcap_path.display()))?,
-        None => mcap_log::LogStats {
-            messages: messages_inprocess.unwrap_or(0),
-            log_dropped: 0,
-        },
+        None => stats_inprocess.unwrap_or_default(),
     };
+    let recording = stats.status();
+    if let Some(line) = recording_line(&recording, &mcap_path.display().to_string()) {
+        warnings.push(line);
+    }
+    // The figures before the summary, so that one that cannot be written is in its warnings.
+    if !common.no_plots && tally.ticks > 1 {
+        for e in plots::envelope_figures(&tally.envelope, dir).failed {
+            let text = format!("{e}; the run goes on without it");
+            eprintln!("warning: {text}");
+            warnings.push(text);
+        }
+    }
     let summary = RunSummary {
         mode: common.mode.name().to_string(),
         ..tally.summary()
@@ -488,9 +565,13 @@ pub fn execute(
         scenario_file: scenario.path.display().to_string(),
         status: status.to_string(),
         stop_reason,
-        brakes_engaged: tally
-            .last
-            .is_some_and(|t| t.state.flags & puma_runtime::messages::STATE_FLAG_BRAKED != 0),
+        // Only the plant's own confirmation counts (a dead plant engages nothing).
+        brakes_engaged: match &outcome {
+            Outcome::SafeStop { plant, .. } => *plant == crate::outcome::PlantAtStop::Braked,
+            _ => tally
+                .last
+                .is_some_and(|t| t.state.flags & puma_runtime::messages::STATE_FLAG_BRAKED != 0),
+        },
         timing,
         processes,
         run_id,
@@ -502,21 +583,47 @@ pub fn execute(
         faults,
         voltages_rejected: tally.last.map(|t| t.state.rejected_voltages).unwrap_or(0),
         voltages_stale: tally.last.map(|t| t.state.stale_voltages).unwrap_or(0),
+        recording,
         running: None,
     };
     let json = serde_json::to_vec_pretty(&file)?;
-    write_atomic(&dir.join("summary.json"), &json)
-        .with_context(|| format!("writing {}", dir.join("summary.json").display()))?;
-    if !common.no_plots && tally.ticks > 1 {
-        tally.plot(dir).context("writing the plots")?;
-    }
+    let summary_written = write_or_print(&summary_file, &json);
     Ok(RunOutput {
         forever,
         tally,
         summary,
         outcome,
         file,
+        summary_written,
     })
+}
+
+/// Write the final `summary.json` (atomically, or into its reserved space when the disk is
+/// full); if even that fails, its whole text goes to stderr after a line saying why. Returns
+/// whether the file was written.
+fn write_or_print(file: &ReservedJson, json: &[u8]) -> bool {
+    match file.write_final(json) {
+        Ok(()) => true,
+        Err(e) => {
+            eprintln!(
+                "error: {} cannot be written ({e}); its content follows on stderr:",
+                file.path().display()
+            );
+            eprintln!("{}", String::from_utf8_lossy(json));
+            false
+        }
+    }
+}
+
+/// The loud line of a recording that stopped at a failed write (`None` if none failed).
+fn recording_line(r: &mcap_log::RecordingStatus, mcap: &str) -> Option<String> {
+    let error = r.error.as_ref()?;
+    Some(format!(
+        "recording stopped at t = {:.3} s (tick {}): {error}; {} records after it were not written; the MCAP up to there is readable (puma-supervisor recover {mcap} OUT.mcap)",
+        r.stopped_at_s.unwrap_or(0.0),
+        r.stopped_at_tick.unwrap_or(0),
+        r.records_lost
+    ))
 }
 
 fn outcome_text(o: &Outcome) -> String {
@@ -564,7 +671,7 @@ fn log_info(
     put("cpuidle_driver", machine.cpuidle_driver.clone());
     put("started_utc", crate::output::utc_stamp());
     if common.mode != Mode::Inprocess {
-        let plan = RtPlan::from_scenario(scenario, &common.rt.overrides());
+        let plan = rt_plan(scenario, common);
         put(
             "rt_requested",
             format!(
@@ -580,6 +687,18 @@ fn log_info(
         dt_s: scenario.dt_s,
         controller: controller.kind(),
         wall_offset_ns: mcap_log::wall_offset_ns(),
+    }
+}
+
+/// The RT knobs of a process run: the scenario's in realtime; in lock-step (no deadline) no
+/// SCHED_FIFO and off the control core unless the command line asks ([`RtPlan::without_deadline`]).
+fn rt_plan(scenario: &Scenario, common: &CommonArgs) -> RtPlan {
+    let o = common.rt.overrides();
+    if common.mode == Mode::Lockstep {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        RtPlan::without_deadline(scenario, &o, cores)
+    } else {
+        RtPlan::from_scenario(scenario, &o)
     }
 }
 
@@ -600,6 +719,9 @@ fn print_run(out: &RunOutput, dt_s: f64) {
     if let Some(line) = out.stop_line(dt_s) {
         println!("{line}");
     }
+    if let Some(line) = out.recording_line() {
+        println!("{line}");
+    }
 }
 
 /// `puma-supervisor run`.
@@ -618,8 +740,13 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     )?;
     let out = execute(&prepared, controller, &args.common, &dir, &stop)?;
     print_run(&out, scenario.dt_s);
-    println!("wrote {}", dir.join("summary.json").display());
+    if out.summary_written {
+        println!("wrote {}", dir.join("summary.json").display());
+    }
     if let Some(line) = out.stop_line(scenario.dt_s) {
+        eprintln!("{line}");
+    }
+    if let Some(line) = out.recording_line() {
         eprintln!("{line}");
     }
     Ok(out.exit_code())
@@ -653,12 +780,19 @@ pub fn compare(args: &CompareArgs) -> Result<ExitCode> {
         let sub = dir.join(c.kind().name());
         ensure_writable(&sub, "--out")?;
         let out = execute(&prepared, c, &args.common, &sub, &stop)?;
+        if let Some(line) = out.recording_line() {
+            eprintln!("{}: {line}", c.kind().name());
+        }
         if let Some(line) = out.stop_line(scenario.dt_s) {
             eprintln!("{}: {line}", c.kind().name());
             return Ok(out.exit_code());
         }
         results.push(out);
     }
+    // A run whose recording or summary is incomplete makes the comparison's status 3 too.
+    let mut incomplete = results
+        .iter()
+        .any(|o| !(o.file.recording.complete && o.summary_written));
     let (a, b) = (&results[0], &results[1]);
     let peak = |s: &RunSummary| s.control.peak_abs_v.iter().fold(0.0f64, |m, x| m.max(*x));
     let file = CompareFile {
@@ -673,12 +807,20 @@ pub fn compare(args: &CompareArgs) -> Result<ExitCode> {
             peak_abs_v: peak(&b.summary) / peak(&a.summary),
         },
     };
-    write_atomic(
-        &dir.join("compare.json"),
-        &serde_json::to_vec_pretty(&file)?,
-    )?;
+    let compare_json = serde_json::to_vec_pretty(&file)?;
+    let compare_path = dir.join("compare.json");
+    if let Err(e) = write_atomic(&compare_path, &compare_json) {
+        eprintln!(
+            "error: {} cannot be written ({e}); its content follows on stderr:",
+            compare_path.display()
+        );
+        eprintln!("{}", String::from_utf8_lossy(&compare_json));
+        incomplete = true;
+    }
     if !args.common.no_plots {
-        RunTally::plot_compare(&a.tally, &b.tally, &dir).context("writing the comparison plots")?;
+        for e in plots::compare_figures(&a.tally.envelope, &b.tally.envelope, &dir).failed {
+            eprintln!("warning: {e}; the comparison goes on without it");
+        }
     }
     print!("{}", comparison_table(&a.summary, &b.summary));
     for (o, name) in [(a, "ANSMC"), (b, "SMC")] {
@@ -691,7 +833,11 @@ pub fn compare(args: &CompareArgs) -> Result<ExitCode> {
         "wrote {} (ansmc/, smc/, compare.json, compare-*.png)",
         dir.display()
     );
-    Ok(ExitCode::SUCCESS)
+    Ok(if incomplete {
+        ExitCode::from(EXIT_RECORDING_INCOMPLETE)
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 /// `puma-supervisor info`.
@@ -825,8 +971,15 @@ pub fn review(file: &Path, out: Option<&Path>) -> Result<ExitCode> {
         &puma_model::Puma560::plant_with_motors(&model_motors(&run.metadata)),
     );
     let timing = review_timing(&run);
+    // A file that cannot be written (a full disk) is named and skipped; the review goes on and
+    // its exit status is then 1.
+    let mut failed = Vec::new();
     if run.record.ticks.len() > 1 {
-        plots::plot_run(&run.record, &dir).context("writing the plots")?;
+        let env = crate::online::PlotEnvelope::of_record(&run.record, puma_model::Puma560::plant());
+        for e in plots::envelope_figures(&env, &dir).failed {
+            eprintln!("warning: {e}; the review goes on without it");
+            failed.push(e.to_string());
+        }
     }
     let file_json = ReviewFile {
         run: summary.clone(),
@@ -835,12 +988,20 @@ pub fn review(file: &Path, out: Option<&Path>) -> Result<ExitCode> {
         timing: timing.clone(),
         recording_gaps: run.coverage.gaps.clone(),
     };
-    write_atomic(
-        &dir.join("review.json"),
-        &serde_json::to_vec_pretty(&file_json)?,
-    )?;
     let report = review_report(file, &run, &summary, timing.as_ref());
-    write_atomic(&dir.join("report.md"), report.as_bytes())?;
+    for (name, bytes) in [
+        ("review.json", serde_json::to_vec_pretty(&file_json)?),
+        ("report.md", report.into_bytes()),
+    ] {
+        let path = dir.join(name);
+        if let Err(e) = write_atomic(&path, &bytes) {
+            eprintln!(
+                "warning: cannot write {}: {e}; the review goes on without it",
+                path.display()
+            );
+            failed.push(path.display().to_string());
+        }
+    }
     print!("{}", summary.table());
     if let Some(t) = &timing {
         println!("timing from /timing: loop latency p50 {:.1} us, p99 {:.1} us; {} deadline misses, {} skipped ticks", t.loop_latency_us.p50, t.loop_latency_us.p99, t.deadline_misses, t.skipped_ticks);
@@ -878,8 +1039,17 @@ pub fn review(file: &Path, out: Option<&Path>) -> Result<ExitCode> {
     if run.truncated {
         println!("note: the recording is truncated (a killed run); the review covers its {} complete ticks", run.record.ticks.len());
     }
-    println!("wrote {} (report.md, review.json, plots)", dir.display());
-    Ok(ExitCode::SUCCESS)
+    if failed.is_empty() {
+        println!("wrote {} (report.md, review.json, plots)", dir.display());
+        Ok(ExitCode::SUCCESS)
+    } else {
+        eprintln!(
+            "error: {} file(s) of the review could not be written into {}",
+            failed.len(),
+            dir.display()
+        );
+        Ok(ExitCode::from(1))
+    }
 }
 
 /// When the run's own counts (its `run_result`) differ from what the recording shows: the

@@ -1,6 +1,6 @@
 //! The fault schedule of a run (the scenario's `[plant] disturbance` and `[[fault]]` tables
 //! plus `--inject`), turned into the commands the plant and the controller receive, the
-//! supervisor's own actions (killing the controller), the `/log` lines at each fault's start
+//! supervisor's own actions (killing the controller or the plant), the `/log` lines at each fault's start
 //! and end, and each fault's measured effect for `summary.json`: on-line, tick by tick, in
 //! constant memory ([`FaultTracker`]), or from a whole run record ([`effects`]).
 
@@ -13,6 +13,7 @@ use puma_runtime::messages::{
     PlantFaultKind,
 };
 use puma_runtime::scenario::{DisturbanceChoice, Scenario};
+use puma_runtime::topology::Role;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -36,10 +37,21 @@ pub struct Schedule {
     pub plant_faults: Vec<PlantFault>,
     /// Commands for the controller-fault service.
     pub controller_faults: Vec<ControllerFault>,
-    /// Ticks at which the supervisor kills the controller.
-    pub kills: Vec<u64>,
+    /// The processes the supervisor kills, in the order of their ticks.
+    pub kills: Vec<Kill>,
     /// `/log` lines by tick (start and end of each fault), in tick order.
     pub log: Vec<(u64, LogRecord)>,
+}
+
+/// A process the supervisor kills (SIGKILL) at a tick (`controller-kill`, `plant-kill`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Kill {
+    /// The tick before whose release it is killed.
+    pub tick: u64,
+    /// Which process.
+    pub role: Role,
+    /// The fault's index in [`Schedule::faults`].
+    pub fault: usize,
 }
 
 /// The tick at or after time `t`.
@@ -119,6 +131,7 @@ impl Schedule {
                     com_z,
                     inertia,
                     factor: 1.0,
+                    stall_ms: 0.0,
                 }),
                 FaultSpec::MotorGain { joint, factor, .. } => s.plant_faults.push(PlantFault {
                     seq: next(),
@@ -129,8 +142,29 @@ impl Schedule {
                     com_z: 0.0,
                     inertia: 0.0,
                     factor,
+                    stall_ms: 0.0,
                 }),
-                FaultSpec::ControllerKill { .. } => s.kills.push(stack_tick(t0)),
+                FaultSpec::PlantStall { ms, .. } => s.plant_faults.push(PlantFault {
+                    seq: next(),
+                    kind: PlantFaultKind::Stall as u32,
+                    joint: 0,
+                    at_tick: stack_tick(t0),
+                    mass: 0.0,
+                    com_z: 0.0,
+                    inertia: 0.0,
+                    factor: 1.0,
+                    stall_ms: ms,
+                }),
+                FaultSpec::ControllerKill { .. } => s.kills.push(Kill {
+                    tick: stack_tick(t0),
+                    role: Role::Controller,
+                    fault: i,
+                }),
+                FaultSpec::PlantKill { .. } => s.kills.push(Kill {
+                    tick: stack_tick(t0),
+                    role: Role::Plant,
+                    fault: i,
+                }),
                 FaultSpec::ControllerStall { ms, .. } => {
                     s.controller_faults.push(controller_fault(
                         i,
@@ -201,6 +235,7 @@ impl Schedule {
             }
         }
         s.log.sort_by_key(|(t, _)| *t);
+        s.kills.sort_by_key(|k| k.tick);
         s
     }
 
@@ -209,11 +244,46 @@ impl Schedule {
         (self.disturbances.len() + self.plant_faults.len()) as u32
     }
 
-    /// Whether any fault needs separate processes.
+    /// The first fault that needs separate processes (killing or stalling the plant, killing
+    /// the controller), if any: the in-process mode has none to act on.
     pub fn needs_processes(&self) -> Option<&ScheduledFault> {
+        self.faults.iter().find(|f| f.needs_process().is_some())
+    }
+
+    /// The longest `plant-stall`, ms (0: none).
+    pub fn longest_plant_stall_ms(&self) -> f64 {
         self.faults
             .iter()
-            .find(|f| matches!(f.spec, FaultSpec::ControllerKill { .. }))
+            .filter_map(|f| match f.spec {
+                FaultSpec::PlantStall { ms, .. } => Some(ms),
+                _ => None,
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// The longest stall of either child, ms (0: none): neither child's watchdog may take it
+    /// for a hung supervisor.
+    pub fn longest_stall_ms(&self) -> f64 {
+        self.faults
+            .iter()
+            .filter_map(|f| match f.spec {
+                FaultSpec::PlantStall { ms, .. } | FaultSpec::ControllerStall { ms, .. } => {
+                    Some(ms)
+                }
+                _ => None,
+            })
+            .fold(0.0, f64::max)
+    }
+}
+
+impl ScheduledFault {
+    /// The process this fault needs to act on, if it needs one (`the plant`, `the controller`).
+    pub fn needs_process(&self) -> Option<&'static str> {
+        match self.spec {
+            FaultSpec::ControllerKill { .. } => Some("the controller"),
+            FaultSpec::PlantKill { .. } | FaultSpec::PlantStall { .. } => Some("the plant"),
+            _ => None,
+        }
     }
 }
 
@@ -259,6 +329,10 @@ pub struct Effect {
     pub pre_fault_rms_rad: Option<[f64; 6]>,
     /// Recovery time, s, or `not recovered`.
     pub recovery_time_s: Recovery,
+    /// Deadline misses while the fault acted, and after its end until the first voltage the
+    /// plant applied on time (for a permanent fault: every miss from its start on), by the one
+    /// deadline rule (`Accountant::state`). `null` in-process, where nothing decides deadlines.
+    pub deadline_misses: Option<u64>,
 }
 
 /// One entry of `faults` in `summary.json`.
@@ -347,6 +421,10 @@ struct Track {
     run: usize,
     /// Index of the first record of the first run that held the band for the hold time.
     found: Option<usize>,
+    /// Deadline misses counted so far (none: nobody decides deadlines, e.g. in-process).
+    misses: Option<u64>,
+    /// The fault has ended and a voltage was applied on time since: no more misses are its.
+    misses_closed: bool,
 }
 
 impl Track {
@@ -388,6 +466,8 @@ impl FaultTracker {
                     searching: false,
                     run: 0,
                     found: None,
+                    misses: None,
+                    misses_closed: false,
                 }
             })
             .collect();
@@ -396,6 +476,31 @@ impl FaultTracker {
             hold: ((RECOVERY_HOLD_S / dt).round() as usize).max(1),
             n: 0,
             faults,
+        }
+    }
+
+    /// Count each fault's deadline misses from now on (process runs: the accountant then
+    /// reports every deadline decision through [`FaultTracker::decided`]).
+    pub fn count_misses(&mut self) {
+        for f in &mut self.faults {
+            f.misses.get_or_insert(0);
+        }
+    }
+
+    /// The plant's deadline decision for released tick `seq` (voltage `seq` applied on time or
+    /// not), in order of `seq`. Does not allocate; O(number of faults).
+    #[inline]
+    pub fn decided(&mut self, seq: u64, applied: bool) {
+        for f in &mut self.faults {
+            let Some(m) = &mut f.misses else { continue };
+            if seq < f.t0 || f.misses_closed {
+                continue;
+            }
+            if f.t1.is_none_or(|t1| seq < t1) || !applied {
+                *m += u64::from(!applied);
+            } else {
+                f.misses_closed = true;
+            }
         }
     }
 
@@ -482,6 +587,7 @@ impl FaultTracker {
                         peak_error_rad: f.peak,
                         pre_fault_rms_rad: pre,
                         recovery_time_s: recovery,
+                        deadline_misses: f.misses,
                     },
                 }
             })

@@ -1,6 +1,6 @@
 //! `puma-supervisor`: the command users run. Exit status: 0 success, 1 the run failed or went
-//! to safe stop, 2 bad input (a file, flag or value that cannot be used), 128 + n when signal n
-//! stopped it.
+//! to safe stop, 2 bad input (a file, flag or value that cannot be used), 3 completed with an
+//! incomplete recording (README, "Operating it"), 128 + n when signal n stopped it.
 
 use clap::Parser;
 use puma_runtime::scenario::ScenarioError;

@@ -13,6 +13,12 @@
 //!   thread itself (no worker pool); a chunk is closed at least once a second and right after a
 //!   fault or a safe stop, so a SIGKILL loses at most about a second; the normal end,
 //!   SIGINT/SIGTERM and a panic that unwinds all finish the file.
+//! - A write that fails (a full disk, an I/O error) stops the recording, never the run: the
+//!   writer cuts the file back to its last complete chunk (readable; `recover` makes it a
+//!   finished file), remembers the error and the last tick in the file ([`RecorderFailure`]),
+//!   and from then on every record is discarded and counted: the loop's sends return at once
+//!   (lock-step included), the queue keeps being drained. `summary.json` reports it
+//!   ([`RecordingStatus`]).
 
 use crate::outcome::RtByProcess;
 use crate::record::{RunRecord, TickRecord};
@@ -26,7 +32,7 @@ use std::collections::{BTreeMap, VecDeque};
 use std::fs::File;
 use std::io::{BufWriter, Seek, Write};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TryRecvError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -106,6 +112,109 @@ pub enum LogError {
     /// A message could not be encoded.
     #[error("encoding a message: {0}")]
     Json(#[from] serde_json::Error),
+    /// An earlier write failed: the recording stopped there.
+    #[error("{}: the recording stopped at an earlier write error", path.display())]
+    Stopped {
+        /// The file.
+        path: PathBuf,
+    },
+}
+
+impl LogError {
+    /// What went wrong, in the words of the operating system when it was an I/O error (e.g.
+    /// "No space left on device (os error 28)").
+    pub fn cause(&self) -> String {
+        let io = match self {
+            LogError::Io { source, .. } => Some(source),
+            LogError::Mcap {
+                source: mcap::McapError::Io(source),
+                ..
+            } => Some(source),
+            _ => None,
+        };
+        match io {
+            Some(e) => e.to_string(),
+            None => self.to_string(),
+        }
+    }
+}
+
+/// How the recording stopped when a write failed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RecorderFailure {
+    /// Why (the operating system's words for an I/O error).
+    pub error: String,
+    /// The highest tick of a message in the file (0 if none).
+    pub stopped_at_tick: u64,
+    /// Its simulated time, s.
+    pub stopped_at_s: f64,
+    /// Records handed to the recorder after that point that are not in the file: the samples
+    /// (tick, state, voltage) and log lines of the chunk that failed, those still waiting to be
+    /// joined, and every record sent or queued afterwards.
+    pub records_lost: u64,
+}
+
+impl RecorderFailure {
+    fn new(e: &LogError, durable: &Durable, records_lost: u64) -> Self {
+        let (tick, ns) = durable.last.unwrap_or((0, 0));
+        RecorderFailure {
+            error: e.cause(),
+            stopped_at_tick: tick,
+            stopped_at_s: ns as f64 * 1e-9,
+            records_lost,
+        }
+    }
+
+    /// The warning printed when it happens.
+    fn announce(&self, path: &Path) {
+        eprintln!(
+            "warning: cannot write {} at t = {:.3} s: {}; the recorder stops there, control goes on",
+            path.display(),
+            self.stopped_at_s,
+            self.error
+        );
+    }
+}
+
+/// `recording` in `summary.json`: whether the recording holds the whole run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RecordingStatus {
+    /// Every record reached a finished file: no write failed and nothing was dropped
+    /// (`log_dropped` is 0).
+    pub complete: bool,
+    /// Where the recording stopped after a write failed: the simulated time (s) of the last
+    /// message in the file (`null` if no write failed).
+    pub stopped_at_s: Option<f64>,
+    /// Its tick.
+    pub stopped_at_tick: Option<u64>,
+    /// The write error.
+    pub error: Option<String>,
+    /// Records not written after `stopped_at` (0 if no write failed; drops of a writer that
+    /// fell behind are `log_dropped`).
+    pub records_lost: u64,
+}
+
+impl RecordingStatus {
+    /// The status of a recording that failed (or not) and lost `log_dropped` records on the way.
+    pub fn of(failure: Option<&RecorderFailure>, log_dropped: u64) -> Self {
+        RecordingStatus {
+            complete: failure.is_none() && log_dropped == 0,
+            stopped_at_s: failure.map(|f| f.stopped_at_s),
+            stopped_at_tick: failure.map(|f| f.stopped_at_tick),
+            error: failure.map(|f| f.error.clone()),
+            records_lost: failure.map_or(0, |f| f.records_lost),
+        }
+    }
+}
+
+/// What of a recording is safely in its file: everything up to the last chunk closed and
+/// handed to the kernel.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Durable {
+    /// The highest tick and simulated time (ns) of a message in it.
+    pub last: Option<(u64, u64)>,
+    /// Messages in it.
+    pub messages: u64,
 }
 
 /// `foxglove.Log` levels.
@@ -374,10 +483,35 @@ pub struct Bundle {
     pub timing: Option<TimingRow>,
 }
 
+/// Uncompressed bytes of a chunk: the sink closes it before the next message would take it
+/// past this (so the mcap writer never closes one on its own, and the sink knows what every
+/// closed chunk holds). Measured: 4 MiB chunks make the writer's heap grow (fragmentation),
+/// 256 KiB keep a 600 s lock-step run's memory flat; the chunk index the file keeps until its
+/// end grows with the number of chunks.
+pub const CHUNK_BYTES: u64 = 256 * 1024;
+
+/// Bytes of a message record besides its data: opcode, length, channel, sequence, two times.
+const MESSAGE_OVERHEAD: u64 = 1 + 8 + 2 + 4 + 8 + 8;
+
 /// The MCAP writer with the run's channels.
+///
+/// It keeps track of what is safely in the file ([`Durable`]: the chunks closed and handed to
+/// the kernel); after a write error, [`McapSink::abandon`] cuts the file back to that point.
 pub struct McapSink<W: Write + Seek> {
-    w: Writer<W>,
+    /// `None` once finished or abandoned.
+    w: Option<Writer<W>>,
     path: PathBuf,
+    /// A second handle on the file (to cut it back to its last complete chunk).
+    file: Option<File>,
+    /// Length of the file after the last successful flush.
+    durable_len: u64,
+    durable: Durable,
+    /// Uncompressed bytes of the open chunk.
+    chunk_bytes: u64,
+    /// The highest tick and log time of the open chunk's messages.
+    open_last: Option<(u64, u64)>,
+    /// Records the caller accounted to the open chunk ([`McapSink::account`]).
+    open_records: u64,
     channels: BTreeMap<&'static str, u16>,
     buf: Vec<u8>,
     dt_ns: u64,
@@ -397,11 +531,18 @@ pub struct McapSink<W: Write + Seek> {
 impl McapSink<BufWriter<File>> {
     /// Create `path` and register the schemas and channels.
     pub fn create(path: &Path, info: &LogInfo) -> Result<Self, LogError> {
-        let file = File::create(path).map_err(|source| LogError::Io {
+        let io = |source| LogError::Io {
             path: path.to_path_buf(),
             source,
-        })?;
-        Self::new(BufWriter::new(file), path, info)
+        };
+        let file = File::create(path).map_err(io)?;
+        let second = file.try_clone().map_err(io)?;
+        let mut sink = Self::new(BufWriter::new(file), path, info)?;
+        sink.file = Some(second);
+        // The header, schemas and channels in the file from the start: a recording that fails
+        // at once is still a readable (empty) one.
+        sink.flush()?;
+        Ok(sink)
     }
 }
 
@@ -415,10 +556,8 @@ impl<W: Write + Seek> McapSink<W> {
         let mut writer = WriteOptions::new()
             .compression(Some(Compression::Zstd))
             .compression_threads(0)
-            // Measured: 4 MiB chunks make the writer's heap grow (fragmentation), 256 KiB keep
-            // a 600 s lock-step run's memory flat; the chunk index the file keeps until its end
-            // grows with the number of chunks.
-            .chunk_size(Some(256 * 1024))
+            // The sink closes its chunks itself (`put`): this is only a backstop.
+            .chunk_size(Some(CHUNK_BYTES + 64 * 1024))
             .library(concat!("puma-rt ", env!("CARGO_PKG_VERSION")))
             .create(w)
             .map_err(mcap_err)?;
@@ -437,8 +576,14 @@ impl<W: Write + Seek> McapSink<W> {
             channels.insert(topic, id);
         }
         Ok(McapSink {
-            w: writer,
+            w: Some(writer),
             path: path.to_path_buf(),
+            file: None,
+            durable_len: 0,
+            durable: Durable::default(),
+            chunk_bytes: 0,
+            open_last: None,
+            open_records: 0,
             channels,
             buf: Vec::with_capacity(4096),
             dt_ns: (info.dt_s * 1e9).round() as u64,
@@ -469,6 +614,43 @@ impl<W: Write + Seek> McapSink<W> {
         }
     }
 
+    fn writer(&mut self) -> Result<&mut Writer<W>, LogError> {
+        match self.w.as_mut() {
+            Some(w) => Ok(w),
+            None => Err(LogError::Stopped {
+                path: self.path.clone(),
+            }),
+        }
+    }
+
+    /// What is safely in the file so far.
+    pub fn durable(&self) -> Durable {
+        self.durable
+    }
+
+    /// Count `n` records (of the caller's) into the open chunk.
+    pub fn account(&mut self, n: u64) {
+        self.open_records += n;
+    }
+
+    /// Records accounted to the open chunk (lost if it fails).
+    pub fn open_records(&self) -> u64 {
+        self.open_records
+    }
+
+    /// Stop writing after an error: drop the writer without finishing the file and cut the file
+    /// back to its last complete chunk (what a reader and `recover` keep anyway), which also
+    /// gives back the space of the chunk that failed. Returns what the file holds.
+    pub fn abandon(&mut self) -> Durable {
+        // Dropping the writer may still try to write (its own end, the buffer's rest): cut
+        // after it.
+        drop(self.w.take());
+        if let Some(f) = self.file.take() {
+            let _ = f.set_len(self.durable_len);
+        }
+        self.durable
+    }
+
     fn wall(&self, mono_ns: u64) -> u64 {
         if mono_ns == 0 {
             wall_now_ns()
@@ -494,12 +676,22 @@ impl<W: Write + Seek> McapSink<W> {
             log_time,
             publish_time,
         };
-        self.w
-            .write_to_known_channel(&header, &self.buf)
-            .map_err(|source| LogError::Mcap {
-                path: self.path.clone(),
-                source,
-            })?;
+        let bytes = MESSAGE_OVERHEAD + self.buf.len() as u64;
+        if self.chunk_bytes > 0 && self.chunk_bytes + bytes > CHUNK_BYTES {
+            self.flush()?;
+        }
+        let r = match self.w.as_mut() {
+            Some(w) => w.write_to_known_channel(&header, &self.buf),
+            None => {
+                return Err(LogError::Stopped {
+                    path: self.path.clone(),
+                })
+            }
+        };
+        r.map_err(self.mcap_err())?;
+        self.chunk_bytes += bytes;
+        let (t, ns) = self.open_last.unwrap_or((seq, log_time));
+        self.open_last = Some((t.max(seq), ns.max(log_time)));
         self.messages += 1;
         Ok(())
     }
@@ -684,24 +876,43 @@ impl<W: Write + Seek> McapSink<W> {
         self.put("/log", tick, log_time, wall_now_ns(), &msg)
     }
 
-    /// A metadata record (closes the current chunk).
+    /// A metadata record (closes the current chunk; flushed at once).
     pub fn write_metadata(
         &mut self,
         name: &str,
         metadata: BTreeMap<String, String>,
     ) -> Result<(), LogError> {
-        let r = self.w.write_metadata(&Metadata {
+        let r = self.writer()?.write_metadata(&Metadata {
             name: name.into(),
             metadata,
         });
-        r.map_err(self.mcap_err())
+        r.map_err(self.mcap_err())?;
+        self.flush()
     }
 
-    /// Close the open chunk and hand the bytes to the kernel.
+    /// Close the open chunk and hand the bytes to the kernel; what it held is then safely in
+    /// the file.
     pub fn flush(&mut self) -> Result<(), LogError> {
         self.last_flush = Instant::now();
-        let r = self.w.flush();
-        r.map_err(self.mcap_err())
+        let r = self.writer()?.flush();
+        r.map_err(self.mcap_err())?;
+        if let Some(f) = &self.file {
+            self.durable_len = f
+                .metadata()
+                .map_err(|source| LogError::Io {
+                    path: self.path.clone(),
+                    source,
+                })?
+                .len();
+        }
+        self.chunk_bytes = 0;
+        self.open_records = 0;
+        if let Some((t, ns)) = self.open_last.take() {
+            let (t0, ns0) = self.durable.last.unwrap_or((t, ns));
+            self.durable.last = Some((t0.max(t), ns0.max(ns)));
+        }
+        self.durable.messages = self.messages;
+        Ok(())
     }
 
     /// Flush if a second has passed since the last flush.
@@ -712,21 +923,42 @@ impl<W: Write + Seek> McapSink<W> {
         Ok(())
     }
 
-    /// Write the summary section and the footer.
-    pub fn finish(mut self) -> Result<u64, LogError> {
-        let r = self.w.finish();
+    /// Write the summary section and the footer and hand them to the kernel; returns the
+    /// messages written. After an error the file still ends at its last complete chunk once
+    /// [`McapSink::abandon`] is called.
+    pub fn finish(&mut self) -> Result<u64, LogError> {
+        self.flush()?;
+        let r = self.writer()?.finish();
         r.map_err(self.mcap_err())?;
+        if let Some(w) = self.w.take() {
+            let mut inner = w.into_inner();
+            inner.flush().map_err(|source| LogError::Io {
+                path: self.path.clone(),
+                source,
+            })?;
+        }
+        self.file = None;
         Ok(self.messages)
     }
 }
 
 /// The recording of an in-process run, written tick by tick as the run goes (memory does not
 /// grow with the run), with the scenario's fault log lines at their ticks.
+///
+/// A write that fails stops the recording, not the run: [`RecordWriter::push`] never fails; the
+/// file is cut back to its last complete chunk and what comes after is counted
+/// ([`RecordWriter::finish`] reports it).
 pub struct RecordWriter<'a> {
     sink: McapSink<BufWriter<File>>,
     lines: std::iter::Peekable<std::slice::Iter<'a, (u64, LogRecord)>>,
     rejected: u64,
     last: u64,
+    failure: Option<RecorderFailure>,
+}
+
+/// The records of one tick: its tick, its state and its voltage if it came.
+fn tick_records(rec: &TickRecord) -> u64 {
+    2 + u64::from(rec.voltage.is_some())
 }
 
 impl<'a> RecordWriter<'a> {
@@ -754,11 +986,34 @@ impl<'a> RecordWriter<'a> {
             lines: log.iter().peekable(),
             rejected: 0,
             last: 0,
+            failure: None,
         })
     }
 
-    /// One tick.
-    pub fn push(&mut self, rec: &TickRecord) -> Result<(), LogError> {
+    /// One tick. A write error stops the recording (see [`RecordWriter`]); the run goes on.
+    pub fn push(&mut self, rec: &TickRecord) {
+        if let Some(f) = &mut self.failure {
+            while self.lines.next_if(|(t, _)| *t <= rec.tick.seq).is_some() {
+                f.records_lost += 1;
+            }
+            f.records_lost += tick_records(rec);
+            return;
+        }
+        if let Err(e) = self.try_push(rec) {
+            // The tick that failed, and whatever the open chunk held.
+            let lost = self.sink.open_records() + tick_records(rec);
+            self.fail(&e, lost);
+        }
+    }
+
+    fn fail(&mut self, e: &LogError, lost: u64) {
+        let durable = self.sink.abandon();
+        let f = RecorderFailure::new(e, &durable, lost);
+        f.announce(&self.sink.path);
+        self.failure = Some(f);
+    }
+
+    fn try_push(&mut self, rec: &TickRecord) -> Result<(), LogError> {
         let TickRecord {
             tick,
             state,
@@ -775,6 +1030,7 @@ impl<'a> RecordWriter<'a> {
         )) = self.lines.next_if(|(t, _)| *t <= tick.seq)
         {
             self.sink.write_log(*t, *level, text)?;
+            self.sink.account(1);
         }
         if state.rejected_voltages > self.rejected {
             self.sink.write_log(
@@ -786,6 +1042,7 @@ impl<'a> RecordWriter<'a> {
                 ),
             )?;
             self.rejected = state.rejected_voltages;
+            self.sink.account(1);
         }
         self.sink.write_bundle(&Bundle {
             tick: *tick,
@@ -793,16 +1050,52 @@ impl<'a> RecordWriter<'a> {
             voltage: *voltage,
             timing: None,
         })?;
+        self.sink.account(tick_records(rec));
         self.last = tick.seq;
         Ok(())
     }
 
+    /// How the recording stands so far (`None`: healthy).
+    pub fn failure(&self) -> Option<&RecorderFailure> {
+        self.failure.as_ref()
+    }
+
     /// End the run (`stop`: the last `/log` line, e.g. "run stop: completed") and finish the
-    /// file; returns the messages written.
-    pub fn finish(mut self, stop: &str, end: BTreeMap<String, String>) -> Result<u64, LogError> {
-        self.sink.write_log(self.last, Level::Info, stop)?;
-        self.sink.write_metadata("run_result", end)?;
-        self.sink.finish()
+    /// file; returns the messages in the file and, if a write failed, how the recording
+    /// stopped.
+    pub fn finish(mut self, stop: &str, end: BTreeMap<String, String>) -> LogStats {
+        if let Some(mut f) = self.failure.take() {
+            // The stop line and the run_result.
+            f.records_lost += 2;
+            return LogStats {
+                messages: self.sink.durable().messages,
+                log_dropped: 0,
+                failure: Some(f),
+            };
+        }
+        let r = (|| {
+            self.sink.write_log(self.last, Level::Info, stop)?;
+            self.sink.account(1);
+            self.sink.write_metadata("run_result", end)?;
+            self.sink.finish()
+        })();
+        match r {
+            Ok(messages) => LogStats {
+                messages,
+                log_dropped: 0,
+                failure: None,
+            },
+            Err(e) => {
+                // The stop line (if still open) and the run_result.
+                let lost = self.sink.open_records() + 1;
+                self.fail(&e, lost);
+                LogStats {
+                    messages: self.sink.durable().messages,
+                    log_dropped: 0,
+                    failure: self.failure.take(),
+                }
+            }
+        }
     }
 }
 
@@ -813,25 +1106,83 @@ pub fn write_record(
     info: &LogInfo,
     end: BTreeMap<String, String>,
     log: &[(u64, LogRecord)],
-) -> Result<u64, LogError> {
+) -> Result<LogStats, LogError> {
     let mut w = RecordWriter::create(path, info, &record.meta, log)?;
     for r in &record.ticks {
-        w.push(r)?;
+        w.push(r);
     }
-    w.finish("run stop: completed", end)
+    Ok(w.finish("run stop: completed", end))
 }
 
 /// The sending side of the writer thread's queue; never allocates for `Copy` records. Lossless
 /// (lock-step: no deadline) it waits for queue space, so nothing is ever dropped; lossy
 /// (realtime: the loop never waits) a full queue drops the record and counts it, with the
-/// first and last tick it concerned.
+/// first and last tick it concerned. Once a write failed, every record is discarded at once
+/// and counted (the writer no longer writes: nothing to wait for).
 #[derive(Clone)]
 pub struct LogSender {
     tx: Option<SyncSender<LogRecord>>,
-    dropped: Arc<AtomicU64>,
+    shared: Arc<Shared>,
     lossless: bool,
+}
+
+/// What the loop's senders and the writer thread share (atomics: the loop never locks).
+#[derive(Debug)]
+struct Shared {
+    /// Records dropped because the queue was full (or the writer was gone).
+    dropped: AtomicU64,
     /// Tick of the first and of the last dropped record (`u64::MAX` / 0: none).
-    dropped_span: Arc<(AtomicU64, AtomicU64)>,
+    dropped_span: (AtomicU64, AtomicU64),
+    /// A write failed: discard everything.
+    failed: AtomicBool,
+    /// Records discarded because a write had failed.
+    discarded: AtomicU64,
+    /// What the file holds safely (for a writer that panicked): tick (`u64::MAX`: none), time,
+    /// messages.
+    durable: (AtomicU64, AtomicU64, AtomicU64),
+    /// The failure, once it happened (set off the loop, read off the loop).
+    failure: std::sync::Mutex<Option<RecorderFailure>>,
+}
+
+impl Default for Shared {
+    fn default() -> Self {
+        Shared {
+            dropped: AtomicU64::new(0),
+            dropped_span: (AtomicU64::new(u64::MAX), AtomicU64::new(0)),
+            failed: AtomicBool::new(false),
+            discarded: AtomicU64::new(0),
+            durable: (
+                AtomicU64::new(u64::MAX),
+                AtomicU64::new(0),
+                AtomicU64::new(0),
+            ),
+            failure: std::sync::Mutex::new(None),
+        }
+    }
+}
+
+impl Shared {
+    fn note_durable(&self, d: &Durable) {
+        if let Some((t, ns)) = d.last {
+            self.durable.0.store(t, Ordering::Relaxed);
+            self.durable.1.store(ns, Ordering::Relaxed);
+        }
+        self.durable.2.store(d.messages, Ordering::Relaxed);
+    }
+
+    fn durable(&self) -> Durable {
+        let t = self.durable.0.load(Ordering::Relaxed);
+        Durable {
+            last: (t != u64::MAX).then(|| (t, self.durable.1.load(Ordering::Relaxed))),
+            messages: self.durable.2.load(Ordering::Relaxed),
+        }
+    }
+
+    fn set_failure(&self, f: &RecorderFailure) {
+        if let Ok(mut g) = self.failure.lock() {
+            *g = Some(f.clone());
+        }
+    }
 }
 
 impl LogRecord {
@@ -854,27 +1205,40 @@ impl LogSender {
     pub fn disabled() -> Self {
         LogSender {
             tx: None,
-            dropped: Arc::new(AtomicU64::new(0)),
+            shared: Arc::new(Shared::default()),
             lossless: false,
-            dropped_span: Arc::new((AtomicU64::new(u64::MAX), AtomicU64::new(0))),
         }
+    }
+
+    /// The writer failed: count the record instead of sending it.
+    #[inline]
+    fn discard_if_failed(&self) -> bool {
+        let failed = self.shared.failed.load(Ordering::Relaxed);
+        if failed {
+            self.shared.discarded.fetch_add(1, Ordering::Relaxed);
+        }
+        failed
     }
 
     /// Hand a record to the writer thread.
     #[inline]
     pub fn send(&self, r: LogRecord) {
         if let Some(tx) = &self.tx {
+            if self.discard_if_failed() {
+                return;
+            }
             let tick = r.tick();
+            // Lossless: the writer drains its queue even after a failure, so this wait ends.
             let lost = if self.lossless {
                 tx.send(r).is_err()
             } else {
                 tx.try_send(r).is_err()
             };
             if lost {
-                self.dropped.fetch_add(1, Ordering::Relaxed);
+                self.shared.dropped.fetch_add(1, Ordering::Relaxed);
                 if let Some(t) = tick {
-                    self.dropped_span.0.fetch_min(t, Ordering::Relaxed);
-                    self.dropped_span.1.fetch_max(t, Ordering::Relaxed);
+                    self.shared.dropped_span.0.fetch_min(t, Ordering::Relaxed);
+                    self.shared.dropped_span.1.fetch_max(t, Ordering::Relaxed);
                 }
             }
         }
@@ -883,41 +1247,70 @@ impl LogSender {
     /// Hand a record to the writer thread, waiting for queue space (off the tick path only).
     pub fn send_blocking(&self, r: LogRecord) {
         if let Some(tx) = &self.tx {
+            if self.discard_if_failed() {
+                return;
+            }
             if tx.send(r).is_err() {
-                self.dropped.fetch_add(1, Ordering::Relaxed);
+                self.shared.dropped.fetch_add(1, Ordering::Relaxed);
             }
         }
     }
 
     /// Records dropped so far because the queue was full.
     pub fn dropped(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
+        self.shared.dropped.load(Ordering::Relaxed)
     }
 
     /// The first and last tick of the dropped records, if any.
     pub fn dropped_span(&self) -> Option<(u64, u64)> {
         let (a, b) = (
-            self.dropped_span.0.load(Ordering::Relaxed),
-            self.dropped_span.1.load(Ordering::Relaxed),
+            self.shared.dropped_span.0.load(Ordering::Relaxed),
+            self.shared.dropped_span.1.load(Ordering::Relaxed),
         );
         (a != u64::MAX).then_some((a, b))
+    }
+
+    /// Whether a write failed (the recording stopped; every record is discarded since).
+    pub fn recording_failed(&self) -> bool {
+        self.shared.failed.load(Ordering::Relaxed)
+    }
+
+    /// How the recording stopped, so far (`None`: no write failed); `records_lost` counts the
+    /// records discarded up to now.
+    pub fn failure(&self) -> Option<RecorderFailure> {
+        if !self.recording_failed() {
+            return None;
+        }
+        let mut f = self.shared.failure.lock().ok()?.clone()?;
+        f.records_lost += self.shared.discarded.load(Ordering::Relaxed);
+        Some(f)
     }
 }
 
 /// What the writer thread reports at the end.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct LogStats {
-    /// Messages written.
+    /// Messages written (in the file: up to its last complete chunk after a failure).
     pub messages: u64,
     /// Records lost on the way (queue full) or ticks whose samples never arrived.
     pub log_dropped: u64,
+    /// How the recording stopped if a write failed.
+    pub failure: Option<RecorderFailure>,
+}
+
+impl LogStats {
+    /// `recording` in `summary.json`.
+    pub fn status(&self) -> RecordingStatus {
+        RecordingStatus::of(self.failure.as_ref(), self.log_dropped)
+    }
 }
 
 /// The writer thread of a process run; finishes the file when dropped (normal end, error paths,
 /// and a panic that unwinds).
 pub struct Logger {
     sender: LogSender,
-    thread: Option<JoinHandle<Result<LogStats, LogError>>>,
+    path: PathBuf,
+    thread: Option<JoinHandle<LogStats>>,
     sched: Arc<std::sync::Mutex<Option<puma_runtime::rt::ThreadSched>>>,
 }
 
@@ -928,10 +1321,18 @@ impl Logger {
     /// Create the file and start the writer thread (call before raising the calling thread's
     /// scheduling policy: threads inherit it).
     pub fn spawn(path: &Path, info: LogInfo, lockstep: bool) -> Result<Self, LogError> {
-        let sink = McapSink::create(path, &info)?;
+        Self::start(McapSink::create(path, &info)?, lockstep)
+    }
+
+    /// Start the writer thread on `sink`.
+    fn start<W: Write + Seek + Send + 'static>(
+        sink: McapSink<W>,
+        lockstep: bool,
+    ) -> Result<Self, LogError> {
+        let path = sink.path.clone();
         let (tx, rx) = sync_channel(QUEUE_CAPACITY);
-        let dropped = Arc::new(AtomicU64::new(0));
-        let d = dropped.clone();
+        let shared = Arc::new(Shared::default());
+        let sh = shared.clone();
         let sched = Arc::new(std::sync::Mutex::new(None));
         let sc = sched.clone();
         let thread = std::thread::Builder::new()
@@ -940,20 +1341,20 @@ impl Logger {
                 if let Ok(mut g) = sc.lock() {
                     *g = Some(puma_runtime::rt::ThreadSched::current());
                 }
-                writer_thread(sink, rx, d, lockstep)
+                writer_thread(sink, rx, sh, lockstep)
             })
             .map_err(|source| LogError::Io {
-                path: path.to_path_buf(),
+                path: path.clone(),
                 source,
             })?;
         Ok(Logger {
             sender: LogSender {
                 tx: Some(tx),
-                dropped,
+                shared,
                 // No deadline in lock-step: the loop may wait for the writer.
                 lossless: lockstep,
-                dropped_span: Arc::new((AtomicU64::new(u64::MAX), AtomicU64::new(0))),
             },
+            path,
             thread: Some(thread),
             sched,
         })
@@ -969,16 +1370,34 @@ impl Logger {
         self.sender.clone()
     }
 
-    /// Stop the thread after it wrote everything queued, and finish the file.
+    /// Stop the thread after it wrote everything queued, and finish the file. A failed write is
+    /// not an error: it is in [`LogStats::failure`].
     pub fn finish(mut self) -> Result<LogStats, LogError> {
-        self.join()
+        Ok(self.join())
     }
 
-    fn join(&mut self) -> Result<LogStats, LogError> {
+    fn join(&mut self) -> LogStats {
         self.sender.tx = None;
-        match self.thread.take() {
-            Some(t) => t.join().unwrap_or(Ok(LogStats::default())),
-            None => Ok(LogStats::default()),
+        let shared = self.sender.shared.clone();
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(stats)) => stats,
+            Some(Err(_)) => {
+                // The writer panicked: what it had made safe is in the file.
+                shared.failed.store(true, Ordering::Relaxed);
+                let durable = shared.durable();
+                let e = LogError::Stopped {
+                    path: self.path.clone(),
+                };
+                let mut f =
+                    RecorderFailure::new(&e, &durable, shared.discarded.load(Ordering::Relaxed));
+                f.error = "the recorder thread panicked".into();
+                LogStats {
+                    messages: durable.messages,
+                    log_dropped: shared.dropped.load(Ordering::Relaxed),
+                    failure: Some(f),
+                }
+            }
+            None => LogStats::default(),
         }
     }
 }
@@ -1163,30 +1582,117 @@ fn timing_row(
     }
 }
 
-fn writer_thread(
-    mut sink: McapSink<BufWriter<File>>,
+/// The writer thread's state between two reads of its queue.
+struct Receiving {
+    joiner: Joiner,
+    out: VecDeque<Bundle>,
+    last_miss_flush: Instant,
+    rejected: u64,
+    /// Every sender is gone.
+    finished: bool,
+}
+
+impl Receiving {
+    /// Records still waiting to be written (joined or not): lost if the recording stops now.
+    fn pending_records(&self) -> u64 {
+        let bundles: u64 = self
+            .out
+            .iter()
+            .map(|b| 2 + u64::from(b.voltage.is_some()))
+            .sum();
+        bundles
+            + self
+                .joiner
+                .pending
+                .values()
+                .map(|p| {
+                    [
+                        p.tick.is_some(),
+                        p.state.is_some(),
+                        p.voltage.is_some(),
+                        p.released_ns.is_some(),
+                        p.missed,
+                    ]
+                    .into_iter()
+                    .map(u64::from)
+                    .sum::<u64>()
+                })
+                .sum::<u64>()
+    }
+}
+
+fn writer_thread<W: Write + Seek>(
+    mut sink: McapSink<W>,
     rx: Receiver<LogRecord>,
-    dropped: Arc<AtomicU64>,
+    shared: Arc<Shared>,
     lockstep: bool,
-) -> Result<LogStats, LogError> {
-    let mut joiner = Joiner {
-        lockstep,
-        ..Default::default()
+) -> LogStats {
+    let mut st = Receiving {
+        joiner: Joiner {
+            lockstep,
+            ..Default::default()
+        },
+        out: VecDeque::new(),
+        last_miss_flush: Instant::now(),
+        rejected: 0,
+        finished: false,
     };
-    let mut out = VecDeque::new();
-    let mut last_miss_flush = Instant::now();
-    let mut finished = false;
-    let mut rejected = 0u64;
-    while !finished {
+    match write_all(&mut sink, &rx, &shared, &mut st) {
+        Ok(messages) => LogStats {
+            messages,
+            log_dropped: shared.dropped.load(Ordering::Relaxed) + st.joiner.lost,
+            failure: None,
+        },
+        Err(e) => {
+            // From now on the senders discard and count; what is queued is drained and
+            // counted, so a sender waiting for queue space (lock-step) goes on at once.
+            shared.failed.store(true, Ordering::Relaxed);
+            let lost = sink.open_records() + st.pending_records();
+            let durable = sink.abandon();
+            shared.note_durable(&durable);
+            let mut f = RecorderFailure::new(&e, &durable, lost);
+            shared.set_failure(&f);
+            f.announce(&sink.path);
+            st.joiner.pending.clear();
+            st.out.clear();
+            if !st.finished {
+                while rx.recv().is_ok() {
+                    f.records_lost += 1;
+                }
+            }
+            // Every sender is gone: the count is final.
+            f.records_lost += shared.discarded.load(Ordering::Relaxed);
+            LogStats {
+                messages: durable.messages,
+                log_dropped: shared.dropped.load(Ordering::Relaxed) + st.joiner.lost,
+                failure: Some(f),
+            }
+        }
+    }
+}
+
+/// Write every record until the senders are gone, then finish the file; returns the messages
+/// written. The first error ends it (the caller stops the recording there).
+fn write_all<W: Write + Seek>(
+    sink: &mut McapSink<W>,
+    rx: &Receiver<LogRecord>,
+    shared: &Shared,
+    st: &mut Receiving,
+) -> Result<u64, LogError> {
+    while !st.finished {
         let mut important = false;
-        loop {
+        // At most a queue's worth at a time, then write: a sender that never pauses does not
+        // pile records up in the joiner (nor delay a write error).
+        let mut more = false;
+        for _ in 0..QUEUE_CAPACITY {
+            more = true;
             match rx.try_recv() {
                 Ok(r) => match r {
-                    LogRecord::Tick(t) => joiner.entry(t.seq).tick = Some(t),
-                    LogRecord::State(s) => joiner.entry(s.seq).state = Some(s),
+                    LogRecord::Tick(t) => st.joiner.entry(t.seq).tick = Some(t),
+                    LogRecord::State(s) => st.joiner.entry(s.seq).state = Some(s),
                     LogRecord::Voltage(v) if !v.carries_voltage() => {}
                     LogRecord::Voltage(v) => {
-                        let e = joiner.entry(v.seq);
+                        let e = st.joiner.entry(v.seq);
                         if e.voltage.is_none() {
                             e.voltage = Some(v);
                         }
@@ -1197,21 +1703,22 @@ fn writer_thread(
                         woke_ns,
                         released_ns,
                     } => {
-                        let e = joiner.entry(seq);
+                        let e = st.joiner.entry(seq);
                         e.wake_overshoot_ns = Some(woke_ns.saturating_sub(asked_ns));
                         e.released_ns = Some(released_ns);
                     }
                     LogRecord::Miss { seq, run } => {
-                        joiner.entry(seq).missed = true;
+                        st.joiner.entry(seq).missed = true;
                         sink.write_log(seq, Level::Warning, &format!("deadline miss: voltage {seq} did not reach the plant before the next release ({run} in a row); the last voltage is held"))?;
-                        if last_miss_flush.elapsed() >= Duration::from_millis(100) {
+                        if st.last_miss_flush.elapsed() >= Duration::from_millis(100) {
                             important = true;
-                            last_miss_flush = Instant::now();
+                            st.last_miss_flush = Instant::now();
                         }
                     }
                     LogRecord::Skipped { first, count } => {
-                        joiner.skipped(first, count);
+                        st.joiner.skipped(first, count);
                         sink.write_log(first, Level::Warning, &format!("release more than a period late: {count} tick(s) skipped from tick {first}"))?;
+                        sink.account(1);
                     }
                     LogRecord::Message {
                         tick,
@@ -1220,6 +1727,7 @@ fn writer_thread(
                         flush,
                     } => {
                         sink.write_log(tick, level, &text)?;
+                        sink.account(1);
                         important |= flush;
                     }
                     LogRecord::Granted(rt) => {
@@ -1229,54 +1737,66 @@ fn writer_thread(
                     }
                     LogRecord::Metadata(name, m) => sink.write_metadata(&name, m)?,
                 },
-                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Empty) => {
+                    more = false;
+                    break;
+                }
                 Err(TryRecvError::Disconnected) => {
-                    finished = true;
+                    st.finished = true;
+                    more = false;
                     break;
                 }
             }
         }
-        joiner.ready(finished, dropped.load(Ordering::Relaxed), &mut out);
-        while let Some(b) = out.pop_front() {
-            if b.state.rejected_voltages > rejected {
-                sink.write_log(b.tick.seq, Level::Warning, &format!("the plant rejected {} non-finite voltage sample(s); it held the last voltage", b.state.rejected_voltages - rejected))?;
-                rejected = b.state.rejected_voltages;
+        st.joiner.ready(
+            st.finished,
+            shared.dropped.load(Ordering::Relaxed),
+            &mut st.out,
+        );
+        while let Some(b) = st.out.front().copied() {
+            if b.state.rejected_voltages > st.rejected {
+                sink.write_log(b.tick.seq, Level::Warning, &format!("the plant rejected {} non-finite voltage sample(s); it held the last voltage", b.state.rejected_voltages - st.rejected))?;
+                st.rejected = b.state.rejected_voltages;
                 important = true;
             }
             sink.write_bundle(&b)?;
+            st.out.pop_front();
+            // Its tick, state and voltage (a miss was its log line).
+            sink.account(2 + u64::from(b.voltage.is_some()));
         }
         if important {
             sink.flush()?;
         } else {
             sink.maybe_flush()?;
         }
-        if !finished {
+        shared.note_durable(&sink.durable());
+        if !st.finished && !more {
             // Poll rather than park: a parked receiver makes every send a futex wake.
             std::thread::sleep(Duration::from_millis(5));
         }
     }
     sink.write_run_metadata("\"unknown: the run ended before the children reported\"".into())?;
-    let log_dropped = dropped.load(Ordering::Relaxed) + joiner.lost;
+    let log_dropped = shared.dropped.load(Ordering::Relaxed) + st.joiner.lost;
     if log_dropped > 0 {
         sink.write_log(
-            joiner.last_emitted.unwrap_or(0),
+            st.joiner.last_emitted.unwrap_or(0),
             Level::Warning,
             &format!("log_dropped: {log_dropped} record(s) never reached the log"),
         )?;
     }
-    if joiner.unanswered > 0 {
+    if st.joiner.unanswered > 0 {
         sink.write_log(
-            joiner.last_emitted.unwrap_or(0),
+            st.joiner.last_emitted.unwrap_or(0),
             Level::Warning,
             &format!(
                 "{} released tick(s) never answered by the plant: no state, so not in the recording (not a loss of it)",
-                joiner.unanswered
+                st.joiner.unanswered
             ),
         )?;
     }
     if sink.non_finite > 0 {
         sink.write_log(
-            joiner.last_emitted.unwrap_or(0),
+            st.joiner.last_emitted.unwrap_or(0),
             Level::Warning,
             &format!(
                 "{} voltage command(s) with non-finite values were logged as null",
@@ -1288,10 +1808,8 @@ fn writer_thread(
     m.insert("log_dropped".into(), log_dropped.to_string());
     sink.write_metadata("log", m)?;
     let messages = sink.finish()?;
-    Ok(LogStats {
-        messages,
-        log_dropped,
-    })
+    shared.note_durable(&sink.durable());
+    Ok(messages)
 }
 
 #[cfg(test)]
@@ -1421,5 +1939,113 @@ mod joiner_tests {
             ),
             (0, 0, 1)
         );
+    }
+}
+
+#[cfg(test)]
+mod failure_tests {
+    use super::*;
+    use puma_model::trajectory::ReferenceSample;
+    use std::io::{Cursor, SeekFrom};
+
+    /// A file system with room for `room` bytes: then "No space left on device".
+    struct Small {
+        inner: Cursor<Vec<u8>>,
+        room: usize,
+    }
+
+    impl Write for Small {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            let pos = self.inner.position() as usize;
+            let n = buf.len().min(self.room.saturating_sub(pos));
+            if n == 0 && !buf.is_empty() {
+                return Err(std::io::Error::from_raw_os_error(libc::ENOSPC));
+            }
+            self.inner.write(&buf[..n])
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    impl Seek for Small {
+        fn seek(&mut self, p: SeekFrom) -> std::io::Result<u64> {
+            self.inner.seek(p)
+        }
+    }
+
+    fn tick(seq: u64) -> Tick {
+        let reference = ReferenceSample {
+            q: Vec6::zeros(),
+            qd: Vec6::zeros(),
+            qdd: Vec6::zeros(),
+            cartesian: None,
+        };
+        Tick::new(seq, TickMode::Run, seq * 1_000_000, &reference)
+    }
+
+    #[test]
+    fn a_full_disk_never_blocks_a_lockstep_sender_and_every_record_after_it_is_counted() {
+        let info = LogInfo {
+            metadata: BTreeMap::new(),
+            dt_s: 0.001,
+            controller: ControllerKind::Ansmc,
+            wall_offset_ns: 0,
+        };
+        let small = Small {
+            inner: Cursor::new(Vec::new()),
+            room: 30_000,
+        };
+        let mut sink = McapSink::new(small, Path::new("small.mcap"), &info).unwrap();
+        sink.flush().unwrap();
+        // Lock-step: lossless, the sender waits for queue space while the writer writes.
+        let logger = Logger::start(sink, true).unwrap();
+        let log = logger.sender();
+        // Far more than the queue holds and the disk takes: a dead writer that blocked its
+        // senders would hang here.
+        let n = 4 * QUEUE_CAPACITY as u64;
+        for k in 0..n {
+            log.send(LogRecord::Tick(tick(k)));
+            let mut s = State::zeroed(k);
+            s.applied_voltage_seq = k.wrapping_sub(1);
+            log.send(LogRecord::State(s));
+            log.send(LogRecord::Voltage(Voltage::zeroed(
+                k,
+                ControllerKind::Ansmc,
+            )));
+        }
+        assert!(log.recording_failed(), "the disk filled during the run");
+        assert_eq!(log.dropped(), 0, "lock-step drops nothing: it discards");
+        let so_far = log.failure().expect("the failure is known during the run");
+        assert!(
+            so_far.error.contains("No space left on device"),
+            "{so_far:?}"
+        );
+        drop(log);
+        let stats = logger.finish().unwrap();
+        let f = stats.failure.clone().expect("the failure is reported");
+        assert_eq!(f.stopped_at_tick, so_far.stopped_at_tick);
+        assert!(f.stopped_at_tick > 100 && f.stopped_at_tick < n, "{f:?}");
+        assert_eq!(f.stopped_at_s, f.stopped_at_tick as f64 * 1e-3);
+        // Three records a tick after the last one in the file (its own too if the chunk
+        // boundary split it).
+        let after = 3 * (n - 1 - f.stopped_at_tick);
+        assert!(
+            (after..=after + 3).contains(&f.records_lost),
+            "{} records lost, {after} expected: {f:?}",
+            f.records_lost
+        );
+        assert!(stats.messages > 0);
+        let status = stats.status();
+        assert!(!status.complete);
+        assert_eq!(status.records_lost, f.records_lost);
+    }
+
+    #[test]
+    fn a_healthy_recording_is_complete() {
+        let s = LogStats::default().status();
+        assert!(s.complete && s.error.is_none() && s.stopped_at_s.is_none());
+        let dropped = RecordingStatus::of(None, 3);
+        assert!(!dropped.complete && dropped.error.is_none());
     }
 }

@@ -70,18 +70,136 @@ pub fn ensure_writable(dir: &Path, origin: &str) -> Result<(), BadInput> {
     Ok(())
 }
 
-/// Write `bytes` to `path` atomically: a temporary file in the same folder, then a rename.
+/// Write `bytes` to `path` atomically: a temporary file in the same folder, then a rename. On
+/// failure the temporary file is removed (a full disk gets its space back).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let tmp = path.with_extension(format!(
         "{}.tmp",
         path.extension().and_then(|e| e.to_str()).unwrap_or("")
     ));
-    {
+    let r = (|| {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
     }
-    std::fs::rename(&tmp, path)
+    r
+}
+
+/// Calls [`ReservedJson::release`] when dropped: no reservation is left behind by an error.
+pub struct ReleaseOnDrop<'a>(pub &'a ReservedJson);
+
+impl Drop for ReleaseOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.release();
+    }
+}
+
+/// A JSON file (`summary.json`) whose space is reserved when the run starts, so that it can be
+/// written at the end even when the disk filled up meanwhile.
+///
+/// The reservation is a file of [`ReservedJson::RESERVE_BYTES`] spaces next to it
+/// (`.summary.json.reserve`). Every write is atomic (temporary file, rename) while there is
+/// room; when that fails, the reservation becomes the file (a rename needs no space) and is
+/// overwritten in place, padded with spaces to its size while the run goes (JSON allows
+/// trailing whitespace) and cut to the JSON's length at the end. From then on every write is in
+/// place, so the reserved space stays with the file.
+#[derive(Debug, Clone)]
+pub struct ReservedJson {
+    path: PathBuf,
+    reserve: PathBuf,
+    reserved: bool,
+}
+
+impl ReservedJson {
+    /// Bytes set aside.
+    pub const RESERVE_BYTES: usize = 64 * 1024;
+
+    /// Reserve the space for `path`. If even that fails (a disk already full), the writes are
+    /// plain atomic ones.
+    pub fn reserve(path: &Path) -> Self {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let reserve = path.with_file_name(format!(".{name}.reserve"));
+        let made = (|| {
+            let mut f = std::fs::File::create(&reserve)?;
+            f.write_all(&[b' '; Self::RESERVE_BYTES])?;
+            f.sync_all()
+        })();
+        if made.is_err() {
+            let _ = std::fs::remove_file(&reserve);
+        }
+        ReservedJson {
+            path: path.to_path_buf(),
+            reserve,
+            reserved: made.is_ok(),
+        }
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Give the reserved space back unless it became the file (a run that ended without its
+    /// final summary: an error before it).
+    pub fn release(&self) {
+        let _ = std::fs::remove_file(&self.reserve);
+    }
+
+    /// The reservation has become the file.
+    fn in_use(&self) -> bool {
+        self.reserved && !self.reserve.exists()
+    }
+
+    /// A version while the run goes (the reserved space stays reserved).
+    pub fn write_running(&self, json: &[u8]) -> std::io::Result<()> {
+        if !self.in_use() && write_atomic(&self.path, json).is_ok() {
+            return Ok(());
+        }
+        self.overwrite(json, false)
+    }
+
+    /// The final version (the reservation is given back). Fails only if neither an atomic write
+    /// nor one in place worked: the caller then has to put the text somewhere else.
+    pub fn write_final(&self, json: &[u8]) -> std::io::Result<()> {
+        if !self.in_use() && write_atomic(&self.path, json).is_ok() {
+            let _ = std::fs::remove_file(&self.reserve);
+            return Ok(());
+        }
+        self.overwrite(json, true)
+    }
+
+    /// Write `json` over the file in place (the reservation first becomes the file): padded
+    /// with spaces to the file's length, or (`last`) cut to its own length.
+    fn overwrite(&self, json: &[u8], last: bool) -> std::io::Result<()> {
+        use std::io::{Seek, SeekFrom};
+        if self.reserve.exists() {
+            std::fs::rename(&self.reserve, &self.path)?;
+        }
+        let mut f = std::fs::OpenOptions::new().write(true).open(&self.path)?;
+        let len = f.metadata()?.len();
+        f.seek(SeekFrom::Start(0))?;
+        f.write_all(json)?;
+        let end = json.len() as u64;
+        if last {
+            f.set_len(end)?;
+        } else if end < len {
+            let pad = [b' '; 4096];
+            let mut left = len - end;
+            while left > 0 {
+                let n = left.min(pad.len() as u64) as usize;
+                f.write_all(&pad[..n])?;
+                left -= n as u64;
+            }
+        }
+        f.sync_data()
+    }
 }
 
 #[cfg(test)]
@@ -93,6 +211,45 @@ mod tests {
         assert_eq!(civil_from_days(0), (1970, 1, 1));
         assert_eq!(civil_from_days(20_800), (2026, 12, 13));
         assert_eq!(civil_from_days(11_016), (2000, 2, 29));
+    }
+
+    #[test]
+    fn a_reserved_json_is_written_in_place_once_atomic_writes_fail() {
+        let dir = std::env::temp_dir().join(format!("puma-reserved-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("summary.json");
+        let r = ReservedJson::reserve(&path);
+        let reserve = dir.join(".summary.json.reserve");
+        assert_eq!(
+            std::fs::metadata(&reserve).unwrap().len(),
+            ReservedJson::RESERVE_BYTES as u64
+        );
+        // Room: atomic, the reservation stays.
+        r.write_running(br#"{"status": "running"}"#).unwrap();
+        assert!(reserve.exists());
+        // No room (simulated: the temporary file's name is taken by a folder): in place.
+        let tmp = dir.join("summary.json.tmp");
+        std::fs::create_dir(&tmp).unwrap();
+        r.write_running(br#"{"status": "running", "ticks": 2}"#)
+            .unwrap();
+        assert!(!reserve.exists(), "the reservation became the file");
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(
+            text.len(),
+            ReservedJson::RESERVE_BYTES,
+            "padded to its size"
+        );
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(v["ticks"], 2);
+        // In place from then on, even with room again; cut to length at the end.
+        std::fs::remove_dir(&tmp).unwrap();
+        r.write_final(br#"{"status": "completed"}"#).unwrap();
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap(),
+            r#"{"status": "completed"}"#
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -30,8 +30,8 @@ use crate::record::RunRecord;
 /// Why a figure could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
-    /// The output directory cannot be used.
-    #[error("cannot write plots into {path}: {source}")]
+    /// The output directory cannot be used, or a figure's file could not be written.
+    #[error("cannot write {path}: {source}")]
     Io {
         /// The directory or file concerned.
         path: PathBuf,
@@ -187,10 +187,48 @@ pub fn plot_run(record: &RunRecord, dir: &Path) -> Result<Vec<PathBuf>, PlotErro
 /// where the signal is dense (chattering) and a line where it is smooth.
 pub fn plot_envelope(env: &PlotEnvelope, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     check_dir(dir)?;
+    envelope_figures(env, dir).into_result()
+}
+
+/// What drawing a set of figures gave: the files written and, for each one that could not be
+/// (a full disk, ...), why (naming the file). A figure that fails does not stop the others.
+#[derive(Debug, Default)]
+pub struct Figures {
+    /// The files written.
+    pub written: Vec<PathBuf>,
+    /// The figures that could not be written.
+    pub failed: Vec<PlotError>,
+}
+
+impl Figures {
+    fn keep(&mut self, path: PathBuf, r: Result<(), PlotError>) {
+        match r {
+            Ok(()) => self.written.push(path),
+            Err(e) => self.failed.push(e),
+        }
+    }
+
+    /// The files written, or the first failure.
+    pub fn into_result(self) -> Result<Vec<PathBuf>, PlotError> {
+        match self.failed.into_iter().next() {
+            Some(e) => Err(e),
+            None => Ok(self.written),
+        }
+    }
+}
+
+/// The figures of [`plot_envelope`], each tried even if another one failed.
+pub fn envelope_figures(env: &PlotEnvelope, dir: &Path) -> Figures {
+    if let Err(e) = check_dir(dir) {
+        return Figures {
+            written: Vec::new(),
+            failed: vec![e],
+        };
+    }
     let meta = env.meta();
     let who = format!("{} · {}", meta.scenario, controller_label(meta.controller));
     let t_range = time_range(&[env]);
-    let mut written = Vec::new();
+    let mut figures = Figures::default();
 
     // Joint positions.
     let path = dir.join("joints.png");
@@ -221,14 +259,14 @@ pub fn plot_envelope(env: &PlotEnvelope, dir: &Path) -> Result<Vec<PathBuf>, Plo
             style: LineStyle::actual(),
         },
     ];
-    grid_figure(
+    let r = grid_figure(
         &path,
         &format!("{who} · desired vs actual joint positions"),
         &legend,
         &panels,
         t_range,
-    )?;
-    written.push(path);
+    );
+    figures.keep(path, r);
 
     // Tracking errors.
     let path = dir.join("errors.png");
@@ -248,14 +286,14 @@ pub fn plot_envelope(env: &PlotEnvelope, dir: &Path) -> Result<Vec<PathBuf>, Plo
         label: "e = q_d - q".into(),
         style: LineStyle::actual(),
     }];
-    grid_figure(
+    let r = grid_figure(
         &path,
         &format!("{who} · joint tracking errors"),
         &legend,
         &panels,
         t_range,
-    )?;
-    written.push(path);
+    );
+    figures.keep(path, r);
 
     // Voltages.
     let path = dir.join("voltages.png");
@@ -274,14 +312,14 @@ pub fn plot_envelope(env: &PlotEnvelope, dir: &Path) -> Result<Vec<PathBuf>, Plo
         label: "applied voltage".into(),
         style: LineStyle::actual(),
     }];
-    grid_figure(
+    let r = grid_figure(
         &path,
         &format!("{who} · motor voltages"),
         &legend,
         &panels,
         t_range,
-    )?;
-    written.push(path);
+    );
+    figures.keep(path, r);
 
     if meta.cartesian {
         let path = dir.join("butterfly.png");
@@ -305,14 +343,14 @@ pub fn plot_envelope(env: &PlotEnvelope, dir: &Path) -> Result<Vec<PathBuf>, Plo
                 style: LineStyle::desired(),
             },
         ];
-        path_figure(
+        let r = path_figure(
             &path,
             &format!("{who} · wrist-centre path, x-y plane"),
             &legend,
             lines,
             path_bounds(&[(env, XyPath::Actual), (env, XyPath::Desired)]),
-        )?;
-        written.push(path);
+        );
+        figures.keep(path, r);
 
         let path = dir.join("cartesian_error.png");
         let legend = [LegendEntry {
@@ -328,16 +366,16 @@ pub fn plot_envelope(env: &PlotEnvelope, dir: &Path) -> Result<Vec<PathBuf>, Plo
                 style: LineStyle::actual(),
             }],
         };
-        single_figure(
+        let r = single_figure(
             &path,
             &format!("{who} · wrist-centre position error"),
             &legend,
             &panel,
             t_range,
-        )?;
-        written.push(path);
+        );
+        figures.keep(path, r);
     }
-    Ok(written)
+    figures
 }
 
 /// Side-by-side comparison of two runs of the same scenario (e.g. ANSMC vs SMC) on the same
@@ -368,6 +406,17 @@ pub fn plot_compare_envelopes(
     dir: &Path,
 ) -> Result<Vec<PathBuf>, PlotError> {
     check_dir(dir)?;
+    compare_figures(a, b, dir).into_result()
+}
+
+/// The figures of [`plot_compare_envelopes`], each tried even if another one failed.
+pub fn compare_figures(a: &PlotEnvelope, b: &PlotEnvelope, dir: &Path) -> Figures {
+    if let Err(e) = check_dir(dir) {
+        return Figures {
+            written: Vec::new(),
+            failed: vec![e],
+        };
+    }
     let (ma, mb) = (a.meta(), b.meta());
     let runs = compare_order(a, b);
     let scenario = if ma.scenario == mb.scenario {
@@ -386,7 +435,7 @@ pub fn plot_compare_envelopes(
             style: r.style,
         })
         .collect::<Vec<_>>();
-    let mut written = Vec::new();
+    let mut figures = Figures::default();
 
     // Voltages.
     let path = dir.join("compare-voltages.png");
@@ -404,14 +453,14 @@ pub fn plot_compare_envelopes(
                 .collect(),
         })
         .collect::<Vec<_>>();
-    grid_figure(
+    let r = grid_figure(
         &path,
         &format!("{who} · motor voltages"),
         &legend,
         &panels,
         t_range,
-    )?;
-    written.push(path);
+    );
+    figures.keep(path, r);
 
     // Tracking errors.
     let path = dir.join("compare-errors.png");
@@ -430,14 +479,14 @@ pub fn plot_compare_envelopes(
                 .collect(),
         })
         .collect::<Vec<_>>();
-    grid_figure(
+    let r = grid_figure(
         &path,
         &format!("{who} · joint tracking errors e = q_d - q"),
         &legend,
         &panels,
         t_range,
-    )?;
-    written.push(path);
+    );
+    figures.keep(path, r);
 
     if ma.cartesian || mb.cartesian {
         let path = dir.join("compare-butterfly.png");
@@ -471,16 +520,16 @@ pub fn plot_compare_envelopes(
             label: r.label.clone(),
             style: r.style,
         }));
-        path_figure(
+        let r = path_figure(
             &path,
             &format!("{who} · wrist-centre path, x-y plane"),
             &legend_path,
             lines,
             bounds,
-        )?;
-        written.push(path);
+        );
+        figures.keep(path, r);
     }
-    Ok(written)
+    figures
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -802,6 +851,18 @@ fn round_px(px: &[(f64, f64)]) -> Vec<(i32, i32)> {
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 type DResult<T> = DrawResult<T, BitMapBackend<'static>>;
 
+/// The operating system's error named in plotters' text of a failed save ("... (os error 28)
+/// ..." or "Os { code: 28, ..."): plotters' bitmap errors only show it in their debug text, and
+/// their types are not reachable from here.
+fn os_error_in(text: &str) -> Option<std::io::Error> {
+    ["(os error ", "Os { code: "].iter().find_map(|tag| {
+        let rest = &text[text.find(tag)? + tag.len()..];
+        let end = rest.find(|c: char| !c.is_ascii_digit())?;
+        let n: i32 = rest[..end].parse().ok()?;
+        Some(std::io::Error::from_raw_os_error(n))
+    })
+}
+
 /// Run `draw` on a fresh white bitmap of `size` and save it to `path`.
 fn render(
     path: &Path,
@@ -813,15 +874,31 @@ fn render(
             path: path.to_path_buf(),
         });
     }
-    let to_err = |e: DrawingAreaErrorKind<_>| PlotError::Draw {
-        path: path.to_path_buf(),
-        message: e.to_string(),
+    let to_err = |e: DrawingAreaErrorKind<_>| {
+        let message = e.to_string();
+        match os_error_in(&message) {
+            // Saving the file failed (a full disk, ...): the operating system's words.
+            Some(source) => PlotError::Io {
+                path: path.to_path_buf(),
+                source,
+            },
+            None => PlotError::Draw {
+                path: path.to_path_buf(),
+                message,
+            },
+        }
     };
-    let root = BitMapBackend::new(path, size).into_drawing_area();
-    root.fill(&WHITE).map_err(to_err)?;
-    draw(&root).map_err(to_err)?;
-    root.present().map_err(to_err)?;
-    Ok(())
+    let r = (|| {
+        let root = BitMapBackend::new(path, size).into_drawing_area();
+        root.fill(&WHITE).map_err(to_err)?;
+        draw(&root).map_err(to_err)?;
+        root.present().map_err(to_err)
+    })();
+    if r.is_err() {
+        // A half-written PNG (a full disk) is no figure: gone, and its space with it.
+        let _ = std::fs::remove_file(path);
+    }
+    r
 }
 
 /// Split off the header, draw the title and the legend in it, return the rest.
@@ -1326,6 +1403,18 @@ mod tests {
         let dir = temp_dir("missing").join("does-not-exist");
         let r = smooth(ControllerKind::Ansmc, false, 5);
         assert!(matches!(plot_run(&r, &dir), Err(PlotError::Io { .. })));
+    }
+
+    #[test]
+    fn a_failed_save_is_named_in_the_operating_system_s_words() {
+        for text in [
+            r#"Drawing backend error: ImageError(IoError(Custom { kind: Other, error: "No space left on device (os error 28)" }))"#,
+            r#"Drawing backend error: ImageError(IoError(Os { code: 28, kind: StorageFull, message: "No space left on device" }))"#,
+        ] {
+            let e = os_error_in(text).expect(text);
+            assert_eq!(e.raw_os_error(), Some(28));
+        }
+        assert!(os_error_in("font not found").is_none());
     }
 
     #[test]

@@ -20,7 +20,7 @@ use crate::accounting::{Accountant, Event};
 use crate::children::{child_executable, describe, manual_command, ChildProcess};
 use crate::faults::Schedule;
 use crate::mcap_log::{Level, LogRecord, LogSender};
-use crate::outcome::{Outcome, Pids, RtByProcess};
+use crate::outcome::{Outcome, Pids, PlantAtStop, RtByProcess};
 use crate::record::RunMeta;
 use crate::tally::RunTally;
 use crate::tick::make_tick;
@@ -28,6 +28,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use puma_runtime::child::ChildArgs;
 use puma_runtime::clock::{monotonic_ns, sleep_until_ns};
+use puma_runtime::faults::FaultSpec;
 use puma_runtime::messages::{
     State, Tick, TickMode, STATE_FLAG_BRAKED, STATE_FLAG_FAULT, TICK_FLAG_LOCKSTEP,
 };
@@ -308,17 +309,9 @@ fn run_here(
         mlockall: req.mlockall,
         timer_slack: req.timer_slack,
         pm_qos: req.pm_qos,
-        // A stall fault must not look like a hung supervisor to the other child.
-        watchdog_ms: schedule
-            .faults
-            .iter()
-            .filter_map(|f| match f.spec {
-                puma_runtime::faults::FaultSpec::ControllerStall { ms, .. } => {
-                    Some(2 * ms as u64 + 1000)
-                }
-                _ => None,
-            })
-            .fold(1000, u64::max),
+        // A stall fault (of either child) must not look like a hung supervisor to the other
+        // child: a stalled plant wakes nobody, so the controller sees no tick either.
+        watchdog_ms: 2 * schedule.longest_stall_ms().ceil() as u64 + 1000,
         parent_pid: Some(std::process::id()),
         connect_timeout_ms: cfg.connect_timeout.as_millis() as u64,
     };
@@ -487,6 +480,29 @@ fn run_here(
         flush: false,
     });
 
+    // The supervisor's own kills, said in `/log` with the pid (built here, off the loop).
+    let mut fault_log: Vec<(u64, LogRecord)> = schedule.log.clone();
+    for kill in &schedule.kills {
+        let pid = match kill.role {
+            Role::Plant => pids.plant,
+            _ => pids.controller,
+        };
+        fault_log.push((
+            kill.tick,
+            LogRecord::Message {
+                tick: kill.tick,
+                level: Level::Warning,
+                text: format!(
+                    "fault {}: the supervisor kills {} (pid {pid}) with SIGKILL",
+                    kill.fault + 1,
+                    kill.role.name()
+                ),
+                flush: true,
+            },
+        ));
+    }
+    // Stable: a fault's start line stays before its kill line.
+    fault_log.sort_by_key(|(t, _)| *t);
     let mut ctx = Loop {
         scenario,
         ports: &ports,
@@ -500,9 +516,12 @@ fn run_here(
         scanned_at_run: 0,
         wake_lead_ns: cfg.wake_lead_us * 1000,
         log,
-        fault_log: schedule.log.iter().cloned().collect(),
-        kills: &schedule.kills,
+        fault_log: fault_log.into(),
+        schedule,
         killed: 0,
+        // A stalled plant confirms its brakes when it wakes: wait for it that long.
+        brake_wait: Duration::from_millis(100)
+            + Duration::from_secs_f64(schedule.longest_plant_stall_ms() * 1e-3),
         progress: cfg.progress.as_deref(),
         final_release_ns: 0,
         dead_nodes: &dead_nodes,
@@ -514,7 +533,8 @@ fn run_here(
         ProcessMode::Lockstep => ctx.lockstep()?,
     };
     let loop_wall_s = loop_start.elapsed().as_secs_f64();
-    ctx.shutdown(&stopped)?;
+    let mut stopped = stopped;
+    ctx.shutdown(&mut stopped)?;
     let outcome = stopped.unwrap_or(Outcome::Completed);
     let Loop { acc, latest, .. } = ctx;
     // The children's knobs travel in their samples.
@@ -644,12 +664,14 @@ struct Loop<'a, F: Fn(u64, TickMode) -> Result<Tick, StackError>> {
     log: &'a LogSender,
     /// Fault log lines still to send, in tick order.
     fault_log: std::collections::VecDeque<(u64, LogRecord)>,
-    /// Ticks at which to kill the controller, in order.
-    kills: &'a [u64],
+    /// The fault schedule (the kills to carry out, in order; the faults to name at a stop).
+    schedule: &'a Schedule,
     /// The tick the loop is at, for a progress indicator.
     progress: Option<&'a std::sync::atomic::AtomicU64>,
     /// Kills done.
     killed: usize,
+    /// How long a safe stop waits for the plant to confirm its brakes.
+    brake_wait: Duration,
     /// Release time of the shutdown tick after a full realtime run (0: none).
     final_release_ns: u64,
     /// The dead-node scans of a miss streak.
@@ -659,8 +681,10 @@ struct Loop<'a, F: Fn(u64, TickMode) -> Result<Tick, StackError>> {
 }
 
 impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
-    /// A child that ended, or a node of this run iceoryx2 reports dead: the reason to stop.
-    fn dead_peer(&mut self, scan: bool) -> Option<String> {
+    /// A child that ended, or a node of this run iceoryx2 reports dead: which, and the reason
+    /// to stop.
+    fn dead_peer(&mut self, scan: bool) -> Option<(Role, String)> {
+        let dt = self.scenario.dt_s;
         for c in self.children.iter_mut() {
             if let Some(status) = c.poll() {
                 // Confirm with iceoryx2 and clean its resources.
@@ -671,16 +695,36 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
                         .and_then(Role::parse_node_name)
                         .is_some_and(|(r, run)| r == c.role() && run == self.run_id)
                 });
-                return Some(format!(
-                    "{} (pid {}) {}{}",
-                    c.role().name(),
-                    c.pid(),
-                    describe(&status),
-                    if confirmed {
-                        "; iceoryx2 reports its node dead"
-                    } else {
-                        ""
-                    }
+                // Killed on purpose (a fault of the schedule): say so.
+                let by_us = self.schedule.kills[..self.killed]
+                    .iter()
+                    .find(|k| k.role == c.role())
+                    .map(|k| {
+                        format!(
+                            " (fault {}: {} at t = {:.3} s)",
+                            k.fault + 1,
+                            self.schedule.faults[k.fault].spec.kind(),
+                            k.tick as f64 * dt
+                        )
+                    })
+                    .unwrap_or_default();
+                let what = match c.role() {
+                    Role::Plant => "the plant process",
+                    _ => "the controller process",
+                };
+                return Some((
+                    c.role(),
+                    format!(
+                        "{what} {} (pid {}) {}{by_us}{}",
+                        c.role().name(),
+                        c.pid(),
+                        describe(&status),
+                        if confirmed {
+                            "; iceoryx2 reports its node dead"
+                        } else {
+                            ""
+                        }
+                    ),
                 ));
             }
         }
@@ -696,17 +740,20 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
                 } else {
                     Role::Controller
                 };
-                Some(format!(
-                    "{} stopped answering; iceoryx2 reports its node dead",
-                    role.name()
+                Some((
+                    role,
+                    format!(
+                        "{} stopped answering; iceoryx2 reports its node dead",
+                        role.name()
+                    ),
                 ))
             }
         }
     }
 
     /// The schedule's actions due at tick `k`: `/log` lines of faults starting or ending, and
-    /// killing the controller. (The log lines were built before the loop; they are moved, not
-    /// copied.)
+    /// killing the controller or the plant. (The log lines were built before the loop; they are
+    /// moved, not copied.)
     #[inline]
     fn scheduled(&mut self, k: u64) {
         if let Some(p) = self.progress {
@@ -717,13 +764,11 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
                 self.log.send(r);
             }
         }
-        while self.killed < self.kills.len() && self.kills[self.killed] <= k {
+        let kills = &self.schedule.kills;
+        while self.killed < kills.len() && kills[self.killed].tick <= k {
+            let role = kills[self.killed].role;
             self.killed += 1;
-            for c in self
-                .children
-                .iter_mut()
-                .filter(|c| c.role() == Role::Controller)
-            {
+            for c in self.children.iter_mut().filter(|c| c.role() == role) {
                 // SIGKILL, without reaping: the next release must notice it like any death.
                 c.signal_kill();
             }
@@ -740,14 +785,23 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
             self.scanned_at_run = misses;
         }
         if misses > 0 || scan {
-            if let Some(reason) = self.dead_peer(scan) {
-                return Some(Outcome::SafeStop { tick: k, reason });
+            if let Some((role, reason)) = self.dead_peer(scan) {
+                return Some(Outcome::SafeStop {
+                    tick: k,
+                    reason,
+                    plant: if role == Role::Plant {
+                        PlantAtStop::Dead
+                    } else {
+                        PlantAtStop::Unconfirmed
+                    },
+                });
             }
         }
         if misses >= self.max_misses {
             return Some(Outcome::SafeStop {
                 tick: k,
-                reason: format!("{misses} consecutive deadline misses (limit realtime.max_consecutive_misses = {})", self.max_misses),
+                reason: self.misses_reason(k, misses),
+                plant: PlantAtStop::Unconfirmed,
             });
         }
         if let Some(s) = &self.latest {
@@ -758,10 +812,48 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
                         "the plant's integration failed at tick {} (non-finite state)",
                         s.seq
                     ),
+                    plant: PlantAtStop::Unconfirmed,
                 });
             }
         }
         None
+    }
+
+    /// Why `misses` consecutive misses at tick `k` stop the run: who did not answer, and the
+    /// stall fault acting then, if any (once, at the stop: it may allocate).
+    fn misses_reason(&self, k: u64, misses: u32) -> String {
+        let dt = self.scenario.dt_s;
+        // The tick whose state is due by now: the one released last.
+        let due = self.acc.last_released().unwrap_or(0);
+        let who = match self.acc.last_state_seq() {
+            Some(s) if s >= due => "no voltage reached the plant in time".to_string(),
+            Some(s) => format!(
+                "the plant has answered no tick since tick {s} (t = {:.3} s)",
+                s as f64 * dt
+            ),
+            None => "the plant has answered no tick".to_string(),
+        };
+        let stall = self
+            .schedule
+            .faults
+            .iter()
+            .enumerate()
+            .find(|(_, f)| {
+                let (start, end) = f.spec.interval();
+                let stall = matches!(
+                    f.spec,
+                    FaultSpec::PlantStall { .. } | FaultSpec::ControllerStall { .. }
+                );
+                // Its misses come after it, up to the limit's worth of ticks.
+                let t = k as f64 * dt;
+                stall && start <= t && t < end + (self.max_misses as f64 + 2.0) * dt
+            })
+            .map(|(i, f)| format!(" (fault {}: {})", i + 1, f.spec.describe()))
+            .unwrap_or_default();
+        format!(
+            "{misses} consecutive deadline misses (limit realtime.max_consecutive_misses = {}): {who}{stall}",
+            self.max_misses
+        )
     }
 
     fn realtime(&mut self) -> Result<Option<Outcome>, StackError> {
@@ -876,7 +968,12 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
 
     /// End the run: a safe stop first if asked, then the shutdown tick; wait for the final state
     /// (the accounting of the last voltage) and the children.
-    fn shutdown(&mut self, outcome: &Option<Outcome>) -> Result<(), StackError> {
+    ///
+    /// A safe stop asks the plant for V = 0 and its brakes and says in its `/log` line what the
+    /// plant confirmed: a dead plant applies nothing and brakes nothing, and a living one
+    /// counts as braked only once a state of its own says so (`STATE_FLAG_BRAKED`), the
+    /// outcome's `plant` too.
+    fn shutdown(&mut self, outcome: &mut Option<Outcome>) -> Result<(), StackError> {
         let n = self.acc_ticks();
         // After every tick released so far (whether or not its state came back).
         let next = self
@@ -884,28 +981,28 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
             .last_released()
             .max(self.latest.map(|s| s.seq))
             .map_or(1, |s| s + 1);
+        let braked = |l: &Option<State>| l.is_some_and(|s| s.flags & STATE_FLAG_BRAKED != 0);
+        let plant_dead = matches!(
+            outcome,
+            Some(Outcome::SafeStop {
+                plant: PlantAtStop::Dead,
+                ..
+            })
+        );
         match outcome {
-            Some(Outcome::SafeStop { tick, reason }) => {
-                self.log.send(LogRecord::Message {
-                    tick: *tick,
-                    level: Level::Error,
-                    text: format!("safe stop: {reason}; V = 0, brakes engaged"),
-                    flush: true,
-                });
+            Some(Outcome::SafeStop { .. }) => {
+                // The controller stops commanding; a living plant sets V = 0 and brakes.
                 let t = (self.make)(next, TickMode::SafeStop)?;
                 let sent = self.ports.publish(&t, true)?;
                 self.acc.released(&sent, 0, false);
                 self.log.send(LogRecord::Tick(sent));
-                // Wait (briefly) for the plant to confirm the brakes.
-                let until = Instant::now() + Duration::from_millis(100);
-                while Instant::now() < until {
+                // Wait (briefly; a stalled plant: until it wakes) for the plant to confirm.
+                let until = Instant::now() + self.brake_wait;
+                while !plant_dead && Instant::now() < until {
                     std::thread::sleep(Duration::from_millis(1));
                     self.ports
                         .drain(&mut self.acc, &mut self.latest, self.log)?;
-                    if self
-                        .latest
-                        .is_some_and(|s| s.flags & STATE_FLAG_BRAKED != 0)
-                    {
+                    if braked(&self.latest) {
                         break;
                     }
                 }
@@ -934,7 +1031,8 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
         // of the run's ticks.
         self.acc.released(&sent, 0, false);
         self.log.send(LogRecord::Tick(sent));
-        let until = Instant::now() + Duration::from_millis(500);
+        // A dead plant sends no final state.
+        let until = Instant::now() + Duration::from_millis(if plant_dead { 0 } else { 500 });
         while Instant::now() < until {
             self.ports
                 .drain(&mut self.acc, &mut self.latest, self.log)?;
@@ -942,6 +1040,33 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
                 break;
             }
             std::thread::sleep(Duration::from_millis(1));
+        }
+        if let Some(Outcome::SafeStop {
+            tick,
+            reason,
+            plant,
+        }) = outcome
+        {
+            // Gone without answering the shutdown tick (a plant that answered it exits in order).
+            let plant_exited = self.acc.last_state_seq() != Some(final_seq)
+                && self
+                    .children
+                    .iter_mut()
+                    .any(|c| c.role() == Role::Plant && c.poll().is_some());
+            *plant = if braked(&self.latest) {
+                // Its own state says so (possibly the final one, after a stall).
+                PlantAtStop::Braked
+            } else if plant_dead || plant_exited {
+                PlantAtStop::Dead
+            } else {
+                PlantAtStop::Unconfirmed
+            };
+            self.log.send(LogRecord::Message {
+                tick: *tick,
+                level: Level::Error,
+                text: format!("safe stop: {reason}; {}", plant.consequence()),
+                flush: true,
+            });
         }
         for c in self.children.iter_mut() {
             let status = c.finish(Duration::from_millis(500));

@@ -104,6 +104,8 @@ fn old_effects(
                     peak_error_rad: peak,
                     pre_fault_rms_rad: pre,
                     recovery_time_s: recovery,
+                    // In-process: nobody decides deadlines.
+                    deadline_misses: None,
                 },
             }
         })

@@ -129,9 +129,21 @@ fn a_killed_controller_leads_to_safe_stop() {
         err.contains("safe stop") && err.contains("puma-controller"),
         "{err}"
     );
+    // The plant is alive: it set V = 0 and engaged its brakes, and confirmed it.
+    assert!(
+        err.contains("the plant set V = 0 and engaged its brakes"),
+        "{err}"
+    );
     let s = summary(&dir);
     assert_eq!(s["status"], "safe-stop");
     assert_eq!(s["brakes_engaged"], true);
+    assert!(
+        s["stop_reason"]
+            .as_str()
+            .unwrap()
+            .contains(": controller-kill at t = 1.000 s)"),
+        "{s}"
+    );
     let kill = s["faults"]
         .as_array()
         .unwrap()
@@ -139,8 +151,21 @@ fn a_killed_controller_leads_to_safe_stop() {
         .find(|f| f["kind"] == "controller-kill")
         .unwrap();
     assert_eq!(kill["effect"]["recovery_time_s"], "not recovered");
+    assert!(
+        kill["effect"]["deadline_misses"].as_u64().unwrap() >= 1,
+        "{kill}"
+    );
     let log = log_lines(&dir.join("run.mcap"));
-    assert!(log.iter().any(|l| l.starts_with("safe stop")), "{log:?}");
+    assert!(
+        log.iter().any(|l| l.starts_with("safe stop")
+            && l.ends_with("the plant set V = 0 and engaged its brakes")),
+        "{log:?}"
+    );
+    assert!(
+        log.iter()
+            .any(|l| l.starts_with("fault 2: the supervisor kills puma-controller (pid")),
+        "{log:?}"
+    );
     // In-process there is no controller process to kill: bad input.
     let (code, _, err) = supervisor(&[
         "run",
@@ -153,7 +178,11 @@ fn a_killed_controller_leads_to_safe_stop() {
         dir.join("x").to_str().unwrap(),
     ]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("--mode realtime or --mode lockstep"), "{err}");
+    assert!(
+        err.contains("controller-kill needs the controller to be a process")
+            && err.contains("--mode realtime or --mode lockstep"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -127,8 +127,14 @@ fn a_run_forever_ends_on_sigint_as_a_normal_stop_with_its_summary_and_recording(
     let status = child.wait().unwrap();
     let mut err = String::new();
     std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
-    assert_eq!(status.code(), Some(0), "{err}");
     let s = summary(&dir);
+    // A normal stop: 0, or 3 when the realtime recorder had to drop records (said loudly).
+    let expected = if s["log_dropped"].as_u64() == Some(0) {
+        0
+    } else {
+        3
+    };
+    assert_eq!(status.code(), Some(expected), "{err}");
     assert_eq!(s["status"], "stopped", "{s}");
     let ticks = s["ticks"].as_u64().unwrap();
     assert!(ticks >= running["ticks"].as_u64().unwrap(), "{s}");

@@ -60,6 +60,18 @@ pub enum FaultSpec {
         /// How long, ms.
         ms: f64,
     },
+    /// The supervisor kills the plant process at `at`.
+    PlantKill {
+        /// When, s.
+        at: f64,
+    },
+    /// The plant stops answering for `ms` milliseconds at `at` (it sleeps when the tick comes).
+    PlantStall {
+        /// When, s.
+        at: f64,
+        /// How long, ms.
+        ms: f64,
+    },
     /// Each voltage reaches the plant `ticks` ticks late in `[start, end)` (a transport delay
     /// in the loop: the command applied at tick k is the one computed at tick k - ticks).
     VoltageDelay {
@@ -123,7 +135,7 @@ const fn k(key: &'static str, required: bool, accepts: &'static str) -> KeyDoc {
 }
 
 /// Every kind with its keys.
-pub const KINDS: [KindDoc; 8] = [
+pub const KINDS: [KindDoc; 10] = [
     KindDoc {
         kind: "disturbance",
         what: "a disturbance torque on one joint or all, sent to the plant at run time (overlapping ones add up)",
@@ -168,6 +180,18 @@ pub const KINDS: [KindDoc; 8] = [
         what: "the controller stops answering for a while (realtime: deadline misses)",
         keys: &[k("at", true, "s, >= 0"), k("ms", true, "ms, > 0 and <= 10000")],
         example: "controller-stall:at=2,ms=30",
+    },
+    KindDoc {
+        kind: "plant-kill",
+        what: "the supervisor kills the plant process (SIGKILL): the run goes to safe stop, with nothing left to apply voltages or brakes (process modes only)",
+        keys: &[k("at", true, "s, >= 0")],
+        example: "plant-kill:at=2",
+    },
+    KindDoc {
+        kind: "plant-stall",
+        what: "the plant process stops answering for a while (realtime: deadline misses; realtime.max_consecutive_misses of them: safe stop; process modes only)",
+        keys: &[k("at", true, "s, >= 0"), k("ms", true, "ms, > 0 and <= 10000")],
+        example: "plant-stall:at=2,ms=5",
     },
     KindDoc {
         kind: "voltage-delay",
@@ -342,6 +366,13 @@ fn check_keys(kind: &KindDoc, map: &BTreeMap<String, String>) -> Result<(), Faul
     Ok(())
 }
 
+/// The `ms` of a stall (controller or plant).
+fn stall_ms(k: &Keys<'_>) -> Result<f64, FaultError> {
+    k.num("ms", None, "ms, > 0 and <= 10000", |x| {
+        x > 0.0 && x <= 10_000.0
+    })
+}
+
 fn build(kind: &str, map: &BTreeMap<String, String>, seed: u64) -> Result<FaultSpec, FaultError> {
     let doc = KINDS.iter().find(|d| d.kind == kind).ok_or_else(|| {
         err(
@@ -433,9 +464,14 @@ fn build(kind: &str, map: &BTreeMap<String, String>, seed: u64) -> Result<FaultS
         },
         "controller-stall" => FaultSpec::ControllerStall {
             at: time("at", None)?,
-            ms: k.num("ms", None, "ms, > 0 and <= 10000", |x| {
-                x > 0.0 && x <= 10_000.0
-            })?,
+            ms: stall_ms(&k)?,
+        },
+        "plant-kill" => FaultSpec::PlantKill {
+            at: time("at", None)?,
+        },
+        "plant-stall" => FaultSpec::PlantStall {
+            at: time("at", None)?,
+            ms: stall_ms(&k)?,
         },
         "voltage-delay" => {
             let ticks = k.int("ticks", None, "1..=1000")?;
@@ -495,6 +531,8 @@ impl FaultSpec {
             FaultSpec::MotorGain { .. } => "motor-gain",
             FaultSpec::ControllerKill { .. } => "controller-kill",
             FaultSpec::ControllerStall { .. } => "controller-stall",
+            FaultSpec::PlantKill { .. } => "plant-kill",
+            FaultSpec::PlantStall { .. } => "plant-stall",
             FaultSpec::VoltageDelay { .. } => "voltage-delay",
             FaultSpec::VoltageDrop { .. } => "voltage-drop",
             FaultSpec::VoltageCorrupt { .. } => "voltage-corrupt",
@@ -506,8 +544,10 @@ impl FaultSpec {
         match *self {
             FaultSpec::Disturbance(e) => (e.start_s, e.effective_end()),
             FaultSpec::Payload { at, .. } | FaultSpec::MotorGain { at, .. } => (at, f64::INFINITY),
-            FaultSpec::ControllerKill { at } => (at, f64::INFINITY),
-            FaultSpec::ControllerStall { at, ms } => (at, at + ms * 1e-3),
+            FaultSpec::ControllerKill { at } | FaultSpec::PlantKill { at } => (at, f64::INFINITY),
+            FaultSpec::ControllerStall { at, ms } | FaultSpec::PlantStall { at, ms } => {
+                (at, at + ms * 1e-3)
+            }
             FaultSpec::VoltageDelay { start, end, .. }
             | FaultSpec::VoltageDrop { start, end, .. } => (start, end),
             FaultSpec::VoltageCorrupt { at, .. } => (at, at),
@@ -579,10 +619,10 @@ impl FaultSpec {
                 m.insert("factor", format!("{factor}"));
                 m.insert("at", format!("{at}"));
             }
-            FaultSpec::ControllerKill { at } => {
+            FaultSpec::ControllerKill { at } | FaultSpec::PlantKill { at } => {
                 m.insert("at", format!("{at}"));
             }
-            FaultSpec::ControllerStall { at, ms } => {
+            FaultSpec::ControllerStall { at, ms } | FaultSpec::PlantStall { at, ms } => {
                 m.insert("at", format!("{at}"));
                 m.insert("ms", format!("{ms}"));
             }
@@ -636,6 +676,35 @@ mod tests {
             assert_eq!(f.kind(), d.kind);
         }
         assert!(describe_kinds().contains("voltage-corrupt"));
+        assert!(
+            describe_kinds().contains("plant-kill") && describe_kinds().contains("plant-stall")
+        );
+    }
+
+    #[test]
+    fn plant_faults_in_both_grammars() {
+        let f = parse_inject("plant-stall:at=1.5,ms=200", 1).unwrap();
+        assert_eq!(f, FaultSpec::PlantStall { at: 1.5, ms: 200.0 });
+        let (start, end) = f.interval();
+        assert_eq!(start, 1.5);
+        assert!((end - 1.7).abs() < 1e-12, "{end}");
+        assert_eq!(f.describe(), "plant-stall:at=1.5,ms=200");
+        let f = parse_inject("plant-kill:at=2", 1).unwrap();
+        assert_eq!(f, FaultSpec::PlantKill { at: 2.0 });
+        assert_eq!(f.interval(), (2.0, f64::INFINITY));
+        let table: BTreeMap<String, String> = [("kind", "plant-stall"), ("at", "1"), ("ms", "5")]
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
+        assert_eq!(
+            parse_table(&table, 1).unwrap(),
+            FaultSpec::PlantStall { at: 1.0, ms: 5.0 }
+        );
+        let mut bad = table.clone();
+        bad.insert("mass".into(), "2".into());
+        let e = parse_table(&bad, 1).unwrap_err();
+        assert_eq!(e.key, "mass");
+        assert!(e.message.contains("accepted: at, ms"), "{e}");
     }
 
     #[test]
@@ -693,6 +762,24 @@ mod tests {
             ("payload:mass=-1", "mass", "> 0"),
             ("voltage-delay:ticks=0", "ticks", "1..=1000"),
             ("controller-kill:at=1,at=2", "at", "given twice"),
+            ("plant-kill", "-", "KIND:key=value"),
+            ("plant-kill:", "at", "missing; accepted: s, >= 0"),
+            ("plant-kill:at=-1", "at", "out of range; accepted: s, >= 0"),
+            (
+                "plant-kill:at=1,ms=5",
+                "ms",
+                "unknown key for plant-kill; accepted: at",
+            ),
+            (
+                "plant-stall:at=1",
+                "ms",
+                "missing; accepted: ms, > 0 and <= 10000",
+            ),
+            ("plant-stall:ms=5", "at", "missing"),
+            ("plant-stall:at=1,ms=0", "ms", "out of range"),
+            ("plant-stall:at=1,ms=20000", "ms", "<= 10000"),
+            ("plant-stall:at=1,ms=soon", "ms", "not a number"),
+            ("plant-stall:at=1,ms=5,joint=2", "joint", "accepted: at, ms"),
         ];
         for (text, key, needle) in cases {
             let e = parse_inject(text, 1).expect_err(text);

@@ -17,6 +17,7 @@ pub mod alloc_counter;
 pub mod child;
 pub mod clock;
 pub mod faults;
+pub mod ipc_root;
 pub mod messages;
 pub mod node;
 pub mod rt;

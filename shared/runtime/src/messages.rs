@@ -373,10 +373,25 @@ pub enum PlantFaultKind {
     Payload = 0,
     /// Joint `joint`'s motor keeps `factor` of its gain.
     MotorGain = 1,
+    /// The plant process stops answering for `stall_ms` ms when tick `at_tick` comes (a stack
+    /// fault, not a change of the physics: the in-process plant ignores it).
+    Stall = 2,
+}
+
+impl PlantFaultKind {
+    /// Decode a wire value.
+    pub fn from_wire(v: u32) -> Option<Self> {
+        match v {
+            0 => Some(Self::Payload),
+            1 => Some(Self::MotorGain),
+            2 => Some(Self::Stall),
+            _ => None,
+        }
+    }
 }
 
 /// Supervisor -> plant: a change of the plant's parameters from tick `at_tick` on (plant only;
-/// the controller keeps its nominal model).
+/// the controller keeps its nominal model), or a stall of the plant process at `at_tick`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("puma::PlantFault")]
 #[repr(C)]
@@ -397,6 +412,8 @@ pub struct PlantFault {
     pub inertia: f64,
     /// Remaining share of the motor gain.
     pub factor: f64,
+    /// How long the plant does not answer, ms (stall; 0 otherwise).
+    pub stall_ms: f64,
 }
 
 /// What a [`ControllerFault`] makes the controller do (stack faults driven by the supervisor).
@@ -482,7 +499,7 @@ mod tests {
             8 + 4 + 4 + 3 * 8 + 3 * 48 + 24
         );
         assert_eq!(core::mem::size_of::<State>(), 10 * 8 + 4 * 4 + 5 * 48);
-        assert_eq!(core::mem::size_of::<PlantFault>(), 8 + 4 + 4 + 8 + 4 * 8);
+        assert_eq!(core::mem::size_of::<PlantFault>(), 8 + 4 + 4 + 8 + 5 * 8);
         assert_eq!(core::mem::size_of::<Voltage>(), 4 * 8 + 4 * 4 + 4 * 48 + 8);
     }
 

@@ -215,7 +215,7 @@ pub fn run<N: ReactiveNode>(
         args.parent_pid,
         Duration::from_millis(args.watchdog_ms),
     );
-    let topo = Topology::new(&args.run_id);
+    let topo = Topology::new(&args.run_id).joining();
     let timeout = Duration::from_millis(args.connect_timeout_ms);
     let node = topo.node(N::ROLE)?;
     let ports = open_ports::<N>(&topo, &node, timeout)?;

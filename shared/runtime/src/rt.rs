@@ -258,6 +258,50 @@ impl RtPlan {
     }
 }
 
+impl RtPlan {
+    /// The plan of a run without deadlines (lock-step): it must never take the machine from a
+    /// realtime run beside it. Unless the command line asks otherwise (`overrides`): no
+    /// SCHED_FIFO, no PM QoS, and every process pinned to the first of the `cores` cores that
+    /// the scenario's realtime loop does not use (unpinned if there is none). mlockall and the
+    /// timer slack are the scenario's: they take nothing from anyone.
+    pub fn without_deadline(s: &Scenario, o: &RtOverrides, cores: usize) -> Self {
+        let r = &s.realtime;
+        let control = [r.core_supervisor, r.core_plant, r.core_controller];
+        let off_control = (0..cores).find(|c| !control.contains(c));
+        let fifo = o.sched_fifo.unwrap_or(false);
+        let mlock = o.mlockall.unwrap_or(r.mlockall);
+        let slack = o.timer_slack.unwrap_or(r.timer_slack);
+        let pm_qos = o.pm_qos.unwrap_or(false);
+        let req = |prio: i32, core: usize, qos: bool| RtRequest {
+            fifo_priority: fifo.then_some(prio),
+            core: match o.pin {
+                Some(true) => Some(core),
+                Some(false) => None,
+                None => off_control,
+            },
+            mlockall: mlock,
+            timer_slack: slack,
+            pm_qos: qos,
+        };
+        RtPlan {
+            supervisor: req(r.priority_supervisor, r.core_supervisor, pm_qos),
+            plant: req(r.priority_plant, r.core_plant, false),
+            controller: req(r.priority_controller, r.core_controller, false),
+        }
+    }
+}
+
+/// Pin the calling thread (and the threads it starts later) to the first core the scenario's
+/// realtime loop does not use, as a run without deadlines does (in-process); the core, or `None`
+/// if there is no such core or pinning was refused.
+pub fn pin_off_control_cores(s: &Scenario) -> Option<usize> {
+    let r = &s.realtime;
+    let control = [r.core_supervisor, r.core_plant, r.core_controller];
+    let cores = core_affinity::get_core_ids()?;
+    let core = cores.into_iter().find(|c| !control.contains(&c.id))?;
+    core_affinity::set_for_current(core).then_some(core.id)
+}
+
 /// Command-line overrides of the scenario's RT knobs (`None`: the scenario's value).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct RtOverrides {
@@ -289,6 +333,32 @@ impl RtOverrides {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn runs_without_deadline_stay_off_the_control_core_and_take_no_priority() {
+        let s = Scenario::from_toml(
+            "duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n",
+            std::path::Path::new("t.toml"),
+        )
+        .unwrap();
+        let p = RtPlan::without_deadline(&s, &RtOverrides::default(), 2);
+        for r in [p.supervisor, p.plant, p.controller] {
+            assert_eq!(r.fifo_priority, None);
+            assert_eq!(r.core, Some(0));
+            assert!(!r.pm_qos);
+        }
+        // Every core is a control core: nowhere else to go, so unpinned.
+        let mut busy = s.clone();
+        busy.realtime.core_supervisor = 0;
+        let one = RtPlan::without_deadline(&busy, &RtOverrides::default(), 2);
+        assert_eq!(one.plant.core, None);
+        // Asked for explicitly, it is granted.
+        let asked = RtPlan::without_deadline(&s, &RtOverrides::all(true), 2);
+        assert_eq!(asked, RtPlan::from_scenario(&s, &RtOverrides::all(true)));
+        let realtime = RtPlan::from_scenario(&s, &RtOverrides::default());
+        assert!(realtime.plant.fifo_priority.is_some());
+        assert_eq!(realtime.plant.core, Some(s.realtime.core_plant));
+    }
 
     #[test]
     fn granted_bits_round_trip() {

@@ -3,18 +3,24 @@
 //!
 //! | service | payload | publisher -> subscribers |
 //! |---|---|---|
-//! | `puma/<run>/tick` | [`Tick`] | supervisor -> plant, controller, logger |
-//! | `puma/<run>/state` | [`State`] | plant -> controller, supervisor, logger |
-//! | `puma/<run>/voltage` | [`Voltage`] | controller -> plant, supervisor, logger |
-//! | `puma/<run>/disturbance` | [`DisturbanceCommand`] | supervisor -> plant, logger |
+//! | `puma/<run>/tick` | [`Tick`] | supervisor -> plant, controller |
+//! | `puma/<run>/state` | [`State`] | plant -> controller, supervisor |
+//! | `puma/<run>/voltage` | [`Voltage`] | controller -> plant, supervisor |
+//! | `puma/<run>/disturbance` | [`DisturbanceCommand`] | supervisor -> plant |
 //! | `puma/<run>/plant-fault` | [`PlantFault`] | supervisor -> plant |
 //! | `puma/<run>/controller-fault` | [`ControllerFault`] | supervisor -> controller |
 //! | `puma/<run>/plant/wake` (event) | | supervisor, controller -> plant |
 //! | `puma/<run>/controller/wake` (event) | | plant, supervisor -> controller |
 //! | `puma/<run>/supervisor/wake` (event) | | controller, plant -> supervisor |
 //!
-//! One project prefix (`puma_`) for every run, so start-up cleanup sees nodes of killed runs;
-//! the per-run id goes into the service and node names, so two runs never see each other.
+//! (The recorder is fed by the supervisor's loop, not by services of its own.) Every service
+//! admits exactly the publishers, subscribers, notifiers, listeners and nodes of this table
+//! ([`ServiceLimits`]), so no other process, of this user or another, can publish a tick or a
+//! voltage into a running stack: a second one is refused by iceoryx2.
+//!
+//! One project prefix (`puma_` and the uid) for every run of a user, in that user's own
+//! iceoryx2 root ([`crate::ipc_root`]), so start-up cleanup sees the nodes of the user's killed
+//! runs; the per-run id goes into the service and node names, so two runs never see each other.
 //!
 //! Other users of the same plumbing (the IPC benchmark of `puma-bench`) build their topology
 //! with [`Topology::builder`]: their own file-name prefix and service namespace, and services of
@@ -47,10 +53,13 @@ pub enum TopologyError {
     /// A name is not valid for iceoryx2.
     #[error("invalid iceoryx2 name {0:?}")]
     Name(String),
+    /// The user's iceoryx2 root cannot be used.
+    #[error(transparent)]
+    Root(#[from] crate::ipc_root::RootError),
     /// iceoryx2 refused.
-    #[error("iceoryx2: {what}: {detail}")]
+    #[error("iceoryx2: {what}: {detail}{}", hint_text(.what, .detail))]
     Iceoryx {
-        /// The operation.
+        /// The operation (names the node or service).
         what: String,
         /// The error.
         detail: String,
@@ -66,6 +75,62 @@ impl TopologyError {
             detail: format!("{e:?}"),
         }
     }
+
+    /// What probably caused an iceoryx2 error and how to fix it (`None` for other errors).
+    pub fn hint(&self) -> Option<String> {
+        match self {
+            TopologyError::Iceoryx { what, detail } => hint(what, detail),
+            _ => None,
+        }
+    }
+}
+
+fn hint_text(what: &str, detail: &str) -> String {
+    hint(what, detail)
+        .map(|h| format!(" ({h})"))
+        .unwrap_or_default()
+}
+
+/// The likely cause and fix of iceoryx2 error `detail` (its `Debug` text) in operation `what`.
+fn hint(what: &str, detail: &str) -> Option<String> {
+    let root = crate::ipc_root::root_candidate();
+    let root = root.display();
+    let uid = crate::ipc_root::uid();
+    let shm = format!("/dev/shm/{}{uid}_*", String::from_utf8_lossy(PREFIX));
+    let has = |k: &str| detail.contains(k);
+    let h = if has("ExceedsMax") || has("DoesNotSupportRequestedAmountOf") {
+        "the service admits only the processes of its run, and they are all there: a second \
+         plant or controller was started for this run, or a stray process tried to join it"
+            .to_string()
+    } else if has("InsufficientPermissions") {
+        format!(
+            "a file of it is not yours: the iceoryx2 root {root} and {shm} must belong to you \
+             (uid {uid}); another user's files are never opened, so check PUMA_IPC_ROOT"
+        )
+    } else if has("Incompatible") || has("VersionMismatch") || has("InvalidTypeDefinition") {
+        "the processes come from different builds of puma-rt: rebuild the workspace \
+         (cargo build --release) and start every process from the same target directory"
+            .to_string()
+    } else if has("DoesNotExist") {
+        "nothing created it: the supervisor of this run id is not running (or has ended); \
+         check the run id it printed"
+            .to_string()
+    } else if has("IsMarkedForDestruction") || has("HangsInCreation") || has("Corrupted") {
+        format!(
+            "a killed run left it half made or half removed; the next run's start-up cleanup \
+             removes it, so run again (or, with no run of yours going, remove {root} and {shm})"
+        )
+    } else if has("InternalError") || has("InternalFailure") || has("UnableToCreate") {
+        format!(
+            "check that the iceoryx2 root {root} is yours and writable and that /dev/shm has \
+             room (df -h /dev/shm); with no run of yours going, removing {root} and {shm} \
+             starts afresh"
+        )
+    } else {
+        return None;
+    };
+    let _ = what;
+    Some(h)
 }
 
 fn ice<E: core::fmt::Debug, W: Into<String>>(what: W) -> impl FnOnce(E) -> TopologyError {
@@ -77,20 +142,97 @@ fn file_name(prefix: &[u8]) -> Result<FileName, TopologyError> {
         .map_err(|_| TopologyError::Name(String::from_utf8_lossy(prefix).into_owned()))
 }
 
-fn config_of(prefix: &FileName) -> Config {
-    let mut cfg = Config::global_config().clone();
-    cfg.global.prefix = *prefix;
-    cfg
+/// iceoryx2 makes its node counter (`/dev/shm/<prefix>..._node.<version>.global_mgmt`, 16
+/// bytes) readable and writable by everyone, for users sharing a prefix. A prefix here is one
+/// user's own, so it is made owner-only like every other file of a run.
+fn restrict_global_segment(prefix: &FileName) {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    let prefix = prefix.as_bytes();
+    for entry in dir.flatten() {
+        let name = entry.file_name();
+        let name = name.as_encoded_bytes();
+        if !name.starts_with(prefix) || !name.ends_with(b".global_mgmt") {
+            continue;
+        }
+        let Ok(meta) = entry.metadata() else { continue };
+        if meta.uid() == crate::ipc_root::uid() && meta.mode() & 0o077 != 0 {
+            let _ = std::fs::set_permissions(entry.path(), std::fs::Permissions::from_mode(0o600));
+        }
+    }
 }
 
-/// The project's iceoryx2 configuration (prefix [`PREFIX`]).
-pub fn config() -> Config {
-    config_with_prefix(PREFIX).expect("valid prefix")
+/// `prefix` followed by the user id and `_` (`puma_0_` for root): the names of a user's
+/// shared-memory files never meet another user's.
+fn user_prefix(prefix: &FileName) -> Result<FileName, TopologyError> {
+    let mut p = prefix.as_bytes().to_vec();
+    p.extend_from_slice(format!("{}_", crate::ipc_root::uid()).as_bytes());
+    file_name(&p)
 }
 
-/// iceoryx2's global configuration with file-name prefix `prefix` (e.g. `b"pumabench_"`).
+fn config_of(prefix: &FileName) -> Result<Config, TopologyError> {
+    let root = crate::ipc_root::user_root()?;
+    let text = root.to_string_lossy();
+    let path = iceoryx2::prelude::Path::new(text.as_bytes()).map_err(|_| {
+        TopologyError::Root(crate::ipc_root::RootError {
+            path: root.to_path_buf(),
+            problem: "is not a path iceoryx2 accepts".into(),
+            fix: format!(
+                "set {} to a short absolute path of plain characters",
+                crate::ipc_root::ROOT_ENV
+            ),
+        })
+    })?;
+    let mut cfg = Config::default();
+    cfg.global.set_root_path(&path);
+    // Dead nodes are cleaned by the supervisor alone, at its start and when a peer dies
+    // ([`scan_dead_nodes`]), never as a side effect of creating, opening or dropping: a
+    // process killed in the middle of iceoryx2's cleanup of another node leaves that node
+    // "being cleaned" for good, and with the whole group killed at once (plant and controller
+    // seeing the supervisor die first) that happened (measured).
+    cfg.global.node.cleanup_dead_nodes_on_creation = false;
+    cfg.global.node.cleanup_dead_nodes_on_destruction = false;
+    cfg.global.service.cleanup_dead_nodes_on_open = false;
+    let mut project = cfg.clone();
+    project.global.prefix = user_prefix(&file_name(PREFIX)?)?;
+    install_global(root, &project);
+    cfg.global.prefix = user_prefix(prefix)?;
+    Ok(cfg)
+}
+
+/// Make `cfg` (the project's, in the user's root) iceoryx2's global configuration too: where
+/// iceoryx2 cannot tell which configuration a resource belongs to (the cleanup of a dead node
+/// whose details are gone), it falls back to the global one, and that must look in the user's
+/// root with the user's prefix, not in `/tmp/iceoryx2/` with `iox2_`. iceoryx2 takes a global
+/// configuration only from a file: `iceoryx2.toml` in the root.
+fn install_global(root: &std::path::Path, cfg: &Config) {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let Ok(text) = toml::to_string(cfg) else {
+            return;
+        };
+        let file = root.join(format!("iceoryx2-{}.toml", std::process::id()));
+        if std::fs::write(&file, text).is_ok() {
+            if let Ok(path) = FilePath::new(file.to_string_lossy().as_bytes()) {
+                let _ = Config::setup_global_config_from_file(&path);
+            }
+            let _ = std::fs::remove_file(&file);
+        }
+    });
+}
+
+/// The project's iceoryx2 configuration: prefix [`PREFIX`] and the uid, in the user's own
+/// root ([`crate::ipc_root::user_root`]).
+pub fn config() -> Result<Config, TopologyError> {
+    config_with_prefix(PREFIX)
+}
+
+/// iceoryx2's configuration with file-name prefix `prefix` (e.g. `b"pumabench_"`) and the uid,
+/// in the user's own root.
 pub fn config_with_prefix(prefix: &[u8]) -> Result<Config, TopologyError> {
-    Ok(config_of(&file_name(prefix)?))
+    config_of(&file_name(prefix)?)
 }
 
 /// Quiet iceoryx2's own logger (its errors reach us as `Result`s).
@@ -146,6 +288,8 @@ pub struct Topology {
     prefix: FileName,
     namespace: String,
     run_id: String,
+    /// Open the role services, never create them ([`Topology::joining`]).
+    join_only: bool,
 }
 
 /// Builds a [`Topology`] with another prefix or namespace than the project's (iceoryx2 style:
@@ -183,6 +327,7 @@ impl TopologyBuilder {
             prefix: file_name(&self.prefix)?,
             namespace: self.namespace,
             run_id: self.run_id.unwrap_or_else(Topology::fresh_run_id),
+            join_only: false,
         };
         topo.service_name("x")?;
         Ok(topo)
@@ -230,16 +375,64 @@ pub struct PubSubSpec {
 }
 
 impl PubSubSpec {
-    /// The services of a run's roles (`tick`, `state`, ...).
+    /// The properties every service of a run's roles shares; the counts are each service's own
+    /// ([`ServiceLimits`]).
     pub const ROLE: PubSubSpec = PubSubSpec {
-        max_publishers: 2,
-        max_subscribers: 4,
-        max_nodes: 8,
+        max_publishers: 1,
+        max_subscribers: 2,
+        max_nodes: 3,
         history_size: 1,
         subscriber_max_buffer_size: MAX_BUFFER,
         subscriber_max_borrowed_samples: 2,
         safe_overflow: true,
     };
+
+    /// [`PubSubSpec::ROLE`] admitting exactly the ports and nodes of `limits`.
+    pub const fn role(limits: ServiceLimits) -> PubSubSpec {
+        PubSubSpec {
+            max_publishers: limits.writers,
+            max_subscribers: limits.readers,
+            max_nodes: limits.nodes,
+            ..PubSubSpec::ROLE
+        }
+    }
+}
+
+/// Who may use a service of a run: publishers (notifiers), subscribers (listeners) and the nodes
+/// that open it — exactly the processes of the table in the module documentation, no more.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ServiceLimits {
+    /// Publishers, or notifiers of an event.
+    pub writers: usize,
+    /// Subscribers, or listeners of an event.
+    pub readers: usize,
+    /// Nodes that open the service (each process of the run has one).
+    pub nodes: usize,
+}
+
+impl ServiceLimits {
+    const fn of(writers: usize, readers: usize, nodes: usize) -> Self {
+        ServiceLimits {
+            writers,
+            readers,
+            nodes,
+        }
+    }
+
+    /// `tick`: the supervisor publishes; plant and controller read.
+    pub const TICK: Self = Self::of(1, 2, 3);
+    /// `state`: the plant publishes; controller and supervisor read.
+    pub const STATE: Self = Self::of(1, 2, 3);
+    /// `voltage`: the controller publishes; plant and supervisor read.
+    pub const VOLTAGE: Self = Self::of(1, 2, 3);
+    /// `disturbance`: supervisor to plant.
+    pub const DISTURBANCE: Self = Self::of(1, 1, 2);
+    /// `plant-fault`: supervisor to plant.
+    pub const PLANT_FAULT: Self = Self::of(1, 1, 2);
+    /// `controller-fault`: supervisor to controller.
+    pub const CONTROLLER_FAULT: Self = Self::of(1, 1, 2);
+    /// A wake-up: the two other processes notify, its owner listens; all three open it.
+    pub const WAKE: Self = Self::of(2, 1, 3);
 }
 
 /// The properties of an event service.
@@ -256,14 +449,14 @@ pub struct EventSpec {
 }
 
 impl EventSpec {
-    /// The wake-up events of a run's roles.
+    /// The wake-up events of a run's roles ([`ServiceLimits::WAKE`]).
     pub const WAKE: EventSpec = EventSpec {
         // Only the default event id is used; a small id range keeps every wake-up from
         // scanning 256 counters (measured: ~2 us less per wake on this VM).
         event_id_max_value: Some(1),
-        max_notifiers: 8,
-        max_listeners: 2,
-        max_nodes: 8,
+        max_notifiers: ServiceLimits::WAKE.writers,
+        max_listeners: ServiceLimits::WAKE.readers,
+        max_nodes: ServiceLimits::WAKE.nodes,
     };
 }
 
@@ -286,6 +479,24 @@ impl Topology {
             prefix: file_name(PREFIX).expect("valid prefix"),
             namespace: NAMESPACE.to_string(),
             run_id: run_id.to_string(),
+            join_only: false,
+        }
+    }
+
+    /// This topology for a process that joins a run (plant, controller): it opens the role
+    /// services the supervisor created and never creates one, so a process started for a run
+    /// that does not exist (a wrong run id, another user's root) fails instead of waiting in a
+    /// run of its own.
+    pub fn joining(mut self) -> Self {
+        self.join_only = true;
+        self
+    }
+
+    fn role_access(&self) -> Access {
+        if self.join_only {
+            Access::Open
+        } else {
+            Access::OpenOrCreate
         }
     }
 
@@ -298,8 +509,8 @@ impl Topology {
         }
     }
 
-    /// The iceoryx2 configuration of this topology (its prefix).
-    pub fn config(&self) -> Config {
+    /// The iceoryx2 configuration of this topology (its prefix and the uid, the user's root).
+    pub fn config(&self) -> Result<Config, TopologyError> {
         config_of(&self.prefix)
     }
 
@@ -334,12 +545,18 @@ impl Topology {
 
     fn create_node(&self, name: String) -> Result<Node<Ipc>, TopologyError> {
         let node_name = NodeName::new(&name).map_err(|_| TopologyError::Name(name.clone()))?;
-        NodeBuilder::new()
+        let cfg = self.config()?;
+        let node = NodeBuilder::new()
             .name(&node_name)
-            .config(&self.config())
+            .config(&cfg)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
-            .map_err(ice(format!("creating node {name}")))
+            .map_err(ice(format!(
+                "creating node {name} (iceoryx2 root {})",
+                cfg.global.root_path()
+            )))?;
+        restrict_global_segment(&cfg.global.prefix);
+        Ok(node)
     }
 
     fn service_name(&self, suffix: &str) -> Result<ServiceName, TopologyError> {
@@ -351,12 +568,13 @@ impl Topology {
         &self,
         node: &Node<Ipc>,
         suffix: &str,
+        limits: ServiceLimits,
     ) -> Result<PubSub<T>, TopologyError> {
-        self.pubsub_service(node, suffix, &PubSubSpec::ROLE, Access::OpenOrCreate)
+        self.pubsub_service(node, suffix, &PubSubSpec::role(limits), self.role_access())
     }
 
     /// The publish-subscribe service `<namespace>/<run>/<suffix>` of payload `T` with the
-    /// properties `spec` (the role services: [`PubSubSpec::ROLE`], [`Access::OpenOrCreate`]).
+    /// properties `spec` (the role services: [`PubSubSpec::role`], [`Access::OpenOrCreate`]).
     pub fn pubsub_service<T: core::fmt::Debug + ZeroCopySend + 'static>(
         &self,
         node: &Node<Ipc>,
@@ -412,17 +630,17 @@ impl Topology {
 
     /// `tick`.
     pub fn tick(&self, node: &Node<Ipc>) -> Result<PubSub<Tick>, TopologyError> {
-        self.pubsub(node, "tick")
+        self.pubsub(node, "tick", ServiceLimits::TICK)
     }
 
     /// `state`.
     pub fn state(&self, node: &Node<Ipc>) -> Result<PubSub<State>, TopologyError> {
-        self.pubsub(node, "state")
+        self.pubsub(node, "state", ServiceLimits::STATE)
     }
 
     /// `voltage`.
     pub fn voltage(&self, node: &Node<Ipc>) -> Result<PubSub<Voltage>, TopologyError> {
-        self.pubsub(node, "voltage")
+        self.pubsub(node, "voltage", ServiceLimits::VOLTAGE)
     }
 
     /// `disturbance`.
@@ -430,12 +648,12 @@ impl Topology {
         &self,
         node: &Node<Ipc>,
     ) -> Result<PubSub<DisturbanceCommand>, TopologyError> {
-        self.pubsub(node, "disturbance")
+        self.pubsub(node, "disturbance", ServiceLimits::DISTURBANCE)
     }
 
     /// `plant-fault`.
     pub fn plant_fault(&self, node: &Node<Ipc>) -> Result<PubSub<PlantFault>, TopologyError> {
-        self.pubsub(node, "plant-fault")
+        self.pubsub(node, "plant-fault", ServiceLimits::PLANT_FAULT)
     }
 
     /// `controller-fault`.
@@ -443,7 +661,7 @@ impl Topology {
         &self,
         node: &Node<Ipc>,
     ) -> Result<PubSub<ControllerFault>, TopologyError> {
-        self.pubsub(node, "controller-fault")
+        self.pubsub(node, "controller-fault", ServiceLimits::CONTROLLER_FAULT)
     }
 
     /// The wake-up event of `who`.
@@ -453,7 +671,7 @@ impl Topology {
             Wake::Controller => "controller/wake",
             Wake::Supervisor => "supervisor/wake",
         };
-        self.event_service(node, suffix, &EventSpec::WAKE, Access::OpenOrCreate)
+        self.event_service(node, suffix, &EventSpec::WAKE, self.role_access())
     }
 
     /// A subscriber with `buffer` slots (RT readers: [`RT_BUFFER`]; the logger: [`MAX_BUFFER`]).
@@ -532,7 +750,11 @@ pub struct DeadNode {
 /// iceoryx2's dead-node scan over the project prefix: report every dead node and remove its
 /// stale resources (iceoryx2's own cleanup; nothing is deleted by hand).
 pub fn scan_dead_nodes() -> Vec<DeadNode> {
-    scan_dead_nodes_with(&config())
+    // Without a usable root there is nothing of the user's to scan; creating the node reports
+    // the root's problem.
+    config()
+        .map(|c| scan_dead_nodes_with(&c))
+        .unwrap_or_default()
 }
 
 /// [`scan_dead_nodes`] over the prefix of `cfg` (e.g. [`Topology::config`] of a topology with
@@ -543,12 +765,34 @@ pub fn scan_dead_nodes_with(cfg: &Config) -> Vec<DeadNode> {
     let _ = Node::<Ipc>::list(cfg, |state| {
         if let NodeState::Dead(view) = state {
             let name = view.details().as_ref().map(|d| d.name().to_string());
-            let _ = view.try_remove_stale_resources();
+            let id = view.id().value();
+            match view.try_remove_stale_resources() {
+                Err(iceoryx2::node::NodeCleanupFailure::AnotherInstanceIsCleaningUpTheNode) => {}
+                _ => remove_dead_node_files(cfg, id),
+            }
             dead.push(DeadNode { name });
         }
         CallbackProgression::Continue
     });
     dead
+}
+
+/// What iceoryx2's cleanup leaves of a dead node it could not clean completely (a process
+/// killed while it opened its first services leaves a node whose details are gone, which
+/// iceoryx2 then reports as dead forever): its directory and monitor files. Only for a node
+/// iceoryx2 reported dead, i.e. whose process no longer holds its monitor lock.
+fn remove_dead_node_files(cfg: &Config, id: u128) {
+    let dir = std::path::PathBuf::from(cfg.global.node_dir().to_string());
+    let id = id.to_string();
+    let _ = std::fs::remove_dir_all(dir.join(&id));
+    let monitor = format!(
+        "{}{id}{}",
+        String::from_utf8_lossy(cfg.global.prefix.as_bytes()),
+        String::from_utf8_lossy(cfg.global.node.monitor_suffix.as_bytes())
+    );
+    for suffix in ["", "_context", "_owner_lock"] {
+        let _ = std::fs::remove_file(dir.join(format!("{monitor}{suffix}")));
+    }
 }
 
 /// Drain a subscriber to empty, calling `f` with each sample (copied). A receive error (e.g. the
@@ -578,7 +822,10 @@ mod tests {
         quiet_iceoryx_logs();
         let b = Topology::builder().run_id("1-a").create().unwrap();
         assert_eq!(b, Topology::new("1-a"));
-        assert_eq!(b.config().global.prefix, config().global.prefix);
+        assert_eq!(
+            b.config().unwrap().global.prefix,
+            config().unwrap().global.prefix
+        );
         assert_eq!(b.service_name("tick").unwrap().as_str(), "puma/1-a/tick");
         assert_eq!(b.node_name(Role::Plant), "puma-plant/1-a");
         assert!(!Topology::builder().create().unwrap().run_id().is_empty());
@@ -595,10 +842,13 @@ mod tests {
             .unwrap();
         assert_eq!(t.run_id(), "7");
         assert_eq!(
-            t.config().global.prefix,
+            t.config().unwrap().global.prefix,
             config_with_prefix(b"pumabench_").unwrap().global.prefix
         );
-        assert_ne!(t.config().global.prefix, config().global.prefix);
+        assert_ne!(
+            t.config().unwrap().global.prefix,
+            config().unwrap().global.prefix
+        );
         assert_eq!(
             t.service_name("ping").unwrap().as_str(),
             "pumabench/ipc/7/ping"
@@ -637,7 +887,7 @@ mod tests {
             .run_id(&Topology::fresh_run_id())
             .create()
             .unwrap();
-        let _ = scan_dead_nodes_with(&t.config());
+        let _ = scan_dead_nodes_with(&t.config().unwrap());
         let node = t.named_node("pumatest-creator").unwrap();
         let spec = PubSubSpec {
             max_publishers: 1,
