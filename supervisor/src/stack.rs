@@ -311,7 +311,16 @@ fn run_here(
         pm_qos: req.pm_qos,
         // A stall fault (of either child) must not look like a hung supervisor to the other
         // child: a stalled plant wakes nobody, so the controller sees no tick either.
-        watchdog_ms: 2 * schedule.longest_stall_ms().ceil() as u64 + 1000,
+        // In lock-step the loop waits for the recorder (a lossless recording), and a write can
+        // stall for a second or more when the kernel throttles dirty pages (seen in CI): no
+        // deadline there, so the watchdog only catches a supervisor that really hangs (a dead
+        // one is caught at once by the parent check).
+        watchdog_ms: 2 * schedule.longest_stall_ms().ceil() as u64
+            + if cfg.mode == ProcessMode::Lockstep {
+                LOCKSTEP_WATCHDOG_MS
+            } else {
+                1000
+            },
         parent_pid: Some(std::process::id()),
         connect_timeout_ms: cfg.connect_timeout.as_millis() as u64,
     };
@@ -573,6 +582,9 @@ const DEAD_CONTROLLER: u32 = 2;
 /// iceoryx2's dead-node scan on a thread of its own (an ordinary thread, born before the loop
 /// takes its real-time knobs): the loop asks for a scan during a miss streak and reads the
 /// result from an atomic, so the scan's allocations and file-system walk stay off the loop.
+/// The children's watchdog in lock-step, ms (realtime: 1000).
+const LOCKSTEP_WATCHDOG_MS: u64 = 30_000;
+
 struct DeadNodeWatch {
     request: Arc<std::sync::atomic::AtomicBool>,
     found: Arc<std::sync::atomic::AtomicU32>,
