@@ -962,6 +962,12 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
                 }
                 if woke == 0 {
                     silent += 1;
+                    // A lock-step chain that fell silent is woken again: seen stuck (about 1 in
+                    // 2 runs of 600 s with plant and controller at SCHED_OTHER on one core)
+                    // although the tick was out; a spare wake-up only makes a process drain
+                    // its inputs, so the run stays bit for bit the same.
+                    let _ = self.ports.wake_plant.notify();
+                    let _ = self.ports.wake_controller.notify();
                     if let Some(o) = self.check(k, silent) {
                         return Ok(Some(o));
                     }
