@@ -265,38 +265,37 @@ impl RtPlan {
     /// the scenario's realtime loop does not use (unpinned if there is none). mlockall and the
     /// timer slack are the scenario's: they take nothing from anyone.
     pub fn without_deadline(s: &Scenario, o: &RtOverrides, cores: usize) -> Self {
-        let r = &s.realtime;
-        let control = [r.core_supervisor, r.core_plant, r.core_controller];
-        let off_control = (0..cores).find(|c| !control.contains(c));
-        let fifo = o.sched_fifo.unwrap_or(false);
-        let mlock = o.mlockall.unwrap_or(r.mlockall);
-        let slack = o.timer_slack.unwrap_or(r.timer_slack);
-        let pm_qos = o.pm_qos.unwrap_or(false);
-        let req = |prio: i32, core: usize, qos: bool| RtRequest {
-            fifo_priority: fifo.then_some(prio),
-            core: match o.pin {
-                Some(true) => Some(core),
-                Some(false) => None,
-                None => off_control,
+        let mut plan = RtPlan::from_scenario(
+            s,
+            &RtOverrides {
+                sched_fifo: Some(o.sched_fifo.unwrap_or(false)),
+                pm_qos: Some(o.pm_qos.unwrap_or(false)),
+                pin: Some(o.pin.unwrap_or(false)),
+                ..*o
             },
-            mlockall: mlock,
-            timer_slack: slack,
-            pm_qos: qos,
-        };
-        RtPlan {
-            supervisor: req(r.priority_supervisor, r.core_supervisor, pm_qos),
-            plant: req(r.priority_plant, r.core_plant, false),
-            controller: req(r.priority_controller, r.core_controller, false),
+        );
+        if o.pin.is_none() {
+            let control = control_cores(s);
+            let off_control = (0..cores).find(|c| !control.contains(c));
+            for r in [&mut plan.supervisor, &mut plan.plant, &mut plan.controller] {
+                r.core = off_control;
+            }
         }
+        plan
     }
+}
+
+/// The cores of the scenario's realtime loop (supervisor, plant, controller).
+fn control_cores(s: &Scenario) -> [usize; 3] {
+    let r = &s.realtime;
+    [r.core_supervisor, r.core_plant, r.core_controller]
 }
 
 /// Pin the calling thread (and the threads it starts later) to the first core the scenario's
 /// realtime loop does not use, as a run without deadlines does (in-process); the core, or `None`
 /// if there is no such core or pinning was refused.
 pub fn pin_off_control_cores(s: &Scenario) -> Option<usize> {
-    let r = &s.realtime;
-    let control = [r.core_supervisor, r.core_plant, r.core_controller];
+    let control = control_cores(s);
     let cores = core_affinity::get_core_ids()?;
     let core = cores.into_iter().find(|c| !control.contains(&c.id))?;
     core_affinity::set_for_current(core).then_some(core.id)
