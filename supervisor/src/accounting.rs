@@ -53,6 +53,8 @@ struct Slot {
     release: u64,
     /// One of the run's ticks (not a safe-stop or shutdown tick).
     counted: bool,
+    /// How many of the run's ticks were released up to and including this one.
+    ordinal: u64,
 }
 
 const EMPTY: Slot = Slot {
@@ -63,6 +65,7 @@ const EMPTY: Slot = Slot {
     answered: false,
     release: 0,
     counted: false,
+    ordinal: 0,
 };
 
 /// Bookkeeping of one run.
@@ -107,6 +110,8 @@ pub struct Accountant {
     pub max_consecutive_misses: u32,
     /// Seq of the newest state accounted.
     last_state_seq: Option<u64>,
+    /// The ordinal (released ticks up to it) of the tick of the newest state.
+    answered_ordinal: u64,
     /// Seq of the newest tick released.
     last_released: Option<u64>,
     /// States whose seq went backwards or repeated (must stay 0).
@@ -176,6 +181,7 @@ impl Accountant {
             consecutive_misses: 0,
             max_consecutive_misses: 0,
             last_state_seq: None,
+            answered_ordinal: 0,
             last_released: None,
             reordered_states: 0,
             events: Vec::with_capacity(MAX_EVENTS),
@@ -208,6 +214,7 @@ impl Accountant {
     /// counted again.
     #[inline]
     pub fn released(&mut self, t: &Tick, release_ns: u64, counted: bool) {
+        let ordinal = self.released + u64::from(counted);
         let Some(slot) = self.claim(t.seq, release_ns) else {
             return;
         };
@@ -218,9 +225,8 @@ impl Accountant {
         slot.tick = Some(*t);
         slot.release = release_ns;
         slot.counted = counted;
-        if counted {
-            self.released += 1;
-        }
+        slot.ordinal = ordinal;
+        self.released = ordinal;
         self.last_released = self.last_released.max(Some(t.seq));
     }
 
@@ -538,6 +544,9 @@ impl Accountant {
             }
         }
         self.last_state_seq = Some(s.seq);
+        if let Some(x) = self.slot(s.seq).filter(|x| x.tick.is_some()) {
+            self.answered_ordinal = x.ordinal;
+        }
         missed
     }
 
@@ -546,8 +555,11 @@ impl Accountant {
     /// is overdue (a stalled or dead plant decides nothing). Records a missing state.
     #[inline]
     pub fn miss_streak(&mut self, due: u64) -> u32 {
-        let answered = self.last_state_seq.unwrap_or(0);
-        let overdue = due.saturating_sub(answered);
+        // Released ticks only: a skipped release is no tick the plant could answer.
+        let overdue = match self.last_released {
+            Some(last) if last == due => self.released.saturating_sub(self.answered_ordinal),
+            _ => due.saturating_sub(self.last_state_seq.unwrap_or(0)),
+        };
         if overdue > 0 {
             self.event(Event::StateMissing { seq: due });
         }
@@ -743,6 +755,30 @@ mod tests {
         // The counter really counts in this test binary.
         let (_, n) = count_allocations(|| std::hint::black_box(vec![0u8; 8]));
         assert_eq!(n, 1);
+    }
+
+    #[test]
+    fn the_overdue_streak_counts_released_ticks_not_skipped_releases() {
+        let mut a = Accountant::new(100, tally());
+        for k in 0..3u64 {
+            a.released(&tick(k), 0, true);
+            a.state(&state(k, if k == 0 { NO_SEQ } else { k - 1 }));
+        }
+        assert_eq!(a.miss_streak(2), 0);
+        // The plant stalls after state 2: tick 3 released, ticks 4 and 5 skipped, 6 and 7 released.
+        a.released(&tick(3), 0, true);
+        a.skip(4, 2);
+        a.released(&tick(6), 0, true);
+        a.released(&tick(7), 0, true);
+        assert_eq!(
+            a.miss_streak(7),
+            3,
+            "ticks 3, 6 and 7 are overdue; 4 and 5 never existed"
+        );
+        // It wakes and answers tick 7, merging 3 and 6: the decided run agrees.
+        a.state(&state(7, NO_SEQ));
+        assert_eq!(a.consecutive_misses, 3, "voltages 2 (due at 3), 3 and 6");
+        assert_eq!(a.miss_streak(7), 3);
     }
 }
 
