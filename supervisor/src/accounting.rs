@@ -261,6 +261,7 @@ impl Accountant {
                         tick,
                         state,
                         voltage: slot.voltage,
+                        withheld: slot.answered && slot.voltage.is_none(),
                     };
                     self.tally.push(&rec);
                 }

@@ -43,6 +43,14 @@ pub enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Replay a recording's ticks and plant states into a fresh controller (open loop) and
+    /// compare its commands with the recorded ones, tick by tick; writes replay.json and a
+    /// figure.
+    Replay(ReplayArgs),
+    /// Re-simulate plant and controller from a recording (lock-step, the recorded timing
+    /// pattern imposed) and compare the joint states with the recorded ones; writes resim.json
+    /// and the re-run's run.mcap.
+    Resim(ResimArgs),
     /// (internal) The plant process, started by `run`.
     #[command(name = "__plant", hide = true)]
     Plant(puma_runtime::child::ChildArgs),
@@ -228,4 +236,48 @@ pub struct CompareArgs {
     /// Shared options.
     #[command(flatten)]
     pub common: CommonArgs,
+}
+
+/// `replay`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReplayArgs {
+    /// The recording (`run.mcap` of a run, in any mode).
+    pub file: PathBuf,
+    /// Control law to replay (default: the one that ran).
+    #[arg(long, value_enum)]
+    pub controller: Option<ControllerArg>,
+    /// Override a key of the recorded configuration, e.g. `controller.ansmc.eta=10`
+    /// (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Output folder (default: `replay/` next to the file).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Skip the figure.
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+/// `resim`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ResimArgs {
+    /// The recording (`run.mcap` of a run, in any mode).
+    pub file: PathBuf,
+    /// Output folder (default: `resim/`, or `resim-ignore-timing/`, next to the file).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Drop the recorded timing pattern (misses, held voltages, skipped and merged ticks):
+    /// every voltage on time, to show what the timing cost.
+    #[arg(long)]
+    pub ignore_timing: bool,
+    /// Control law to re-run (default: the one that ran).
+    #[arg(long, value_enum)]
+    pub controller: Option<ControllerArg>,
+    /// Override a key of the recorded configuration, e.g. `controller.ansmc.eta=10`
+    /// (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Skip the figures.
+    #[arg(long)]
+    pub no_plots: bool,
 }

@@ -4,7 +4,7 @@
 use crate::faults::Schedule;
 use crate::record::{RunMeta, RunRecord, TickRecord};
 use crate::tick::make_tick;
-use puma_controller::ControllerNode;
+use puma_controller::{ControllerNode, Decision};
 use puma_model::trajectory::TrajectoryError;
 use puma_plant::{Plant, PlantError};
 use puma_runtime::scenario::{ControllerChoice, Scenario};
@@ -52,6 +52,34 @@ pub fn run_with(
     Ok(record)
 }
 
+/// The plant and the controller of a scenario, with a fault schedule's commands given before
+/// the first tick, as the processes get them during the start-up handshake.
+pub fn start(
+    scenario: &Scenario,
+    controller: ControllerChoice,
+    schedule: &Schedule,
+) -> Result<(Plant, ControllerNode), InprocessError> {
+    let mut plant = Plant::from_scenario(scenario);
+    let mut node = ControllerNode::from_scenario(scenario, Some(controller));
+    for c in &schedule.disturbances {
+        plant
+            .command_disturbance(c)
+            .map_err(|e| InprocessError::Fault(e.to_string()))?;
+    }
+    for f in &schedule.plant_faults {
+        plant.command_fault(f)?;
+    }
+    for f in &schedule.controller_faults {
+        if !node.add_fault(f) {
+            return Err(InprocessError::Fault(format!(
+                "controller fault {} rejected",
+                f.seq
+            )));
+        }
+    }
+    Ok((plant, node))
+}
+
 /// Why [`run_each`] stopped early.
 #[derive(Debug)]
 pub enum EachError<E> {
@@ -72,24 +100,7 @@ pub fn run_each<E>(
 ) -> Result<u64, EachError<E>> {
     let model = scenario.nominal_model();
     let reference = scenario.reference();
-    let mut plant = Plant::from_scenario(scenario);
-    let mut node = ControllerNode::from_scenario(scenario, Some(controller));
-    let fault = |e: String| EachError::Run(InprocessError::Fault(e));
-    for c in &schedule.disturbances {
-        plant
-            .command_disturbance(c)
-            .map_err(|e| fault(e.to_string()))?;
-    }
-    for f in &schedule.plant_faults {
-        plant
-            .command_fault(f)
-            .map_err(|e| EachError::Run(e.into()))?;
-    }
-    for f in &schedule.controller_faults {
-        if !node.add_fault(f) {
-            return Err(fault(format!("controller fault {} rejected", f.seq)));
-        }
-    }
+    let (mut plant, mut node) = start(scenario, controller, schedule).map_err(EachError::Run)?;
     let ticks = scenario.ticks();
     let mut k = 0;
     while k < ticks {
@@ -99,7 +110,8 @@ pub fn run_each<E>(
         if let Some(e) = plant.fault() {
             return Err(EachError::Run(e.into()));
         }
-        let voltage = node.on_state(&tick, &state, 0, || 0).voltage().copied();
+        let decision = node.on_state(&tick, &state, 0, || 0);
+        let voltage = decision.voltage().copied();
         if let Some(v) = &voltage {
             plant.receive_voltage(v, 0);
         }
@@ -108,6 +120,7 @@ pub fn run_each<E>(
             tick,
             state,
             voltage,
+            withheld: matches!(decision, Decision::Dropped(_)),
         })
         .map_err(EachError::Sink)?;
         if !go_on {

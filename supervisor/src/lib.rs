@@ -18,6 +18,7 @@ pub mod outcome;
 pub mod output;
 pub mod plots;
 pub mod record;
+pub mod replay;
 pub mod scenarios;
 pub mod stack;
 pub mod tally;

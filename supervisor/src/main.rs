@@ -1,5 +1,5 @@
 //! `puma-supervisor`: the command users run. Exit status: 0 success, 1 the run failed or went
-//! to safe stop, 2 bad input (a file, flag or value that cannot be used), 3 completed with an
+//! to safe stop (`replay`/`resim`: the recording was not reproduced), 2 bad input (a file, flag or value that cannot be used), 3 completed with an
 //! incomplete recording (README, "Operating it"), 128 + n when signal n stopped it.
 
 use clap::Parser;
@@ -39,6 +39,8 @@ fn main() -> ExitCode {
         Command::Info { file } => commands::info(file),
         Command::Recover { input, output } => commands::recover(input, output),
         Command::Review { file, out } => commands::review(file, out.as_deref()),
+        Command::Replay(a) => commands::replay(a),
+        Command::Resim(a) => commands::resim(a),
         Command::Plant(a) => return child(puma_plant::process::run(a), "puma-plant"),
         Command::Controller(a) => {
             return child(puma_controller::process::run(a), "puma-controller")

@@ -48,11 +48,17 @@ pub const PER_TICK_TOPICS: [&str; 5] = [
 ];
 /// Per-tick topic of process runs only.
 pub const TIMING_TOPIC: &str = "/timing";
+/// Every sample the controller published, in order of arrival (what `replay` feeds back).
+pub const VOLTAGE_TOPIC: &str = "/voltage";
+/// The version of what a recording holds for `replay` and `resim` (`run` metadata
+/// `replay_format`): `/voltage`, and `tick_mode`, `applied_voltage_seq` and `state_flags` in
+/// `/control`.
+pub const REPLAY_FORMAT: &str = "1";
 /// Every `TF_DECIMATION`-th tick gets a `/tf` message (100 Hz at 1 ms).
 pub const TF_DECIMATION: u64 = 10;
 
 /// The schemas, by name: (name, JSON text).
-pub const SCHEMAS: [(&str, &str); 7] = [
+pub const SCHEMAS: [(&str, &str); 8] = [
     (
         "foxglove.JointStates",
         include_str!("../schemas/foxglove/JointStates.json"),
@@ -72,16 +78,18 @@ pub const SCHEMAS: [(&str, &str); 7] = [
         include_str!("../schemas/puma.Disturbance.json"),
     ),
     ("puma.Timing", include_str!("../schemas/puma.Timing.json")),
+    ("puma.Voltage", include_str!("../schemas/puma.Voltage.json")),
 ];
 
 /// Topic -> schema name.
-pub const TOPIC_SCHEMAS: [(&str, &str); 8] = [
+pub const TOPIC_SCHEMAS: [(&str, &str); 9] = [
     ("/joint_states", "foxglove.JointStates"),
     ("/joint_states/desired", "foxglove.JointStates"),
     ("/control", "puma.Control"),
     ("/tracking", "puma.Tracking"),
     ("/plant/disturbance", "puma.Disturbance"),
     ("/timing", "puma.Timing"),
+    ("/voltage", "puma.Voltage"),
     ("/tf", "foxglove.FrameTransforms"),
     ("/log", "foxglove.Log"),
 ];
@@ -362,6 +370,34 @@ struct ControlMsg<'a> {
     u_eq: [f64; N_JOINTS],
     corrective: [f64; N_JOINTS],
     weight_norm: f64,
+    tick_mode: &'static str,
+    applied_voltage_seq: Option<u64>,
+    state_flags: u32,
+}
+
+/// The name of a tick mode in `/control`.
+pub fn tick_mode_name(mode: u32) -> &'static str {
+    match TickMode::from_wire(mode) {
+        Some(TickMode::Hello) => "hello",
+        Some(TickMode::Run) => "run",
+        Some(TickMode::SafeStop) => "safe-stop",
+        Some(TickMode::Shutdown) => "shutdown",
+        None => "unknown",
+    }
+}
+
+#[derive(Serialize)]
+struct VoltageMsg<'a> {
+    timestamp: Time,
+    seq: u64,
+    controller: &'a str,
+    withheld: bool,
+    v: [Option<f64>; N_JOINTS],
+    sigma: [Option<f64>; N_JOINTS],
+    u_eq: [Option<f64>; N_JOINTS],
+    corrective: [Option<f64>; N_JOINTS],
+    weight_norm: f64,
+    compute_us: f64,
 }
 
 #[derive(Serialize)]
@@ -479,6 +515,10 @@ pub struct Bundle {
     pub state: State,
     /// Voltage `k`, if it came.
     pub voltage: Option<Voltage>,
+    /// The controller's first sample for tick `k` (a voltage, or a withheld one's marker), on
+    /// `/voltage` right before the tick's other messages; `None`: none came in time for the
+    /// bundle (a late one is written when it comes).
+    pub sample: Option<Voltage>,
     /// Timing (process runs).
     pub timing: Option<TimingRow>,
 }
@@ -698,6 +738,9 @@ impl<W: Write + Seek> McapSink<W> {
 
     /// Write every per-tick message of one tick (and `/tf` every tenth).
     pub fn write_bundle(&mut self, b: &Bundle) -> Result<(), LogError> {
+        if let Some(v) = &b.sample {
+            self.write_voltage(v)?;
+        }
         let (t, s) = (&b.tick, &b.state);
         let k = t.seq;
         let log_time = t.sim_time_ns.max(k * self.dt_ns);
@@ -754,6 +797,10 @@ impl<W: Write + Seek> McapSink<W> {
             u_eq: cmd.u_eq,
             corrective: cmd.corrective,
             weight_norm: cmd.weight_norm,
+            tick_mode: tick_mode_name(t.mode),
+            applied_voltage_seq: (s.applied_voltage_seq != puma_runtime::messages::NO_SEQ)
+                .then_some(s.applied_voltage_seq),
+            state_flags: s.flags,
         };
         let control_wall = b
             .voltage
@@ -816,6 +863,31 @@ impl<W: Write + Seek> McapSink<W> {
             self.write_tf(k, log_time, state_wall, &s.q)?;
         }
         Ok(())
+    }
+
+    /// A sample the controller published (a voltage, or the marker of a withheld one), on
+    /// `/voltage` at the simulated time of the tick it answers.
+    pub fn write_voltage(&mut self, v: &Voltage) -> Result<(), LogError> {
+        let log_time = v.seq * self.dt_ns;
+        let wall = if v.t_sent_ns == 0 {
+            wall_now_ns()
+        } else {
+            self.wall(v.t_sent_ns)
+        };
+        let finite = |x: f64| x.is_finite().then_some(x);
+        let msg = VoltageMsg {
+            timestamp: Time::of_ns(log_time),
+            seq: v.seq,
+            controller: v.controller_kind().name(),
+            withheld: !v.carries_voltage(),
+            v: finite_or_null(&v.v),
+            sigma: finite_or_null(&v.sigma),
+            u_eq: finite_or_null(&v.u_eq),
+            corrective: finite_or_null(&v.corrective),
+            weight_norm: finite(v.weight_norm).unwrap_or(0.0),
+            compute_us: v.compute_ns as f64 / 1000.0,
+        };
+        self.put(VOLTAGE_TOPIC, v.seq, log_time, wall, &msg)
     }
 
     fn write_tf(&mut self, k: u64, log_time: u64, wall: u64, q: &[f64; 6]) -> Result<(), LogError> {
@@ -956,9 +1028,9 @@ pub struct RecordWriter<'a> {
     failure: Option<RecorderFailure>,
 }
 
-/// The records of one tick: its tick, its state and its voltage if it came.
+/// The records of one tick: its tick, its state and its voltage (or withheld marker) if any.
 fn tick_records(rec: &TickRecord) -> u64 {
-    2 + u64::from(rec.voltage.is_some())
+    2 + u64::from(rec.voltage.is_some() || rec.withheld)
 }
 
 impl<'a> RecordWriter<'a> {
@@ -1018,6 +1090,7 @@ impl<'a> RecordWriter<'a> {
             tick,
             state,
             voltage,
+            withheld,
         } = rec;
         while let Some((
             _,
@@ -1044,10 +1117,18 @@ impl<'a> RecordWriter<'a> {
             self.rejected = state.rejected_voltages;
             self.sink.account(1);
         }
+        let sample = voltage.or_else(|| {
+            withheld.then(|| {
+                let mut marker = Voltage::zeroed(tick.seq, self.sink.controller);
+                marker.flags = puma_runtime::messages::VOLTAGE_FLAG_WITHHELD;
+                marker
+            })
+        });
         self.sink.write_bundle(&Bundle {
             tick: *tick,
             state: *state,
             voltage: *voltage,
+            sample,
             timing: None,
         })?;
         self.sink.account(tick_records(rec));
@@ -1414,6 +1495,8 @@ struct Partial {
     tick: Option<Tick>,
     state: Option<State>,
     voltage: Option<Voltage>,
+    /// The controller's first sample for the tick (a voltage or a marker), for `/voltage`.
+    sample: Option<Voltage>,
     /// Overshoot of the timer sleep before this release, ns.
     wake_overshoot_ns: Option<u64>,
     /// When the tick was released, ns.
@@ -1446,6 +1529,9 @@ struct Joiner {
     unanswered: u64,
     /// Of those, the ones after the last written tick.
     unanswered_since: u64,
+    /// Samples of the controller whose tick will never be written (it was never completed):
+    /// `/voltage` all the same (the law ran).
+    orphans: Vec<Voltage>,
 }
 
 impl Joiner {
@@ -1485,6 +1571,7 @@ impl Joiner {
                     self.pending.remove(&k);
                     self.floor = k + 1;
                     if tick.mode() == Some(TickMode::Shutdown) {
+                        self.orphans.extend(p.sample);
                         continue;
                     }
                     // The ticks between the last written one and this one: skipped by the
@@ -1504,6 +1591,7 @@ impl Joiner {
                         tick,
                         state,
                         voltage: p.voltage,
+                        sample: p.sample,
                         timing: Some(timing_row(
                             &tick,
                             &state,
@@ -1521,6 +1609,7 @@ impl Joiner {
                     // if no record was lost so far, the plant never answered the tick.
                     self.pending.remove(&k);
                     self.floor = k + 1;
+                    self.orphans.extend(p.sample);
                     if p.tick.is_some_and(|t| t.mode() != Some(TickMode::Shutdown)) {
                         if dropped == 0 && p.state.is_none() {
                             self.unanswered += 1;
@@ -1598,8 +1687,9 @@ impl Receiving {
         let bundles: u64 = self
             .out
             .iter()
-            .map(|b| 2 + u64::from(b.voltage.is_some()))
-            .sum();
+            .map(|b| 2 + u64::from(b.sample.is_some()))
+            .sum::<u64>()
+            + self.joiner.orphans.len() as u64;
         bundles
             + self
                 .joiner
@@ -1609,7 +1699,7 @@ impl Receiving {
                     [
                         p.tick.is_some(),
                         p.state.is_some(),
-                        p.voltage.is_some(),
+                        p.sample.is_some(),
                         p.released_ns.is_some(),
                         p.missed,
                     ]
@@ -1690,11 +1780,22 @@ fn write_all<W: Write + Seek>(
                 Ok(r) => match r {
                     LogRecord::Tick(t) => st.joiner.entry(t.seq).tick = Some(t),
                     LogRecord::State(s) => st.joiner.entry(s.seq).state = Some(s),
-                    LogRecord::Voltage(v) if !v.carries_voltage() => {}
                     LogRecord::Voltage(v) => {
-                        let e = st.joiner.entry(v.seq);
-                        if e.voltage.is_none() {
-                            e.voltage = Some(v);
+                        // Every sample goes to `/voltage` (late ones and markers included), for
+                        // replay: the first one of a tick with its bundle, any other at once.
+                        // The tick's `/control` shows the first voltage, if it came in time.
+                        let first = v.seq >= st.joiner.floor && {
+                            let e = st.joiner.entry(v.seq);
+                            if v.carries_voltage() && e.voltage.is_none() {
+                                e.voltage = Some(v);
+                            }
+                            e.sample.is_none()
+                        };
+                        if first {
+                            st.joiner.entry(v.seq).sample = Some(v);
+                        } else {
+                            sink.write_voltage(&v)?;
+                            sink.account(1);
                         }
                     }
                     LogRecord::Woke {
@@ -1753,6 +1854,10 @@ fn write_all<W: Write + Seek>(
             shared.dropped.load(Ordering::Relaxed),
             &mut st.out,
         );
+        for v in std::mem::take(&mut st.joiner.orphans) {
+            sink.write_voltage(&v)?;
+            sink.account(1);
+        }
         while let Some(b) = st.out.front().copied() {
             if b.state.rejected_voltages > st.rejected {
                 sink.write_log(b.tick.seq, Level::Warning, &format!("the plant rejected {} non-finite voltage sample(s); it held the last voltage", b.state.rejected_voltages - st.rejected))?;
@@ -1761,8 +1866,8 @@ fn write_all<W: Write + Seek>(
             }
             sink.write_bundle(&b)?;
             st.out.pop_front();
-            // Its tick, state and voltage (a miss was its log line).
-            sink.account(2 + u64::from(b.voltage.is_some()));
+            // Its tick, state and sample (a miss was its log line).
+            sink.account(2 + u64::from(b.sample.is_some()));
         }
         if important {
             sink.flush()?;

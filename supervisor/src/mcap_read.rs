@@ -369,6 +369,52 @@ struct ControlIn {
     u_eq: [f64; N_JOINTS],
     corrective: [f64; N_JOINTS],
     weight_norm: f64,
+    /// Recordings with replay data (`replay_format` 1 and later).
+    #[serde(default)]
+    tick_mode: Option<String>,
+    #[serde(default)]
+    applied_voltage_seq: Option<u64>,
+    #[serde(default)]
+    state_flags: Option<u32>,
+}
+
+/// A `/voltage` message.
+#[derive(Deserialize)]
+struct VoltageIn {
+    seq: u64,
+    controller: String,
+    withheld: bool,
+    v: [Option<f64>; N_JOINTS],
+    sigma: [Option<f64>; N_JOINTS],
+    u_eq: [Option<f64>; N_JOINTS],
+    corrective: [Option<f64>; N_JOINTS],
+    weight_norm: f64,
+    compute_us: f64,
+}
+
+fn controller_kind(name: &str) -> ControllerKind {
+    if name == "smc" {
+        ControllerKind::Smc
+    } else {
+        ControllerKind::Ansmc
+    }
+}
+
+impl VoltageIn {
+    fn voltage(&self) -> Voltage {
+        let nan = |a: &[Option<f64>; N_JOINTS]| a.map(|x| x.unwrap_or(f64::NAN));
+        let mut v = Voltage::zeroed(self.seq, controller_kind(&self.controller));
+        if self.withheld {
+            v.flags = puma_runtime::messages::VOLTAGE_FLAG_WITHHELD;
+        }
+        v.v = nan(&self.v);
+        v.sigma = nan(&self.sigma);
+        v.u_eq = nan(&self.u_eq);
+        v.corrective = nan(&self.corrective);
+        v.weight_norm = self.weight_norm;
+        v.compute_ns = (self.compute_us * 1000.0).round() as u64;
+        v
+    }
 }
 
 #[derive(Deserialize)]
@@ -434,6 +480,9 @@ pub struct TickSpan {
 const SKIP_LINE: &str = "release more than a period late: ";
 /// The `/log` line the writer adds for every deadline miss (`LogRecord::Miss`).
 const MISS_LINE: &str = "deadline miss: voltage ";
+/// The `/log` line a re-simulation adds for the ticks the recorded plant never answered (the
+/// pattern it imposed): missing from its recording, not a loss of it.
+pub const NOT_ANSWERED_LINE: &str = "not answered, as in the recorded run: ";
 /// The `/log` line a run adds when its writer's queue dropped records.
 const INCOMPLETE_LINE: &str = "recording incomplete";
 
@@ -455,6 +504,9 @@ pub struct LoadedRun {
     /// The run's own (deadline misses, skipped ticks), from its `run_result` metadata (process
     /// runs that finished their file).
     pub run_counts: Option<(u64, u64)>,
+    /// Every `/voltage` sample, in the order the supervisor received them (empty in recordings
+    /// made before `replay_format` 1).
+    pub voltages: Vec<Voltage>,
 }
 
 /// The ticks of a run, from tick 0 to the last one recorded (or the last one scheduled, for a
@@ -614,6 +666,12 @@ fn miss_line(text: &str) -> Option<u64> {
 
 /// The ticks "between ticks A and B" of a run's "recording incomplete" line: the first and the
 /// last tick whose records its writer's queue dropped.
+fn not_answered_line(text: &str) -> Option<(u64, u64)> {
+    let rest = text.strip_prefix(NOT_ANSWERED_LINE)?;
+    let (count, rest) = rest.split_once(" tick(s) from tick ")?;
+    Some((rest.trim().parse().ok()?, count.parse().ok()?))
+}
+
 fn incomplete_line(text: &str) -> Option<(u64, u64)> {
     let rest = text.strip_prefix(INCOMPLETE_LINE)?;
     let span = &rest[rest.find("between ticks ")? + "between ticks ".len()..];
@@ -638,7 +696,11 @@ fn coverage(
     // Ticks whose records may have been dropped.
     let mut dropped = Ranges::default();
     let mut logged_misses = BTreeSet::new();
+    let mut unanswered = Ranges::default();
     for (_, _, text) in log {
+        if let Some((first, count)) = not_answered_line(text) {
+            unanswered.add(first, first.saturating_add(count));
+        }
         if let Some((first, count)) = skip_line(text) {
             skips.add(first, first.saturating_add(count));
         }
@@ -655,7 +717,6 @@ fn coverage(
     // A row accounts for the ticks between the tick written before it and itself: skipped
     // (their `/log` lines, or right before it if those were cut out of the file), never
     // answered (all of the others if none was lost on the way) and lost.
-    let mut unanswered = Ranges::default();
     for (&k, r) in rows {
         let (Some(gap), Some(unans)) = (r.recording_gap_ticks, r.unanswered_ticks) else {
             // An older recording: `skipped_ticks` was every missing tick, skipped or not.
@@ -816,6 +877,7 @@ pub fn load_run(path: &Path) -> Result<LoadedRun, ReadError> {
     let mut by: BTreeMap<u64, Parts> = BTreeMap::new();
     let mut timing = BTreeMap::new();
     let mut log = Vec::new();
+    let mut voltages = Vec::new();
     for m in &msgs {
         let seq = m.log_time.checked_div(dt_ns).unwrap_or(0);
         let p = by.entry(seq).or_default();
@@ -864,7 +926,23 @@ pub fn load_run(path: &Path) -> Result<LoadedRun, ReadError> {
                     v.weight_norm = c.weight_norm;
                     p.voltage = Some(v);
                 }
+                if let Some(mode) = c.tick_mode.as_deref() {
+                    tick.mode = match mode {
+                        "hello" => TickMode::Hello,
+                        "safe-stop" => TickMode::SafeStop,
+                        "shutdown" => TickMode::Shutdown,
+                        _ => TickMode::Run,
+                    } as u32;
+                }
+                state.applied_voltage_seq = c
+                    .applied_voltage_seq
+                    .unwrap_or(puma_runtime::messages::NO_SEQ);
+                state.flags = c.state_flags.unwrap_or(0);
                 p.have |= 4;
+            }
+            "/voltage" => {
+                let v: VoltageIn = parse(path, m)?;
+                voltages.push(v.voltage());
             }
             "/tracking" => {
                 let t: TrackingIn = parse(path, m)?;
@@ -910,9 +988,19 @@ pub fn load_run(path: &Path) -> Result<LoadedRun, ReadError> {
             tick,
             state,
             voltage: p.voltage,
+            withheld: false,
         });
     }
     let _ = JOINT_NAMES;
+    // The ticks whose command a fault withheld (the law ran all the same).
+    let withheld: BTreeSet<u64> = voltages
+        .iter()
+        .filter(|v| !v.carries_voltage())
+        .map(|v| v.seq)
+        .collect();
+    for t in record.ticks.iter_mut() {
+        t.withheld = t.voltage.is_none() && withheld.contains(&t.tick.seq);
+    }
     let recorded: Vec<u64> = record.ticks.iter().map(|t| t.tick.seq).collect();
     let last = metadata
         .get("ticks_scheduled")
@@ -933,6 +1021,7 @@ pub fn load_run(path: &Path) -> Result<LoadedRun, ReadError> {
         truncated: !complete,
         coverage,
         run_counts,
+        voltages,
     })
 }
 
@@ -977,5 +1066,9 @@ mod tests {
         assert_eq!(miss_line("deadline miss: voltage 1684 did not reach the plant before the next release (1 in a row); the last voltage is held"), Some(1684));
         assert_eq!(incomplete_line("recording incomplete: 7801 record(s) dropped because the writer fell behind, between ticks 4076 and 6029 (t = 4.076 s to 6.029 s)"), Some((4076, 6029)));
         assert_eq!(skip_line("run start: x"), None);
+        assert_eq!(
+            not_answered_line(&format!("{NOT_ANSWERED_LINE}8 tick(s) from tick 61")),
+            Some((61, 8))
+        );
     }
 }

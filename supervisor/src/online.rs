@@ -831,6 +831,7 @@ mod tests {
                 tick: Tick::new(seq, TickMode::Run, seq * 1_000_000, &reference),
                 state: s,
                 voltage: None,
+                withheld: false,
             });
         }
         r

@@ -1,6 +1,8 @@
 //! Figures of a run, like the paper's: desired vs actual joint positions, tracking errors,
 //! control voltages, the wrist-centre path of the Cartesian (butterfly) reference and its
-//! error, and side-by-side comparisons of two runs (e.g. ANSMC vs SMC) of one scenario.
+//! error, side-by-side comparisons of two runs (e.g. ANSMC vs SMC) of one scenario, and the
+//! comparison of two per-joint series tick by tick (a replay's commands vs the recorded ones,
+//! [`plot_comparison`]).
 //!
 //! Everything is drawn with `plotters` into PNG files. The font (DejaVu Sans) is embedded in the
 //! binary and registered with plotters' `ab_glyph` support, so no system font is needed.
@@ -94,6 +96,8 @@ const MARGIN: f64 = 0.05;
 const BLUE_C: RGBColor = RGBColor(31, 101, 180);
 const RED_C: RGBColor = RGBColor(214, 39, 40);
 const GRID_BOLD: RGBColor = RGBColor(200, 200, 200);
+/// The zero line of a difference strip.
+const GRID_ZERO: RGBColor = RGBColor(130, 130, 130);
 
 /// `c` drawn with opacity `alpha` over white.
 fn over_white(c: RGBColor, alpha: f64) -> RGBAColor {
@@ -533,6 +537,665 @@ pub fn compare_figures(a: &PlotEnvelope, b: &PlotEnvelope, dir: &Path) -> Figure
 }
 
 // ---------------------------------------------------------------------------------------------
+// Comparison of two per-joint series (e.g. recorded vs replayed voltages).
+
+/// One series of a comparison figure: a label and, per sample, the time (s) and six values.
+#[derive(Debug, Clone, Copy)]
+pub struct JointSeries<'a> {
+    /// Legend label (e.g. "recorded command").
+    pub label: &'a str,
+    /// Per sample, `(t_s, values per joint)`, in increasing time.
+    pub points: &'a [(f64, [f64; N_JOINTS])],
+}
+
+/// `file` (e.g. `replay_voltages.png`) in `dir` (which must exist): six panels (joint 1..6)
+/// over time, each with the `recorded` series (blue, wide) and the `replayed` series drawn over
+/// it (red: its min/max envelope dashed on top, the series itself in light red underneath), so
+/// that identical curves, and identical chattering bands, both stay visible. Title: `title`; y
+/// axis of the joint panels: `y_desc` (e.g. "u (V)"). Returns the path written.
+///
+/// With `show_difference`, each joint panel has a strip below it with Δ = `replayed -
+/// recorded`, in the unit of `y_desc` (read from its last parentheses), on its own auto-scaled
+/// axis that always includes zero, so that a difference of 1e-12 stands out when everything
+/// else is zero. The strip's caption says when Δ first differs from zero and its largest
+/// magnitude, or "identical" when every difference is exactly zero. The difference is taken
+/// between samples of equal time (a replay's ticks are those of the recording); samples found
+/// in one series only are not compared.
+///
+/// Long runs are reduced in one pass and fixed memory: the time axis is cut into
+/// [`crate::online::ENVELOPE_BUCKETS`] equal buckets and each series keeps, per bucket, its
+/// earliest, lowest, highest and latest finite sample, which is decimated again by pixel column
+/// when drawn; a chattering signal keeps its envelope and a single-tick spike its height.
+/// Non-finite values (NaN, infinities: a corrupted command) are skipped: not drawn (the line is
+/// broken there), left out of the axis ranges, shaded in orange where they occur and counted in
+/// the panel's caption. The axes are those of the full data.
+pub fn plot_comparison(
+    title: &str,
+    y_desc: &str,
+    recorded: JointSeries<'_>,
+    replayed: JointSeries<'_>,
+    show_difference: bool,
+    dir: &Path,
+    file: &str,
+) -> Result<PathBuf, PlotError> {
+    check_dir(dir)?;
+    let path = dir.join(file);
+    let t_range = sample_time_range(&[recorded.points, replayed.points]);
+    let rec = reduce_joints(recorded.points.iter().copied(), t_range);
+    let rep = reduce_joints(replayed.points.iter().copied(), t_range);
+    let diff = show_difference.then(|| reduce_joints(differences(&recorded, &replayed), t_range));
+
+    let mut legend = vec![
+        LegendEntry {
+            label: recorded.label.to_string(),
+            style: LineStyle::recorded(),
+        },
+        LegendEntry {
+            label: replayed.label.to_string(),
+            style: LineStyle::replayed(),
+        },
+    ];
+    if show_difference {
+        legend.push(LegendEntry {
+            label: format!("Δ = {} − {}", replayed.label, recorded.label),
+            style: LineStyle::difference(),
+        });
+    }
+    if rec.iter().chain(&rep).any(|r| r.non_finite > 0) {
+        legend.push(LegendEntry {
+            label: "non-finite (skipped)".into(),
+            style: LineStyle::non_finite(),
+        });
+    }
+    let joints = (0..N_JOINTS)
+        .map(|j| JointPanel {
+            panel: Panel {
+                title: Some(joint_caption(j, &rec[j], &rep[j])),
+                x_desc: "t (s)".into(),
+                y_desc: y_desc.into(),
+                lines: vec![
+                    Line {
+                        points: rep[j].points(),
+                        style: LineStyle::replayed_fill(),
+                    },
+                    Line {
+                        points: rec[j].points(),
+                        style: LineStyle::recorded(),
+                    },
+                    Line {
+                        points: rep[j].edge_points(false),
+                        style: LineStyle::replayed(),
+                    },
+                    Line {
+                        points: rep[j].edge_points(true),
+                        style: LineStyle::replayed(),
+                    },
+                ],
+            },
+            non_finite: non_finite_spans(&[&rec[j], &rep[j]]),
+        })
+        .collect::<Vec<_>>();
+    let unit = unit_of(y_desc);
+    let strips = diff.map(|diff| {
+        diff.iter()
+            .map(|d| DiffStrip {
+                caption: diff_caption(d, unit),
+                y_desc: match unit {
+                    Some(u) => format!("Δ ({u})"),
+                    None => "Δ".into(),
+                },
+                y_range: padded_range(d.bounds.map(|(lo, hi)| (lo.min(0.0), hi.max(0.0)))),
+                line: Line {
+                    points: d.points(),
+                    style: LineStyle::difference(),
+                },
+                non_finite: non_finite_spans(&[d]),
+            })
+            .collect::<Vec<_>>()
+    });
+    comparison_grid(&path, title, &legend, &joints, strips.as_deref(), t_range).map(|()| path)
+}
+
+/// Legend entries at least this wide are drawn as a box (a shaded region), px.
+const BOX_W: u32 = 12;
+const NON_FINITE_C: RGBColor = RGBColor(255, 150, 0);
+
+impl LineStyle {
+    /// The recorded series of a comparison: wide, underneath.
+    fn recorded() -> Self {
+        LineStyle {
+            color: BLUE_C.to_rgba(),
+            width: LINE_W + 1,
+            dashed: false,
+        }
+    }
+
+    /// The min/max envelope of the replayed series of a comparison: dashed, narrower, on top
+    /// (the recorded one shows between the dashes and on both sides of them).
+    fn replayed() -> Self {
+        LineStyle {
+            color: RED_C.to_rgba(),
+            width: LINE_W,
+            dashed: true,
+        }
+    }
+
+    /// The replayed series itself, under the recorded one: shows where it leaves it.
+    fn replayed_fill() -> Self {
+        LineStyle {
+            color: over_white(RED_C, 0.45),
+            width: LINE_W,
+            dashed: false,
+        }
+    }
+
+    /// The difference of a comparison.
+    fn difference() -> Self {
+        LineStyle {
+            color: BLACK.to_rgba(),
+            width: LINE_W,
+            dashed: false,
+        }
+    }
+
+    /// The shading of the times of non-finite values (a box in the legend).
+    fn non_finite() -> Self {
+        LineStyle {
+            color: over_white(NON_FINITE_C, 0.3),
+            width: BOX_W,
+            dashed: false,
+        }
+    }
+}
+
+/// The time axis of the samples of some series: their finite times, a window around a single
+/// instant, `(0, 1)` when there is none.
+fn sample_time_range(series: &[&[(f64, [f64; N_JOINTS])]]) -> (f64, f64) {
+    let bounds = finite_bounds(series.iter().flat_map(|s| s.iter().map(|p| p.0)));
+    match bounds {
+        None => (0.0, 1.0),
+        Some((lo, hi)) if hi - lo > lo.abs().max(hi.abs()) * 1e-12 => (lo, hi),
+        Some((lo, hi)) => {
+            let pad = 1e-3f64.max(lo.abs() * 1e-9);
+            (lo - pad, hi + pad)
+        }
+    }
+}
+
+/// `replayed - recorded` at the times found in both series (both in increasing time), per
+/// joint (non-finite where either value is), computed as it is consumed.
+fn differences<'a>(
+    recorded: &JointSeries<'a>,
+    replayed: &JointSeries<'a>,
+) -> impl Iterator<Item = (f64, [f64; N_JOINTS])> + 'a {
+    let (a, b) = (recorded.points, replayed.points);
+    let (mut i, mut k) = (0, 0);
+    std::iter::from_fn(move || {
+        while i < a.len() && k < b.len() {
+            let (ta, tb) = (a[i].0, b[k].0);
+            if !ta.is_finite() || ta < tb {
+                i += 1;
+            } else if !tb.is_finite() || tb < ta {
+                k += 1;
+            } else {
+                let d = std::array::from_fn(|j| b[k].1[j] - a[i].1[j]);
+                i += 1;
+                k += 1;
+                return Some((ta, d));
+            }
+        }
+        None
+    })
+}
+
+/// One bucket of a [`Reduced`] series: its earliest, lowest, highest and latest finite samples
+/// `(t, value)`, and the times of its earliest and latest non-finite values.
+#[derive(Debug, Clone, Copy, Default)]
+struct Bucket {
+    finite: Option<[(f64, f64); 4]>,
+    non_finite: Option<(f64, f64)>,
+}
+
+/// A time series reduced to equal buckets of a time axis, with the exact bounds and
+/// statistics of its samples.
+#[derive(Debug, Clone)]
+struct Reduced {
+    t0: f64,
+    /// Buckets per second.
+    per_s: f64,
+    buckets: Vec<Bucket>,
+    /// `(min, max)` of the finite values (clamped to the plotted magnitudes).
+    bounds: Bounds,
+    /// Finite samples.
+    finite: usize,
+    /// Samples with a non-finite time or value.
+    non_finite: usize,
+    /// The finite sample of largest magnitude, `(t, value)` (the earliest of equal ones).
+    peak: Option<(f64, f64)>,
+    /// Time of the earliest finite non-zero sample.
+    first_nonzero: Option<f64>,
+}
+
+impl Reduced {
+    fn new((t0, t1): (f64, f64), n: usize) -> Self {
+        Reduced {
+            t0,
+            per_s: n as f64 / (t1 - t0),
+            buckets: vec![Bucket::default(); n],
+            bounds: None,
+            finite: 0,
+            non_finite: 0,
+            peak: None,
+            first_nonzero: None,
+        }
+    }
+
+    fn push(&mut self, t: f64, v: f64) {
+        if !t.is_finite() {
+            self.non_finite += 1;
+            return;
+        }
+        let n = self.buckets.len();
+        // NaN (from huge times) goes to bucket 0; the cast saturates.
+        let b = (((t - self.t0) * self.per_s).floor().max(0.0) as usize).min(n - 1);
+        let bucket = &mut self.buckets[b];
+        if !v.is_finite() {
+            self.non_finite += 1;
+            bucket.non_finite = Some(match bucket.non_finite {
+                None => (t, t),
+                Some((a, z)) => (a.min(t), z.max(t)),
+            });
+            return;
+        }
+        let v = clamp_value(v);
+        let p = (t, v);
+        self.finite += 1;
+        self.bounds = Some(match self.bounds {
+            None => (v, v),
+            Some((lo, hi)) => (lo.min(v), hi.max(v)),
+        });
+        if self
+            .peak
+            .is_none_or(|q| v.abs() > q.1.abs() || (v.abs() == q.1.abs() && t < q.0))
+        {
+            self.peak = Some(p);
+        }
+        if v != 0.0 && self.first_nonzero.is_none_or(|f| t < f) {
+            self.first_nonzero = Some(t);
+        }
+        bucket.finite = Some(match bucket.finite {
+            None => [p; 4],
+            Some([first, lo, hi, last]) => [
+                if t < first.0 { p } else { first },
+                if v < lo.1 { p } else { lo },
+                if v > hi.1 { p } else { hi },
+                if t >= last.0 { p } else { last },
+            ],
+        });
+    }
+
+    /// Points `(t, value)` to draw as a line, in time order: per bucket its earliest, lowest,
+    /// highest and latest sample, and NaN points (breaking the line) at the times of its
+    /// non-finite values.
+    fn points(&self) -> Vec<(f64, f64)> {
+        let mut out: Vec<(f64, f64)> = Vec::with_capacity(4 * self.buckets.len());
+        let mut events: Vec<(f64, f64)> = Vec::with_capacity(6);
+        for bucket in &self.buckets {
+            events.clear();
+            if let Some(pts) = bucket.finite {
+                events.extend(pts);
+            }
+            if let Some((a, z)) = bucket.non_finite {
+                events.extend([(a, f64::NAN), (z, f64::NAN)]);
+            }
+            events.sort_by(|p, q| p.0.total_cmp(&q.0));
+            for &p in &events {
+                let same = out
+                    .last()
+                    .is_some_and(|q| q.0 == p.0 && (q.1 == p.1 || (q.1.is_nan() && p.1.is_nan())));
+                if !same {
+                    out.push(p);
+                }
+            }
+        }
+        out
+    }
+
+    /// The upper (`true`) or the lower edge of the series, over [`EDGE_GROUPS`] groups of
+    /// buckets (about a pixel column each): per group its highest (lowest) sample, and NaN
+    /// points at the times of its non-finite values. Where the series is a dense band
+    /// (chattering), these are its edges; where it is a line, they run along it.
+    fn edge_points(&self, upper: bool) -> Vec<(f64, f64)> {
+        let per_group = self.buckets.len().div_ceil(EDGE_GROUPS).max(1);
+        let mut out: Vec<(f64, f64)> = Vec::with_capacity(3 * EDGE_GROUPS);
+        let mut events: Vec<(f64, f64)> = Vec::with_capacity(3);
+        for group in self.buckets.chunks(per_group) {
+            events.clear();
+            let extreme = group
+                .iter()
+                .filter_map(|b| b.finite.map(|p| if upper { p[2] } else { p[1] }))
+                .reduce(|a, b| match (upper, b.1 > a.1, b.1 < a.1) {
+                    (true, true, _) | (false, _, true) => b,
+                    _ => a,
+                });
+            events.extend(extreme);
+            let bad = group.iter().filter_map(|b| b.non_finite);
+            if let Some(a) = bad.clone().map(|s| s.0).reduce(f64::min) {
+                events.push((a, f64::NAN));
+            }
+            if let Some(z) = bad.map(|s| s.1).reduce(f64::max) {
+                events.push((z, f64::NAN));
+            }
+            events.sort_by(|p, q| p.0.total_cmp(&q.0));
+            out.extend_from_slice(&events);
+        }
+        out
+    }
+}
+
+/// Groups of buckets over which the edges of a replayed series are taken (about one per pixel
+/// column of a panel).
+const EDGE_GROUPS: usize = 512;
+
+/// Each joint of `points` reduced over `t_range`, in one pass.
+fn reduce_joints(
+    points: impl IntoIterator<Item = (f64, [f64; N_JOINTS])>,
+    t_range: (f64, f64),
+) -> Vec<Reduced> {
+    let mut out = vec![Reduced::new(t_range, crate::online::ENVELOPE_BUCKETS); N_JOINTS];
+    for (t, v) in points {
+        for (r, x) in out.iter_mut().zip(v) {
+            r.push(t, x);
+        }
+    }
+    out
+}
+
+/// The time spans of the buckets of some series holding non-finite values, merged.
+fn non_finite_spans(series: &[&Reduced]) -> Vec<(f64, f64)> {
+    let mut spans = series
+        .iter()
+        .flat_map(|r| r.buckets.iter().filter_map(|b| b.non_finite))
+        .collect::<Vec<_>>();
+    spans.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut out: Vec<(f64, f64)> = Vec::with_capacity(spans.len());
+    for (a, z) in spans {
+        match out.last_mut() {
+            Some(last) if a <= last.1 => last.1 = last.1.max(z),
+            _ => out.push((a, z)),
+        }
+    }
+    out
+}
+
+/// A short number: 4 significant digits without trailing zeros, scientific notation for very
+/// large or small magnitudes.
+fn short_number(v: f64) -> String {
+    let a = v.abs();
+    let trim = |s: String| {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
+    if a == 0.0 {
+        "0".into()
+    } else if (1e-3..1e5).contains(&a) {
+        let decimals = (3 - a.log10().floor() as i32).max(0) as usize;
+        trim(format!("{v:.decimals$}"))
+    } else {
+        let s = format!("{v:.3e}");
+        match s.split_once('e') {
+            Some((m, e)) => format!("{}e{e}", trim(m.to_string())),
+            None => s,
+        }
+    }
+}
+
+/// Caption of a joint panel of a comparison: the joint and the non-finite values skipped.
+fn joint_caption(j: usize, rec: &Reduced, rep: &Reduced) -> String {
+    let mut caption = format!("joint {}", j + 1);
+    let skipped = [("recorded", rec), ("replayed", rep)]
+        .into_iter()
+        .filter(|(_, r)| r.non_finite > 0)
+        .map(|(name, r)| format!("{} {name}", r.non_finite))
+        .collect::<Vec<_>>();
+    if !skipped.is_empty() {
+        caption.push_str(" · non-finite skipped: ");
+        caption.push_str(&skipped.join(", "));
+    }
+    caption
+}
+
+/// The unit in the last parentheses of an axis description ("u (V)" gives "V").
+fn unit_of(desc: &str) -> Option<&str> {
+    let open = desc.rfind('(')?;
+    let close = open + desc[open..].find(')')?;
+    Some(desc[open + 1..close].trim()).filter(|u| !u.is_empty())
+}
+
+/// Caption of a difference strip: when Δ first differs from zero and its largest magnitude,
+/// or "identical".
+fn diff_caption(d: &Reduced, unit: Option<&str>) -> String {
+    let unit = unit.map(|u| format!(" {u}")).unwrap_or_default();
+    let skipped = if d.non_finite > 0 {
+        format!(", {} non-finite skipped", d.non_finite)
+    } else {
+        String::new()
+    };
+    let compared = match d.finite {
+        1 => "the only sample compared".to_string(),
+        n => format!("all {n} samples compared"),
+    };
+    match (d.peak, d.first_nonzero) {
+        (None, _) => format!("Δ: no sample in common{skipped}"),
+        (Some(_), None) => format!("identical: Δ = 0 at {compared}{skipped}"),
+        (Some((t, v)), Some(t0)) => format!(
+            "Δ ≠ 0 from t = {} s · max |Δ| = {}{unit} at t = {} s",
+            short_number(t0),
+            short_number(v.abs()),
+            short_number(t)
+        ),
+    }
+}
+
+/// A joint panel of a comparison: its signals and the spans of non-finite values.
+struct JointPanel {
+    panel: Panel,
+    non_finite: Vec<(f64, f64)>,
+}
+
+/// The difference strip of a joint panel.
+struct DiffStrip {
+    caption: String,
+    y_desc: String,
+    y_range: (f64, f64),
+    line: Line,
+    non_finite: Vec<(f64, f64)>,
+}
+
+/// Size of the comparison figure with difference strips, px.
+const COMPARE_DIFF_SIZE: (u32, u32) = (1600, 1700);
+/// Share of a joint's cell taken by its signals panel (the difference strip has the rest).
+const SIGNAL_SHARE: f64 = 0.6;
+/// Tick labels asked for on the y axis of a difference strip.
+const DIFF_Y_LABELS: usize = 5;
+const DIFF_CAPTION_FONT: u32 = 20;
+/// Narrowest shading of non-finite values, px.
+const MIN_SHADE_PX: f64 = 3.0;
+
+/// A comparison figure: six joint panels (3 rows x 2 columns), each over its difference strip
+/// if there are strips (the strip then carries the time axis).
+fn comparison_grid(
+    path: &Path,
+    title: &str,
+    legend: &[LegendEntry],
+    joints: &[JointPanel],
+    strips: Option<&[DiffStrip]>,
+    t_range: (f64, f64),
+) -> Result<(), PlotError> {
+    let size = if strips.is_some() {
+        COMPARE_DIFF_SIZE
+    } else {
+        GRID_SIZE
+    };
+    render(path, size, |root| {
+        let body = header(root, title, legend)?;
+        let cols = 2;
+        let rows = joints.len().div_ceil(cols);
+        // The same label area everywhere, so that the time axes line up.
+        let mut label_w = 0;
+        for j in joints {
+            label_w = label_w.max(y_label_area(root, panel_y_range(&j.panel), Y_LABELS)?);
+        }
+        for s in strips.unwrap_or_default() {
+            label_w = label_w.max(y_label_area(root, s.y_range, DIFF_Y_LABELS)?);
+        }
+        let cells = body.split_evenly((rows, cols));
+        for (i, (cell, joint)) in cells.iter().zip(joints).enumerate() {
+            match strips.and_then(|s| s.get(i)) {
+                Some(strip) => {
+                    let (_, h) = cell.dim_in_pixel();
+                    let (top, bottom) = cell.split_vertically((f64::from(h) * SIGNAL_SHARE) as u32);
+                    signal_panel(&top, joint, t_range, label_w, false)?;
+                    diff_strip(&bottom, strip, t_range, label_w)?;
+                }
+                None => signal_panel(cell, joint, t_range, label_w, true)?,
+            }
+        }
+        Ok(())
+    })
+}
+
+/// The largest font size (at most `max`, at least 14) at which `text` fits in `width` px.
+fn fitted_font(area: &Area<'_>, text: &str, max: u32, width: u32) -> DResult<u32> {
+    let mut size = max;
+    while size > 14 {
+        let style = TextStyle::from((FONT, size).into_font());
+        if area.estimate_text_size(text, &style)?.0 <= width {
+            break;
+        }
+        size -= 1;
+    }
+    Ok(size)
+}
+
+/// Shade the spans of non-finite values over the whole height of a chart.
+fn shade(chart: &Chart<'_>, spans: &[(f64, f64)]) -> DResult<()> {
+    if spans.is_empty() {
+        return Ok(());
+    }
+    let (xr, yr) = (chart.x_range(), chart.y_range());
+    let (w, _) = chart.plotting_area().dim_in_pixel();
+    let half = MIN_SHADE_PX / 2.0 * (xr.end - xr.start) / f64::from(w.max(1));
+    let color = LineStyle::non_finite().color.filled();
+    for &(a, z) in spans {
+        let mid = (a + z) / 2.0;
+        let (a, z) = (a.min(mid - half), z.max(mid + half));
+        chart
+            .plotting_area()
+            .draw(&Rectangle::new([(a, yr.start), (z, yr.end)], color))?;
+    }
+    Ok(())
+}
+
+/// The signals of a joint; with `x_axis`, its time labels (otherwise its difference strip,
+/// below, has them).
+fn signal_panel(
+    area: &Area<'_>,
+    joint: &JointPanel,
+    t_range: (f64, f64),
+    label_w: u32,
+    x_axis: bool,
+) -> DResult<()> {
+    let panel = &joint.panel;
+    let y_range = panel_y_range(panel);
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .margin(8)
+        .margin_right(24)
+        .y_label_area_size(label_w);
+    if x_axis {
+        builder.x_label_area_size(58);
+    } else {
+        builder.margin_bottom(2).x_label_area_size(0);
+    }
+    if let Some(t) = &panel.title {
+        let (w, _) = area.dim_in_pixel();
+        let size = fitted_font(area, t, PANEL_TITLE_FONT, w.saturating_sub(32))?;
+        builder.caption(t, (FONT, size));
+    }
+    let mut chart = builder.build_cartesian_2d(t_range.0..t_range.1, y_range.0..y_range.1)?;
+    shade(&chart, &joint.non_finite)?;
+    let x_desc = if x_axis { panel.x_desc.as_str() } else { "" };
+    mesh(
+        &mut chart,
+        x_desc,
+        &panel.y_desc,
+        t_range,
+        y_range,
+        (T_LABELS, Y_LABELS),
+    )?;
+    if has_data(&panel.lines) {
+        draw_lines(&chart, &panel.lines, true)?;
+    } else {
+        no_data(&chart)?;
+    }
+    Ok(())
+}
+
+/// A difference strip: its caption, a zero line, the difference.
+fn diff_strip(
+    area: &Area<'_>,
+    strip: &DiffStrip,
+    t_range: (f64, f64),
+    label_w: u32,
+) -> DResult<()> {
+    let y_range = strip.y_range;
+    let (w, _) = area.dim_in_pixel();
+    let size = fitted_font(
+        area,
+        &strip.caption,
+        DIFF_CAPTION_FONT,
+        w.saturating_sub(32),
+    )?;
+    let mut chart = ChartBuilder::on(area)
+        .margin(8)
+        .margin_top(4)
+        .margin_right(24)
+        .x_label_area_size(58)
+        .y_label_area_size(label_w)
+        .caption(&strip.caption, (FONT, size))
+        .build_cartesian_2d(t_range.0..t_range.1, y_range.0..y_range.1)?;
+    shade(&chart, &strip.non_finite)?;
+    mesh(
+        &mut chart,
+        "t (s)",
+        &strip.y_desc,
+        t_range,
+        y_range,
+        (T_LABELS, DIFF_Y_LABELS),
+    )?;
+    let lines = std::slice::from_ref(&strip.line);
+    if has_data(lines) {
+        let zero = Line {
+            points: vec![(t_range.0, 0.0), (t_range.1, 0.0)],
+            style: LineStyle {
+                color: GRID_ZERO.to_rgba(),
+                width: 1,
+                dashed: false,
+            },
+        };
+        draw_lines(&chart, &[zero], false)?;
+        draw_lines(&chart, lines, true)?;
+    } else {
+        no_data(&chart)?;
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
 // Data extraction.
 
 /// Upper-case name of a control law, for titles and legends.
@@ -933,7 +1596,15 @@ fn header<'a>(root: &Area<'a>, title: &str, legend: &[LegendEntry]) -> DResult<A
             (f64::from(x), f64::from(y)),
             (f64::from(x + sample), f64::from(y)),
         ];
-        stroke_styled(&head, &pts, style, false)?;
+        if e.style.width >= BOX_W {
+            let r = (e.style.width / 2) as i32;
+            head.draw(&Rectangle::new(
+                [(x, y - r), (x + sample, y + r)],
+                e.style.color.filled(),
+            ))?;
+        } else {
+            stroke_styled(&head, &pts, style, false)?;
+        }
         head.draw_text(&e.label, &text, (x + sample + gap, y))?;
         x += sample + gap + tw + sep;
     }
@@ -1016,7 +1687,11 @@ fn stroke_styled(
 ) -> DResult<()> {
     if style.dashed && px.len() > 1 {
         for dash in dashes(px, DASH) {
-            stroke(area, &compress(&round_px(&dash), columns), style)?;
+            let dash = compress(&round_px(&dash), columns);
+            // A dash shorter than a pixel (the end of a line) would be drawn as a dot.
+            if dash.len() > 1 {
+                stroke(area, &dash, style)?;
+            }
         }
         Ok(())
     } else {
@@ -1279,6 +1954,7 @@ mod tests {
                 tick: tick(k, q_d, x_d),
                 state: state(k, q, v),
                 voltage: Some(voltage),
+                withheld: false,
             });
         }
         r
@@ -1463,5 +2139,204 @@ mod tests {
         let d = dashes(&dense, (10.0, 8.0));
         assert_eq!(d.len(), 6);
         assert!((d[1][0].0 - 18.0).abs() < 1e-9);
+    }
+
+    /// One series of a comparison: per sample, the time and six values.
+    type Rows = Vec<(f64, [f64; 6])>;
+
+    /// Samples of a replay comparison, 1 kHz over `secs` s: `(t, recorded, replayed)` from `f`.
+    fn replay_rows(secs: f64, f: impl Fn(f64) -> ([f64; 6], [f64; 6])) -> (Rows, Rows) {
+        let n = (secs * 1e3).round() as usize + 1;
+        (0..n)
+            .map(|k| {
+                let t = k as f64 * 1e-3;
+                let (a, b) = f(t);
+                ((t, a), (t, b))
+            })
+            .unzip()
+    }
+
+    /// Voltages like a controller's: smooth, with some chatter on joints 4-6.
+    fn command(t: f64) -> [f64; 6] {
+        let chatter = |k: f64| if ((t * 1e3) as u64) % 2 == 0 { k } else { -k };
+        [
+            2.0 * (1.5 * t).sin(),
+            -1.0 + 0.5 * t,
+            0.8 * (3.0 * t).cos(),
+            0.3 + chatter(0.4),
+            -0.2 + chatter(0.05) + 0.1 * t,
+            0.5 * (t * 2.0).sin() + chatter(0.02),
+        ]
+    }
+
+    fn compare(dir: &Path, file: &str, rows: &(Rows, Rows), show_difference: bool) -> PathBuf {
+        let path = plot_comparison(
+            "test · replay of the recorded states · motor voltages",
+            "u (V)",
+            JointSeries {
+                label: "recorded command",
+                points: &rows.0,
+            },
+            JointSeries {
+                label: "replayed command",
+                points: &rows.1,
+            },
+            show_difference,
+            dir,
+            file,
+        )
+        .unwrap();
+        assert_eq!(path, dir.join(file));
+        let bytes = std::fs::read(&path).unwrap();
+        assert!(bytes.len() > 20_000, "{} is too small", path.display());
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", path.display());
+        path
+    }
+
+    #[test]
+    fn comparison_plots_are_written_as_png() {
+        let dir = temp_dir("replay");
+        // (a) Identical.
+        let same = replay_rows(2.0, |t| (command(t), command(t)));
+        compare(&dir, "replay_identical.png", &same, true);
+        compare(&dir, "replay_identical_no_diff.png", &same, false);
+        // (b) Different after t = 1 s: by 1e-12 V (joint 1), not at all (joint 2), by an offset
+        // (joint 3), by a sign flip of the chatter (joint 4), by a drift (joints 5, 6).
+        let differ = replay_rows(2.0, |t| {
+            let rec = command(t);
+            let mut rep = rec;
+            if t > 1.0 {
+                rep[0] += 1e-12;
+                rep[2] += 0.3;
+                rep[3] = 0.6 - rep[3];
+                rep[4] += 0.02 * (t - 1.0);
+                rep[5] *= 1.0 + 1e-6;
+            }
+            (rec, rep)
+        });
+        compare(&dir, "replay_differ.png", &differ, true);
+        // (c) Corrupted commands: NaN and infinities in the replay (and one in the recording).
+        let corrupted = replay_rows(2.0, |t| {
+            let rec = command(t);
+            let mut rep = rec;
+            let k = (t * 1e3).round() as u64;
+            if k % 97 == 0 {
+                rep[1] = f64::NAN;
+            }
+            if (500..=520).contains(&k) {
+                rep = [f64::NAN; 6];
+            }
+            if k == 1500 {
+                rep[2] = f64::INFINITY;
+                rep[3] = f64::NEG_INFINITY;
+            }
+            let mut rec = rec;
+            if k == 1200 {
+                rec[5] = f64::NAN;
+            }
+            (rec, rep)
+        });
+        compare(&dir, "replay_nan.png", &corrupted, true);
+        // Degenerate: nothing at all, a single sample, everything NaN.
+        let empty = (Vec::new(), Vec::new());
+        plot_comparison(
+            "empty",
+            "u (V)",
+            JointSeries {
+                label: "a",
+                points: &empty.0,
+            },
+            JointSeries {
+                label: "b",
+                points: &empty.1,
+            },
+            true,
+            &dir,
+            "empty.png",
+        )
+        .unwrap();
+        let one = replay_rows(0.0, |t| (command(t), command(t)));
+        compare(&dir, "one.png", &one, true);
+        let all_nan = replay_rows(0.1, |_| ([f64::NAN; 6], [f64::INFINITY; 6]));
+        compare(&dir, "all_nan.png", &all_nan, true);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_difference_of_1e_12_is_not_zero() {
+        let rows = replay_rows(2.0, |t| {
+            let v = command(t);
+            let mut w = v;
+            if t > 1.0 {
+                w[0] += 1e-12;
+            }
+            (v, w)
+        });
+        let (rec, rep) = (
+            JointSeries {
+                label: "recorded",
+                points: &rows.0,
+            },
+            JointSeries {
+                label: "replayed",
+                points: &rows.1,
+            },
+        );
+        let d = reduce_joints(
+            differences(&rec, &rep),
+            sample_time_range(&[&rows.0, &rows.1]),
+        );
+        let (lo, hi) = d[0].bounds.unwrap();
+        assert!(lo >= 0.0 && (hi - 1e-12).abs() < 1e-15);
+        let range = padded_range(Some((lo.min(0.0), hi.max(0.0))));
+        assert!(
+            range.0 < 0.0 && range.1 > hi && range.1 < 2e-12,
+            "{range:?}"
+        );
+        let caption = diff_caption(&d[0], Some("V"));
+        assert_eq!(
+            caption,
+            "Δ ≠ 0 from t = 1.001 s · max |Δ| = 1e-12 V at t = 1.001 s"
+        );
+        assert_eq!(
+            diff_caption(&d[1], Some("V")),
+            "identical: Δ = 0 at all 2001 samples compared"
+        );
+        assert_eq!(short_number(0.30000000001), "0.3");
+        assert_eq!(short_number(-4.7381e-7), "-4.738e-7");
+        assert_eq!(short_number(1234.6), "1235");
+        assert_eq!(unit_of("u (V)"), Some("V"));
+        assert_eq!(unit_of("q"), None);
+    }
+
+    #[test]
+    fn long_comparisons_are_reduced_to_fixed_size() {
+        // 2 million samples of a chattering signal with one spike and some NaN.
+        let n = 2_000_000usize;
+        let mut r = Reduced::new((0.0, n as f64 * 1e-3), crate::online::ENVELOPE_BUCKETS);
+        for k in 0..n {
+            let t = k as f64 * 1e-3;
+            let v = match k {
+                1_234_567 => 50.0,
+                k if k % 100_003 == 0 => f64::NAN,
+                k if k % 2 == 0 => 1.0,
+                _ => -1.0,
+            };
+            r.push(t, v);
+        }
+        let pts = r.points();
+        assert!(
+            pts.len() <= 6 * crate::online::ENVELOPE_BUCKETS,
+            "{}",
+            pts.len()
+        );
+        assert_eq!(r.bounds, Some((-1.0, 50.0)));
+        assert_eq!(r.peak, Some((1_234_567.0 * 1e-3, 50.0)));
+        assert!(pts.iter().any(|p| p.1 == 50.0));
+        assert_eq!(r.non_finite, 20);
+        assert_eq!(non_finite_spans(&[&r]).len(), 20);
+        // Time order, NaN breaks included.
+        assert!(pts.windows(2).all(|w| w[0].0 <= w[1].0));
+        assert!(pts.iter().any(|p| p.1.is_nan()));
     }
 }

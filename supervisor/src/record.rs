@@ -50,6 +50,9 @@ pub struct TickRecord {
     pub state: State,
     /// Voltage `k`, if the controller answered in time.
     pub voltage: Option<Voltage>,
+    /// The controller ran its law on state `k` but withheld the command (a `voltage-drop`
+    /// fault): no voltage, yet the law's own state moved on (replay must know).
+    pub withheld: bool,
 }
 
 /// A whole run.
@@ -73,6 +76,11 @@ impl RunRecord {
     /// Simulated time of tick `k`, s.
     pub fn time(&self, k: usize) -> f64 {
         self.ticks[k].tick.seq as f64 * self.meta.dt_s
+    }
+
+    /// Simulated time of a tick record of this run, s.
+    pub fn time_of(&self, r: &TickRecord) -> f64 {
+        r.tick.seq as f64 * self.meta.dt_s
     }
 
     /// Simulated duration covered by the ticks, s.

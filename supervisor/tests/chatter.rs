@@ -193,6 +193,7 @@ fn record(dt: f64, samples: &[(u64, f64)]) -> RunRecord {
                 ..State::zeroed(seq)
             },
             voltage: None,
+            withheld: false,
         });
     }
     rec
