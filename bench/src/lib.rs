@@ -9,4 +9,5 @@ pub mod dynamics;
 pub mod ipc;
 pub mod record;
 pub mod stackbench;
+pub mod sweepbench;
 pub mod timer;

@@ -88,6 +88,19 @@ enum Cmd {
         #[arg(long)]
         lockstep: bool,
     },
+    /// Campaign throughput: runs/s of `puma-supervisor sweep` on one thread and on every core
+    /// over the same rows, alternating, medians, and their ratio.
+    Sweep {
+        /// The campaign.
+        #[arg(long, default_value = "campaigns/robustness.toml")]
+        campaign: std::path::PathBuf,
+        /// Rows run per measurement (the campaign's first).
+        #[arg(long, default_value_t = 200)]
+        runs: u64,
+        /// Repeats of each measurement.
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
     /// Everything above in one invocation (dynamics, sim, record, ipc, loop with its timer), as
     /// one table: the README's Performance table.
     All {
@@ -406,6 +419,15 @@ fn run(cli: &Cli) -> Result<()> {
                 pb.finish_and_clear();
             }
             emit(cli.json, "record", cli.rt, r, record::table)
+        }
+        Cmd::Sweep {
+            campaign,
+            runs,
+            repeats,
+        } => {
+            let r = puma_bench::sweepbench::run(campaign, *runs, *repeats)
+                .map_err(anyhow::Error::msg)?;
+            emit(cli.json, "sweep", cli.rt, r, puma_bench::sweepbench::table)
         }
         Cmd::Dynamics => {
             #[derive(Serialize)]

@@ -180,7 +180,7 @@ impl Plant {
         let ok = match PlantFaultKind::from_wire(fault.kind) {
             Some(PlantFaultKind::Payload) => {
                 fault.mass.is_finite()
-                    && fault.mass > 0.0
+                    && fault.mass >= 0.0
                     && fault.com_z.is_finite()
                     && fault.inertia.is_finite()
                     && fault.inertia >= 0.0
@@ -480,8 +480,10 @@ pub fn scenario_disturbance(scenario: &Scenario) -> Option<DisturbanceEntry> {
         DisturbanceChoice::Paper => ProfileKind::Paper,
         DisturbanceChoice::PaperLiteral => ProfileKind::PaperLiteral,
     };
-    Some(DisturbanceEntry {
+    let scale = scenario.plant.disturbance_scale;
+    (scale != 0.0).then(|| DisturbanceEntry {
         profile: kind as u32,
+        amp: if scale == 1.0 { 0.0 } else { scale },
         ..DisturbanceEntry::paper_all_joints()
     })
 }

@@ -51,6 +51,12 @@ pub enum Command {
     /// pattern imposed) and compare the joint states with the recorded ones; writes resim.json
     /// and the re-run's run.mcap.
     Resim(ResimArgs),
+    /// Run a campaign (Monte Carlo draws and grid axes over scenario keys) in process on all
+    /// cores: results.csv (a row per run), sweep.json, figures and a printed summary.
+    Sweep(SweepArgs),
+    /// Merge the output folders of `sweep --shard` runs into the files one `sweep` writes.
+    #[command(name = "sweep-merge")]
+    SweepMerge(SweepMergeArgs),
     /// (internal) The plant process, started by `run`.
     #[command(name = "__plant", hide = true)]
     Plant(puma_runtime::child::ChildArgs),
@@ -277,6 +283,48 @@ pub struct ResimArgs {
     /// (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Skip the figures.
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+/// `sweep`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SweepArgs {
+    /// The campaign file (e.g. campaigns/robustness.toml).
+    pub campaign: PathBuf,
+    /// Threads (default: every core).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Run only the rows with index % N == I (0 <= I < N), e.g. one task of a job array.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
+    /// Output folder (default: sweeps/<UTC time>-<campaign>/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Re-run the runs that diverged or saturated with a recording each (failures/<index>-<controller>/).
+    #[arg(long)]
+    pub record_failures: bool,
+    /// Print the effective scenario of run INDEX (a file `run` takes) and exit.
+    #[arg(long, value_name = "INDEX")]
+    pub print_scenario: Option<u64>,
+    /// Skip the figures.
+    #[arg(long)]
+    pub no_plots: bool,
+    /// No progress line.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// `sweep-merge`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct SweepMergeArgs {
+    /// The shard folders (each written by `sweep --shard I/N` of one campaign).
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
     /// Skip the figures.
     #[arg(long)]
     pub no_plots: bool,

@@ -73,10 +73,13 @@ impl Schedule {
                 Some(puma_model::disturbance::ProfileKind::PaperLiteral)
             }
         };
-        if let Some(kind) = paper {
+        let scale = scenario.plant.disturbance_scale;
+        if let Some(kind) = paper.filter(|_| scale != 0.0) {
             faults.push(ScheduledFault {
                 spec: FaultSpec::Disturbance(DisturbanceEntry {
                     profile: kind as u32,
+                    // 0: the paper's amplitude, bit for bit.
+                    amp: if scale == 1.0 { 0.0 } else { scale },
                     ..DisturbanceEntry::paper_all_joints()
                 }),
                 origin: "scenario [plant] disturbance".into(),

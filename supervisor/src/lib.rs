@@ -4,6 +4,7 @@
 //! (in-process or as processes), computes the metrics, writes the summary and the plots.
 
 pub mod accounting;
+pub mod campaign;
 pub mod chatter;
 pub mod children;
 pub mod cli;
@@ -21,6 +22,7 @@ pub mod record;
 pub mod replay;
 pub mod scenarios;
 pub mod stack;
+pub mod sweep;
 pub mod tally;
 pub mod tick;
 

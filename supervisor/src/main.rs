@@ -41,6 +41,8 @@ fn main() -> ExitCode {
         Command::Review { file, out } => commands::review(file, out.as_deref()),
         Command::Replay(a) => commands::replay(a),
         Command::Resim(a) => commands::resim(a),
+        Command::Sweep(a) => commands::sweep(a),
+        Command::SweepMerge(a) => commands::sweep_merge(a),
         Command::Plant(a) => return child(puma_plant::process::run(a), "puma-plant"),
         Command::Controller(a) => {
             return child(puma_controller::process::run(a), "puma-controller")

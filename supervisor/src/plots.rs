@@ -2,7 +2,9 @@
 //! control voltages, the wrist-centre path of the Cartesian (butterfly) reference and its
 //! error, side-by-side comparisons of two runs (e.g. ANSMC vs SMC) of one scenario, and the
 //! comparison of two per-joint series tick by tick (a replay's commands vs the recorded ones,
-//! [`plot_comparison`]).
+//! [`plot_comparison`]), and the figures of a sweep of many runs: a metric over one varied key
+//! ([`plot_sweep_axis`]) and where in the plane of two keys the runs succeed
+//! ([`plot_success_map`]).
 //!
 //! Everything is drawn with `plotters` into PNG files. The font (DejaVu Sans) is embedded in the
 //! binary and registered with plotters' `ab_glyph` support, so no system font is needed.
@@ -18,6 +20,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -1735,12 +1738,7 @@ fn has_data(lines: &[Line]) -> bool {
 
 /// "no data" in the middle of the plotting area.
 fn no_data(chart: &Chart<'_>) -> DResult<()> {
-    let area = chart.plotting_area().strip_coord_spec();
-    let (w, h) = area.dim_in_pixel();
-    let style = TextStyle::from((FONT, PANEL_TITLE_FONT).into_font())
-        .color(&RGBColor(120, 120, 120))
-        .pos(Pos::new(HPos::Center, VPos::Center));
-    area.draw_text("no data", &style, (w as i32 / 2, h as i32 / 2))
+    no_data_in(&chart.plotting_area().strip_coord_spec())
 }
 
 /// Axis labels and grid of a chart.
@@ -1876,6 +1874,1750 @@ fn path_figure(
         }
         Ok(())
     })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Sweep figures: many runs of one scenario with some of its keys varied (a grid or a Monte
+// Carlo sweep).
+
+/// One run of a sweep, as its figures need it.
+#[derive(Debug, Clone, Copy)]
+pub struct SweepPoint<'a> {
+    /// The control law (`ansmc`, `smc`, ...; matched ignoring case, shown in upper case).
+    pub controller: &'a str,
+    /// The value of the varied key on the x axis.
+    pub x: f64,
+    /// [`plot_sweep_axis`]: the metric (e.g. `worst_rms_rad`); [`plot_success_map`]: the value
+    /// of the second varied key.
+    pub y: f64,
+    /// The outcome of the run: `ok` is a success, anything else (`diverged`, `saturated`,
+    /// `unstable-gain`, ...) is not.
+    pub status: &'a str,
+}
+
+/// `file` (e.g. `sweep-plant.delta_m.png`) in `dir` (which must exist): the metric `y` of every
+/// run of a sweep (e.g. the worst joint's RMS tracking error) over one varied key `x`. Returns
+/// the path written.
+///
+/// - One colour per controller, those of the comparison figures: ANSMC blue, SMC red (then
+///   green, purple, ...). A run whose status is `ok` is a translucent dot, any other a cross (×)
+///   of its controller's colour, drawn over the dots. The legend counts both per controller,
+///   the failures per status.
+/// - Axes: `x_desc` (the dotted key and its unit, e.g. `fault[0].mass (kg)`), `y_desc` (e.g.
+///   `worst-joint RMS error (rad)`). With `log_y`, y is on a log axis labelled at the decades
+///   (1e-5, 1e-4, ..., light lines at 2..9 x 10^k), or at 1, 2, 5 x 10^k within 3.5 decades.
+/// - A grid axis (at most 16 distinct x values, each taken by two runs or more on average, e.g.
+///   `controller.ansmc.eta` in [10, 20, 30]) is labelled at its values. At each value every
+///   controller has its own strip, side by side; its runs are spread across the strip
+///   deterministically (by a golden-ratio sequence of their index in `points`: the same points
+///   give the same figure), and a box shows the quartiles and the median of its ok runs. On a
+///   continuous axis, a line shows the median of each controller's ok runs over equal x bins.
+/// - `threshold` `(value, label)` (e.g. `(3e-4, "requirement 3e-4 rad")`): a dashed
+///   horizontal line, labelled `label` at whichever end (above or below it) hides the fewest
+///   markers; the legend counts each controller's runs below it (of those drawn).
+/// - The y range covers the ok runs, and the others up to 3 decades (log axis) or one span of
+///   the ok runs (linear axis) beyond them, so that one diverged run at 1e6 rad does not
+///   flatten the rest. Runs whose y is NaN, +inf or above the range are pinned at the top edge
+///   (▲), those whose y is <= 0 (log axis), -inf or below the range at the bottom edge (▼); the
+///   legend counts them. Runs with a non-finite x are not drawn; the legend counts them.
+/// - Bounded time and memory for up to millions of runs: the runs are placed in one pass; the
+///   markers of a controller with more than 10 000 runs are those of a deterministic sample of
+///   10 000 of them (by a hash of their index), with at least 1 000 of its failures (all of
+///   them if there are fewer); the dots are the lighter the more of them there are; markers
+///   falling on the same pixel are drawn once. The counts, medians and quartiles are those of
+///   all the runs.
+#[allow(clippy::too_many_arguments)] // the brief's data-in, file-out signature
+pub fn plot_sweep_axis(
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    points: &[SweepPoint<'_>],
+    log_y: bool,
+    threshold: Option<(f64, &str)>,
+    dir: &Path,
+    file: &str,
+) -> Result<PathBuf, PlotError> {
+    check_dir(dir)?;
+    let path = dir.join(file);
+    let ctrls = sweep_controllers(points);
+    let nc = ctrls.len().max(1);
+    let drawn = || points.iter().enumerate().filter(|(_, p)| p.x.is_finite());
+    let n_drawn = drawn().count();
+
+    // The x axis.
+    let x_bounds = finite_bounds(points.iter().map(|p| p.x));
+    let x_axis = match grid_of(points.iter().map(|p| p.x)) {
+        Some(g) => SweepAxis::grid(g),
+        None => SweepAxis::linear(x_bounds, T_LABELS),
+    };
+    // Continuous axis: the bins of the median lines.
+    let bins = (n_drawn / nc / 30).clamp(4, 30);
+    let x_lo = x_bounds.map_or(0.0, |b| b.0);
+    let x_per_bin = x_bounds.map_or(1.0, |(lo, hi)| {
+        if hi > lo {
+            bins as f64 / (hi - lo)
+        } else {
+            0.0
+        }
+    });
+    let bin_of =
+        |x: f64| (((clamp_value(x) - x_lo) * x_per_bin).floor().max(0.0) as usize).min(bins - 1);
+    let n_groups = x_axis.grid.as_ref().map_or(bins, |g| g.values.len());
+    let group_of = |x: f64| match &x_axis.grid {
+        Some(g) => g.index(x).unwrap_or(0),
+        None => bin_of(x),
+    };
+    let x_of = |i: usize, c: usize, x: f64| match &x_axis.grid {
+        Some(g) => strip_x(g, g.index(x).unwrap_or(0), c, nc, Some(i)),
+        None => clamp_value(x),
+    };
+
+    // The y axis.
+    let scale = YScale { log: log_y };
+    let ok_bounds = finite_bounds(
+        drawn()
+            .filter(|(_, p)| is_ok(p.status))
+            .filter_map(|(_, p)| scale.value(p.y)),
+    );
+    let all_bounds = finite_bounds(drawn().filter_map(|(_, p)| scale.value(p.y)));
+    let data = match (ok_bounds, all_bounds) {
+        (Some((lo, hi)), Some((all_lo, all_hi))) => {
+            let ext = if log_y {
+                OFF_SCALE_DECADES
+            } else {
+                let e = (hi - lo).max(0.5 * lo.abs().max(hi.abs()));
+                if e > 0.0 {
+                    e
+                } else {
+                    1.0
+                }
+            };
+            if all_lo >= lo - ext && all_hi <= hi + ext {
+                Some((all_lo, all_hi))
+            } else {
+                // The runs within reach (the others are pinned at the edges).
+                finite_bounds(
+                    drawn()
+                        .filter_map(|(_, p)| scale.value(p.y))
+                        .filter(|v| (lo - ext..=hi + ext).contains(v)),
+                )
+            }
+        }
+        (_, b) => b,
+    };
+    let th_value = threshold.and_then(|(t, _)| scale.value(t));
+    let data = union_bounds(data, th_value);
+    let y_axis = if log_y {
+        SweepAxis::log(data)
+    } else {
+        SweepAxis::linear(data, Y_LABELS)
+    };
+    let place = |y: f64| scale.place(y, y_axis.range);
+
+    // One pass: the tallies, the pinned runs, the ok runs of each strip or bin.
+    let mut tallies = vec![StatusCounts::default(); nc];
+    let mut below = vec![0usize; nc];
+    let mut pinned = Pinned::default();
+    let mut groups: Vec<Vec<f64>> = vec![Vec::new(); nc * n_groups];
+    for (_, p) in drawn() {
+        let c = controller_index(&ctrls, p.controller);
+        tallies[c].add(p.status);
+        if let Some((t, _)) = threshold {
+            if p.y.is_finite() && p.y < t {
+                below[c] += 1;
+            }
+        }
+        match place(p.y) {
+            YAt::In(v) => {
+                if is_ok(p.status) {
+                    groups[c * n_groups + group_of(p.x)].push(v);
+                }
+            }
+            pin => pinned.add(pin, p.y, log_y),
+        }
+    }
+    let summaries = groups.iter_mut().map(|g| quartiles(g)).collect::<Vec<_>>();
+    drop(groups);
+
+    // The legend: a row per controller, then the other marks.
+    let mut rows = Vec::new();
+    for (c, ctrl) in ctrls.iter().enumerate() {
+        let t = &tallies[c];
+        let failed = t
+            .sorted()
+            .into_iter()
+            .filter(|(s, _)| !is_ok(s))
+            .map(|(s, n)| format!("{} {s}", count(n)))
+            .collect::<Vec<_>>();
+        let failed = if failed.is_empty() {
+            "0".to_string()
+        } else {
+            format!("{} ({})", count(t.total() - t.ok()), failed.join(", "))
+        };
+        rows.push(vec![
+            Key {
+                sample: Sample::Marker(Marker::Dot, dot_color(ctrl.color)),
+                label: format!(
+                    "{} ok: {} of {}",
+                    ctrl.label,
+                    count(t.ok()),
+                    count(t.total())
+                ),
+            },
+            Key {
+                sample: Sample::Marker(Marker::Cross, ctrl.color.to_rgba()),
+                label: format!("{} not ok: {failed}", ctrl.label),
+            },
+        ]);
+    }
+    let mut extra = Vec::new();
+    if summaries.iter().any(Option::is_some) {
+        extra.push(match x_axis.grid {
+            Some(_) => Key {
+                sample: Sample::Quartiles(SUMMARY_KEY_C),
+                label: "box: quartiles and median of the ok runs".into(),
+            },
+            None => Key {
+                sample: Sample::Line(LineStyle {
+                    color: SUMMARY_KEY_C.to_rgba(),
+                    width: 3,
+                    dashed: false,
+                }),
+                label: "median of the ok runs per x bin".into(),
+            },
+        });
+    }
+    if let Some((t, label)) = threshold.filter(|_| n_drawn > 0) {
+        let below = ctrls
+            .iter()
+            .enumerate()
+            .map(|(c, ctrl)| {
+                format!(
+                    "{} {} of {}",
+                    ctrl.label,
+                    count(below[c]),
+                    count(tallies[c].total())
+                )
+            })
+            .collect::<Vec<_>>();
+        let label = if label.is_empty() {
+            short_number(t)
+        } else {
+            label.to_string()
+        };
+        extra.push(Key {
+            sample: Sample::Line(LineStyle::threshold()),
+            label: format!("{label}; below it: {}", below.join(", ")),
+        });
+    }
+    extra.extend(pinned.keys(log_y));
+    let skipped = points.len() - n_drawn;
+    if skipped > 0 {
+        extra.push(Key {
+            sample: Sample::Text,
+            label: format!("{} with a non-finite x not drawn", runs(skipped)),
+        });
+    }
+    rows.push(extra);
+
+    // Beyond MARKERS_PER_KIND ok (failed) runs of a controller, a deterministic sample of them.
+    let share_of = |n: usize| (MARKERS_PER_KIND as f64 / n.max(1) as f64).min(1.0);
+    let sample = tallies
+        .iter()
+        .map(|t| {
+            let all = share_of(t.total());
+            let failed = t.total() - t.ok();
+            // The failures in proportion, or at least MIN_FAILED_SHOWN of them.
+            let failed_share = all.max((MIN_FAILED_SHOWN as f64 / failed.max(1) as f64).min(1.0));
+            (all, failed_share)
+        })
+        .collect::<Vec<_>>();
+    let alpha = sample
+        .iter()
+        .zip(&tallies)
+        .map(|(s, t)| {
+            let shown = s.0 * t.ok() as f64;
+            (DOT_ALPHA * (2000.0 / shown.max(1.0)).sqrt()).clamp(MIN_DOT_ALPHA, DOT_ALPHA)
+        })
+        .collect::<Vec<_>>();
+    if let Some(last) = rows
+        .last_mut()
+        .filter(|_| sample.iter().any(|s| s.0 < 1.0 || s.1 < 1.0))
+    {
+        last.push(Key {
+            sample: Sample::Text,
+            label: format!(
+                "markers: a deterministic sample of {} runs per controller, at least {} of its \
+                 failures (counts, medians, quartiles: all runs)",
+                count(MARKERS_PER_KIND),
+                count(MIN_FAILED_SHOWN)
+            ),
+        });
+    }
+    render(&path, SWEEP_AXIS_SIZE, |root| {
+        let body = sweep_header(root, title, &rows)?;
+        let label_w = ticks_label_area(root, &y_axis)?;
+        let mut chart = ChartBuilder::on(&body)
+            .margin(8)
+            .margin_top(12)
+            .margin_right(32)
+            .x_label_area_size(62)
+            .y_label_area_size(label_w)
+            .build_cartesian_2d(keyed(&x_axis), keyed(&y_axis))?;
+        sweep_mesh(&mut chart, &x_axis, &y_axis, x_desc, y_desc)?;
+        let map = PxMap::of(&chart);
+        let area = chart.plotting_area().strip_coord_spec();
+        if n_drawn == 0 {
+            return no_data_in(&area);
+        }
+        let (_, h) = area.dim_in_pixel();
+        let (top, bottom) = (PIN_INSET, h as i32 - 1 - PIN_INSET);
+
+        // The markers (one per pixel), sorted by layer and controller.
+        let mut keys = Vec::with_capacity(n_drawn.min(4 * nc * MARKERS_PER_KIND));
+        for (i, p) in drawn() {
+            let c = controller_index(&ctrls, p.controller);
+            let ok = is_ok(p.status);
+            let (layer, py) = match place(p.y) {
+                YAt::In(v) => {
+                    let share = if ok { sample[c].0 } else { sample[c].1 };
+                    if share < 1.0 && unit_hash(i) >= share {
+                        continue;
+                    }
+                    (if ok { LAYER_OK } else { LAYER_FAILED }, map.y(v))
+                }
+                YAt::Top => (LAYER_TOP, top),
+                YAt::Bottom => (LAYER_BOTTOM, bottom),
+            };
+            let px = map.x(x_of(i, c, p.x));
+            // ANSMC (the first controller) is drawn last, on top.
+            keys.push(marker_key(layer, nc - 1 - c, (px, py)));
+        }
+        keys.sort_unstable();
+        keys.dedup();
+        let first_failed = keys.partition_point(|k| k >> LAYER_SHIFT == LAYER_OK);
+        let draw_keys = |keys: &[u64]| -> DResult<()> {
+            for &k in keys {
+                let (layer, series, at) = marker_of_key(k);
+                let c = nc - 1 - series;
+                let color = ctrls[c].color;
+                match layer {
+                    LAYER_OK => draw_marker(
+                        &area,
+                        at,
+                        Marker::Dot,
+                        RGBAColor(color.0, color.1, color.2, alpha[c]),
+                        DOT_R,
+                    ),
+                    LAYER_FAILED => draw_marker(&area, at, Marker::Cross, color.to_rgba(), CROSS_R),
+                    LAYER_TOP => draw_marker(&area, at, Marker::Up, color.to_rgba(), PIN_R),
+                    _ => draw_marker(&area, at, Marker::Down, color.to_rgba(), PIN_R),
+                }?;
+            }
+            Ok(())
+        };
+        draw_keys(&keys[..first_failed])?;
+
+        // The threshold, over the ok runs and under the failures.
+        if let Some(v) = th_value {
+            let (w, _) = area.dim_in_pixel();
+            let y = map.yf(v);
+            stroke_styled(
+                &area,
+                &[(0.0, y), (f64::from(w), y)],
+                LineStyle::threshold(),
+                false,
+            )?;
+        }
+        draw_keys(&keys[first_failed..])?;
+        let threshold_label = match (th_value, threshold) {
+            (Some(v), Some((_, label))) if !label.is_empty() => Some((map.y(v), label)),
+            _ => None,
+        };
+
+        // The summaries of the ok runs, on top; what the threshold's label must not hide.
+        let mut obstacles = keys.iter().map(|&k| marker_of_key(k).2).collect::<Vec<_>>();
+        for (c, ctrl) in ctrls.iter().enumerate() {
+            let dark = darker(ctrl.color);
+            let of = &summaries[c * n_groups..(c + 1) * n_groups];
+            match &x_axis.grid {
+                Some(g) => {
+                    for (ix, q) in of.iter().enumerate() {
+                        let Some((q1, med, q3)) = *q else { continue };
+                        let half = STRIP_SHARE / 2.0 * strip_slot(g, nc);
+                        let centre = strip_x(g, ix, c, nc, None);
+                        let (x0, x1) = (map.xf(centre - half), map.xf(centre + half));
+                        let (y1, y3) = (map.y(q1), map.y(q3));
+                        area.draw(&Rectangle::new(
+                            [(x0.round() as i32, y3), (x1.round() as i32, y1)],
+                            dark.stroke_width(2),
+                        ))?;
+                        let ym = map.yf(med);
+                        obstacles.extend(outline_points(
+                            &[(x0, f64::from(y3)), (x1, f64::from(y3))],
+                            &[(x0, f64::from(y1)), (x1, f64::from(y1))],
+                        ));
+                        stroke(
+                            &area,
+                            &round_px(&[(x0, ym), (x1, ym)]),
+                            LineStyle {
+                                color: dark.to_rgba(),
+                                width: 3,
+                                dashed: false,
+                            },
+                        )?;
+                    }
+                }
+                None => {
+                    let line = of
+                        .iter()
+                        .enumerate()
+                        .map(|(b, q)| {
+                            let x = x_lo + (b as f64 + 0.5) / x_per_bin.max(f64::MIN_POSITIVE);
+                            q.map_or((f64::NAN, f64::NAN), |(_, m, _)| (map.xf(x), map.yf(m)))
+                        })
+                        .collect::<Vec<_>>();
+                    let style = LineStyle {
+                        color: dark.to_rgba(),
+                        width: 3,
+                        dashed: false,
+                    };
+                    for seg in segments(&line) {
+                        if seg.len() > 1 {
+                            obstacles.extend(outline_points(&seg, &[]));
+                            stroke_styled(&area, &seg, style, false)?;
+                        }
+                    }
+                }
+            }
+        }
+        // The threshold's label, along the line where it hides the fewest markers and
+        // summaries (at the right end, above it, if nothing is in the way).
+        if let Some((y, label)) = threshold_label {
+            let (w, _) = area.dim_in_pixel();
+            let (tw, th) = area.estimate_text_size(label, &text_box_style())?;
+            let (tw, th) = (tw as i32 + 8, th as i32 + 4);
+            let right = (w as i32 - 10 - tw).max(10);
+            let spots = (0..=(right - 10) / 16)
+                .flat_map(|k| [(right - 16 * k, y - 5 - th), (right - 16 * k, y + 5)]);
+            let hidden = |(x0, y0): (i32, i32)| {
+                obstacles
+                    .iter()
+                    .filter(|p| (x0..x0 + tw).contains(&p.0) && (y0..y0 + th).contains(&p.1))
+                    .count()
+            };
+            let best = spots
+                .enumerate()
+                .min_by_key(|&(rank, s)| (hidden(s), rank))
+                .map_or((right, y - 5 - th), |(_, s)| s);
+            text_box(&area, label, best)?;
+        }
+        Ok(())
+    })
+    .map(|()| path)
+}
+
+/// `file` (e.g. `success-map.png`) in `dir` (which must exist): where in the plane of two
+/// varied keys (`x` and `y` of each [`SweepPoint`], e.g. `plant.delta_m` and
+/// `plant.disturbance_scale`) the runs succeed, one panel per controller side by side (ANSMC
+/// first) on the same axes. Returns the path written.
+///
+/// - Up to 20 000 runs in every panel, each run is a dot coloured by its status: `ok` green,
+///   `saturated` orange, `diverged` red, `unstable-gain` grey, others purple, brown, ...; the
+///   most frequent status is drawn first, the rarer ones over it. The legend counts the runs
+///   per status, each panel's caption those of its controller.
+/// - With more runs in a panel, the plane is cut into cells (one per value of a grid axis, up
+///   to 50 equal bins of a continuous one) coloured by the share of ok runs among the runs in
+///   the cell, from red (none) through yellow to green (all), with its scale at the right;
+///   cells without a run stay white, and where the cells are large enough the share is written
+///   in them.
+/// - A grid axis (at most 16 distinct values, each taken by two runs or more on average) is
+///   labelled at its values, and the dots are spread deterministically (by a low-discrepancy
+///   sequence of their index in `points`) over +-35 % of the spacing around each value, so that
+///   the runs of a value do not hide each other.
+/// - Runs with a non-finite x or y are not drawn; the legend counts them.
+pub fn plot_success_map(
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    points: &[SweepPoint<'_>],
+    dir: &Path,
+    file: &str,
+) -> Result<PathBuf, PlotError> {
+    check_dir(dir)?;
+    let path = dir.join(file);
+    let ctrls = sweep_controllers(points);
+    let drawn = || {
+        points
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.x.is_finite() && p.y.is_finite())
+    };
+    let x_bounds = finite_bounds(drawn().map(|(_, p)| p.x));
+    let y_bounds = finite_bounds(drawn().map(|(_, p)| p.y));
+    let axis = |grid: Option<Grid>, bounds: Bounds, n: usize| match grid {
+        Some(g) => SweepAxis::grid(g),
+        None => SweepAxis::linear(bounds, n),
+    };
+    let x_axis = axis(grid_of(drawn().map(|(_, p)| p.x)), x_bounds, T_LABELS);
+    let y_axis = axis(grid_of(drawn().map(|(_, p)| p.y)), y_bounds, Y_LABELS);
+
+    // The tallies: over all panels (the legend, the colours) and per panel.
+    let mut all = StatusCounts::default();
+    let mut tallies = vec![StatusCounts::default(); ctrls.len()];
+    for (_, p) in drawn() {
+        all.add(p.status);
+        tallies[controller_index(&ctrls, p.controller)].add(p.status);
+    }
+    let statuses = all.sorted();
+    let colors = status_colors(&statuses);
+    let status_index = |s: &str| {
+        statuses
+            .iter()
+            .position(|(n, _)| n.eq_ignore_ascii_case(s))
+            .unwrap_or(0)
+    };
+    let n_drawn = all.total();
+    let binned = tallies.iter().any(|t| t.total() > MAP_DOTS_MAX);
+
+    // Binned: ok and total runs per cell of each panel.
+    let cells = binned.then(|| {
+        let most = tallies.iter().map(StatusCounts::total).max().unwrap_or(0);
+        let n = ((most as f64 / 25.0).sqrt() as usize).clamp(10, MAP_MAX_BINS);
+        let xe = cell_edges(&x_axis, x_bounds, n);
+        let ye = cell_edges(&y_axis, y_bounds, n);
+        let (nx, ny) = (xe.len() - 1, ye.len() - 1);
+        let mut counts = vec![vec![(0u32, 0u32); nx * ny]; ctrls.len()];
+        for (_, p) in drawn() {
+            let c = controller_index(&ctrls, p.controller);
+            let cell = &mut counts[c][cell_of(&ye, p.y) * nx + cell_of(&xe, p.x)];
+            cell.1 += 1;
+            if is_ok(p.status) {
+                cell.0 += 1;
+            }
+        }
+        (xe, ye, counts)
+    });
+
+    // The legend.
+    let mut keys = Vec::new();
+    let share = |n: usize| percent(n, n_drawn);
+    if binned {
+        let counts = statuses
+            .iter()
+            .map(|(s, n)| format!("{s} {} ({})", count(*n), share(*n)))
+            .collect::<Vec<_>>();
+        keys.push(Key {
+            sample: Sample::Text,
+            label: format!("{}: {}", runs(n_drawn), counts.join(", ")),
+        });
+    } else {
+        for ((s, n), color) in statuses.iter().zip(&colors) {
+            keys.push(Key {
+                sample: Sample::Marker(Marker::Dot, color.to_rgba()),
+                label: format!("{s}: {} ({})", count(*n), share(*n)),
+            });
+        }
+    }
+    let mut extra = Vec::new();
+    if binned {
+        extra.push(Key {
+            sample: Sample::Text,
+            label: "cells coloured by the share of ok runs in them (scale at the right); \
+                    white: no run"
+                .into(),
+        });
+    }
+    let skipped = points.len() - n_drawn;
+    if skipped > 0 {
+        extra.push(Key {
+            sample: Sample::Text,
+            label: format!("{} with a non-finite x or y not drawn", runs(skipped)),
+        });
+    }
+    let rows = vec![keys, extra];
+
+    let jitter_at = |axis: &SweepAxis, v: f64, i: usize, a: f64| match &axis.grid {
+        Some(g) => clamp_value(v) + (jitter(i, a) - 0.5) * STRIP_SHARE * g.gap,
+        None => clamp_value(v),
+    };
+    render(&path, SWEEP_MAP_SIZE, |root| {
+        let body = sweep_header(root, title, &rows)?;
+        let (w, _) = body.dim_in_pixel();
+        let (panels, scale_area) = if binned {
+            let (p, s) = body.split_horizontally(w.saturating_sub(SCALE_W));
+            (p, Some(s))
+        } else {
+            (body, None)
+        };
+        let label_w = ticks_label_area(root, &y_axis)?;
+        let n_panels = ctrls.len().max(1);
+        let mut plot_rows = None;
+        for (k, cell) in panels.split_evenly((1, n_panels)).iter().enumerate() {
+            let caption = match (ctrls.get(k), tallies.get(k)) {
+                (Some(ctrl), Some(t)) => panel_caption(&ctrl.label, t),
+                _ => "no run".to_string(),
+            };
+            let (cw, _) = cell.dim_in_pixel();
+            let size = fitted_font(cell, &caption, PANEL_TITLE_FONT, cw.saturating_sub(40))?;
+            let mut chart = ChartBuilder::on(cell)
+                .margin(8)
+                .margin_right(28)
+                .x_label_area_size(62)
+                .y_label_area_size(label_w)
+                .caption(&caption, (FONT, size))
+                .build_cartesian_2d(keyed(&x_axis), keyed(&y_axis))?;
+            sweep_mesh(&mut chart, &x_axis, &y_axis, x_desc, y_desc)?;
+            let map = PxMap::of(&chart);
+            let area = chart.plotting_area().strip_coord_spec();
+            let (_, ay) = area.get_base_pixel();
+            let (_, ah) = area.dim_in_pixel();
+            plot_rows = Some((ay, ay + ah as i32));
+            if tallies.get(k).is_none_or(|t| t.total() == 0) {
+                no_data_in(&area)?;
+                continue;
+            }
+            match &cells {
+                Some((xe, ye, counts)) => {
+                    draw_cells(&area, &map, xe, ye, &counts[k])?;
+                }
+                None => {
+                    // Most frequent status first: the rare ones stay visible.
+                    let mut order = (0..statuses.len()).collect::<Vec<_>>();
+                    order.sort_by_key(|&s| std::cmp::Reverse(statuses[s].1));
+                    let mut rank = vec![0usize; statuses.len()];
+                    for (r, &s) in order.iter().enumerate() {
+                        rank[s] = r;
+                    }
+                    let mut keys = Vec::with_capacity(tallies[k].total());
+                    for (i, p) in drawn() {
+                        if controller_index(&ctrls, p.controller) != k {
+                            continue;
+                        }
+                        let x = map.x(jitter_at(&x_axis, p.x, i, JITTER_MAP_X));
+                        let y = map.y(jitter_at(&y_axis, p.y, i, JITTER_MAP_Y));
+                        keys.push(marker_key(LAYER_OK, rank[status_index(p.status)], (x, y)));
+                    }
+                    keys.sort_unstable();
+                    keys.dedup();
+                    for k in keys {
+                        let (_, r, at) = marker_of_key(k);
+                        draw_marker(&area, at, Marker::Dot, colors[order[r]].to_rgba(), DOT_R)?;
+                    }
+                }
+            }
+        }
+        if let (Some(s), Some((top, bottom))) = (scale_area, plot_rows) {
+            share_scale(&s, top, bottom)?;
+        }
+        Ok(())
+    })
+    .map(|()| path)
+}
+
+/// Size of the figure of a sweep over one axis, px.
+const SWEEP_AXIS_SIZE: (u32, u32) = (1600, 900);
+/// Size of the success map, px.
+const SWEEP_MAP_SIZE: (u32, u32) = (1800, 950);
+/// At most this many distinct values make a grid axis.
+const GRID_MAX_VALUES: usize = 16;
+/// Above this many runs in a panel, the success map is binned.
+const MAP_DOTS_MAX: usize = 20_000;
+/// Cells along a continuous axis of a binned success map, at most.
+const MAP_MAX_BINS: usize = 50;
+/// Markers drawn per controller: beyond this many runs, a deterministic sample of them, with
+/// at least MIN_FAILED_SHOWN of its failures (all of them if there are fewer).
+const MARKERS_PER_KIND: usize = 10_000;
+const MIN_FAILED_SHOWN: usize = 1_000;
+/// Decades a log axis extends beyond the ok runs to show the others.
+const OFF_SCALE_DECADES: f64 = 3.0;
+/// Share of a grid axis's spacing taken by the strips of one value (all controllers).
+const GRID_SPREAD: f64 = 0.8;
+/// Share of its slot a strip's runs are spread over.
+const STRIP_SHARE: f64 = 0.7;
+/// The jitter sequences: `i a mod 1` spreads any number of runs evenly (golden ratio for one
+/// axis; the R2 sequence's two numbers for the two axes of a success map).
+const JITTER_X: f64 = 0.618_033_988_749_894_9;
+const JITTER_MAP_X: f64 = 0.754_877_666_246_692_7;
+const JITTER_MAP_Y: f64 = 0.569_840_290_998_053_2;
+/// Marker sizes, px: dot radius, cross and pinned triangle half-widths.
+const DOT_R: i32 = 3;
+const CROSS_R: i32 = 4;
+const PIN_R: i32 = 5;
+/// Distance of the pinned markers from the edge of the plotting area, px.
+const PIN_INSET: i32 = 7;
+/// Fewest ok runs a strip or bin needs for its quartiles or median to be drawn.
+const MIN_SUMMARY: usize = 5;
+/// Opacity of the dots of ok runs (up to 2 000 of a controller; lower for more, down to
+/// MIN_DOT_ALPHA, so that a dense cloud keeps its shape).
+const DOT_ALPHA: f64 = 0.5;
+const MIN_DOT_ALPHA: f64 = 0.15;
+/// Width of the colour scale of a binned success map, px.
+const SCALE_W: u32 = 170;
+
+const GREEN_C: RGBColor = RGBColor(44, 160, 44);
+const ORANGE_C: RGBColor = RGBColor(255, 127, 14);
+const GREY_C: RGBColor = RGBColor(140, 140, 140);
+/// Colours of controllers other than ANSMC and SMC, and of unknown statuses.
+const EXTRA_C: [RGBColor; 5] = [
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+/// Light grid lines (the minor decades of a log axis).
+const GRID_LIGHT: RGBColor = RGBColor(232, 232, 232);
+/// The legend sample of the summaries (drawn in a darker shade of each controller's colour).
+const SUMMARY_KEY_C: RGBColor = RGBColor(60, 60, 60);
+
+/// Marker layers of a sweep figure, in drawing order.
+const LAYER_OK: u64 = 0;
+const LAYER_FAILED: u64 = 1;
+const LAYER_TOP: u64 = 2;
+const LAYER_BOTTOM: u64 = 3;
+const LAYER_SHIFT: u32 = 60;
+
+impl LineStyle {
+    /// A threshold of a sweep figure.
+    fn threshold() -> Self {
+        LineStyle {
+            color: BLACK.to_rgba(),
+            width: LINE_W,
+            dashed: true,
+        }
+    }
+}
+
+/// Whether a run succeeded.
+fn is_ok(status: &str) -> bool {
+    status.eq_ignore_ascii_case("ok")
+}
+
+/// A controller of a sweep: its name (as first spelt), legend label and colour.
+struct SweepController<'a> {
+    name: &'a str,
+    label: String,
+    color: RGBColor,
+}
+
+/// The controllers of some runs: ANSMC, SMC, then the others in the order they come.
+fn sweep_controllers<'a>(points: &[SweepPoint<'a>]) -> Vec<SweepController<'a>> {
+    let mut names: Vec<&'a str> = Vec::new();
+    let mut last: Option<&str> = None;
+    for p in points {
+        if last.is_some_and(|l| l.eq_ignore_ascii_case(p.controller)) {
+            continue;
+        }
+        if !names.iter().any(|n| n.eq_ignore_ascii_case(p.controller)) {
+            names.push(p.controller);
+        }
+        last = Some(p.controller);
+    }
+    let rank = |n: &str| {
+        [ControllerKind::Ansmc, ControllerKind::Smc]
+            .iter()
+            .position(|k| k.name().eq_ignore_ascii_case(n))
+            .unwrap_or(2)
+    };
+    names.sort_by_key(|n| rank(n));
+    let mut extra = 0;
+    names
+        .into_iter()
+        .map(|name| {
+            let color = match rank(name) {
+                0 => BLUE_C,
+                1 => RED_C,
+                _ => {
+                    extra += 1;
+                    EXTRA_C[(extra - 1) % EXTRA_C.len()]
+                }
+            };
+            let label = if name.is_empty() {
+                "?".to_string()
+            } else {
+                name.to_uppercase()
+            };
+            SweepController { name, label, color }
+        })
+        .collect()
+}
+
+/// The index of a controller in [`sweep_controllers`].
+fn controller_index(ctrls: &[SweepController<'_>], name: &str) -> usize {
+    ctrls
+        .iter()
+        .position(|c| c.name.eq_ignore_ascii_case(name))
+        .unwrap_or(0)
+}
+
+/// The colour of an ok run's dot: its controller's, translucent.
+fn dot_color(c: RGBColor) -> RGBAColor {
+    RGBAColor(c.0, c.1, c.2, DOT_ALPHA)
+}
+
+/// A darker shade of a colour (the summaries of the ok runs).
+fn darker(c: RGBColor) -> RGBColor {
+    let d = |v: u8| (f64::from(v) * 0.55).round() as u8;
+    RGBColor(d(c.0), d(c.1), d(c.2))
+}
+
+/// Runs per status.
+#[derive(Debug, Clone, Default)]
+struct StatusCounts<'a> {
+    counts: Vec<(&'a str, usize)>,
+}
+
+impl<'a> StatusCounts<'a> {
+    fn add(&mut self, status: &'a str) {
+        match self
+            .counts
+            .iter_mut()
+            .find(|(s, _)| s.eq_ignore_ascii_case(status))
+        {
+            Some(e) => e.1 += 1,
+            None => self.counts.push((status, 1)),
+        }
+    }
+
+    fn total(&self) -> usize {
+        self.counts.iter().map(|e| e.1).sum()
+    }
+
+    fn ok(&self) -> usize {
+        self.counts.iter().filter(|e| is_ok(e.0)).map(|e| e.1).sum()
+    }
+
+    /// The statuses in the order of the figures: ok, saturated, diverged, unstable-gain, then
+    /// the others in the order they came.
+    fn sorted(&self) -> Vec<(&'a str, usize)> {
+        let rank = |s: &str| {
+            ["ok", "saturated", "diverged", "unstable-gain"]
+                .iter()
+                .position(|k| k.eq_ignore_ascii_case(s))
+                .unwrap_or(4)
+        };
+        let mut out = self.counts.clone();
+        out.sort_by_key(|e| rank(e.0));
+        out
+    }
+}
+
+/// The colours of statuses (in the order of [`StatusCounts::sorted`]).
+fn status_colors(statuses: &[(&str, usize)]) -> Vec<RGBColor> {
+    let mut extra = 0;
+    statuses
+        .iter()
+        .map(|(s, _)| match s.to_ascii_lowercase().as_str() {
+            "ok" => GREEN_C,
+            "saturated" => ORANGE_C,
+            "diverged" => RED_C,
+            "unstable-gain" => GREY_C,
+            _ => {
+                // Not green (ok).
+                extra += 1;
+                EXTRA_C[1 + (extra - 1) % (EXTRA_C.len() - 1)]
+            }
+        })
+        .collect()
+}
+
+/// Caption of a success map's panel: the controller, its runs, their share of successes and
+/// the failures per status.
+fn panel_caption(label: &str, t: &StatusCounts<'_>) -> String {
+    let total = t.total();
+    if total == 0 {
+        return format!("{label}: no run drawn");
+    }
+    let mut caption = format!(
+        "{label}: {}, ok {} ({})",
+        runs(total),
+        count(t.ok()),
+        percent(t.ok(), total)
+    );
+    for (s, n) in t.sorted().into_iter().filter(|(s, _)| !is_ok(s)) {
+        caption.push_str(&format!(", {s} {}", count(n)));
+    }
+    caption
+}
+
+/// "1 run", "12 runs".
+fn runs(n: usize) -> String {
+    match n {
+        1 => "1 run".into(),
+        n => format!("{} runs", count(n)),
+    }
+}
+
+/// A count with its thousands set apart by thin spaces ("1 000 000").
+fn count(n: usize) -> String {
+    let digits = n.to_string();
+    let mut out = String::with_capacity(digits.len() + 8);
+    for (i, ch) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push('\u{2009}');
+        }
+        out.push(ch);
+    }
+    out
+}
+
+/// `k` of `n` as a percentage, 0.1 % resolution, rounded down (99.96 % is not "100 %").
+fn percent(k: usize, n: usize) -> String {
+    if n == 0 {
+        "-".into()
+    } else if k == n {
+        "100 %".into()
+    } else if k == 0 {
+        "0 %".into()
+    } else {
+        let p = (1000.0 * k as f64 / n as f64).floor() / 10.0;
+        if p < 0.1 {
+            "< 0.1 %".into()
+        } else {
+            format!("{p:.1} %")
+        }
+    }
+}
+
+/// The distinct values of a grid axis, ascending, and their smallest spacing.
+#[derive(Debug, Clone)]
+struct Grid {
+    values: Vec<f64>,
+    gap: f64,
+}
+
+impl Grid {
+    /// The index of a value of the grid.
+    fn index(&self, v: f64) -> Option<usize> {
+        let v = clamp_value(v);
+        self.values
+            .binary_search_by(|d| d.partial_cmp(&v).unwrap_or(std::cmp::Ordering::Less))
+            .ok()
+    }
+}
+
+/// The grid of some values if they make one: at most [`GRID_MAX_VALUES`] distinct finite
+/// values, each taken by two of them or more on average (non-finite values are left out).
+fn grid_of(values: impl Iterator<Item = f64>) -> Option<Grid> {
+    let mut distinct: Vec<f64> = Vec::new();
+    let mut n = 0usize;
+    for v in values.filter(|v| v.is_finite()).map(clamp_value) {
+        n += 1;
+        if !distinct.contains(&v) {
+            if distinct.len() == GRID_MAX_VALUES {
+                return None;
+            }
+            distinct.push(v);
+        }
+    }
+    if distinct.is_empty() || n < 2 * distinct.len() {
+        return None;
+    }
+    distinct.sort_by(f64::total_cmp);
+    let gap = distinct
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .fold(f64::INFINITY, f64::min);
+    let gap = if gap.is_finite() && gap > 0.0 {
+        gap
+    } else if distinct[0] != 0.0 {
+        distinct[0].abs() * 0.2
+    } else {
+        1.0
+    };
+    Some(Grid {
+        values: distinct,
+        gap,
+    })
+}
+
+/// Width of the slot of one controller at a value of a grid axis, in x units.
+fn strip_slot(g: &Grid, n_ctrl: usize) -> f64 {
+    GRID_SPREAD * g.gap / n_ctrl as f64
+}
+
+/// Where a run goes on a grid axis: in the strip of its controller `c` (of `n_ctrl`, side by
+/// side) beside its value `g.values[ix]`, spread across it by the jitter sequence of its index
+/// `i` (`None`: the strip's centre).
+fn strip_x(g: &Grid, ix: usize, c: usize, n_ctrl: usize, i: Option<usize>) -> f64 {
+    let slot = strip_slot(g, n_ctrl);
+    let centre = g.values[ix] + (c as f64 - (n_ctrl as f64 - 1.0) / 2.0) * slot;
+    match i {
+        Some(i) => centre + (jitter(i, JITTER_X) - 0.5) * STRIP_SHARE * slot,
+        None => centre,
+    }
+}
+
+/// The `i`-th number of the sequence `0.5 + i a mod 1`, in [0, 1).
+fn jitter(i: usize, a: f64) -> f64 {
+    (0.5 + i as f64 * a).fract()
+}
+
+/// `bounds` extended to `v`.
+fn union_bounds(bounds: Bounds, v: Option<f64>) -> Bounds {
+    match (bounds, v) {
+        (Some((lo, hi)), Some(v)) => Some((lo.min(v), hi.max(v))),
+        (None, Some(v)) => Some((v, v)),
+        (b, None) => b,
+    }
+}
+
+/// An axis of a sweep figure, in plotted units (the decimal logarithm of the values on a log
+/// axis): its range, its labelled ticks, its light grid lines, and its values if it is a grid.
+#[derive(Debug, Clone)]
+struct SweepAxis {
+    range: (f64, f64),
+    ticks: Vec<(f64, String)>,
+    light: Vec<f64>,
+    grid: Option<Grid>,
+}
+
+impl SweepAxis {
+    /// A grid axis: labelled at its values.
+    fn grid(grid: Grid) -> Self {
+        let half = 0.6 * grid.gap;
+        let range = (
+            grid.values[0] - half,
+            grid.values[grid.values.len() - 1] + half,
+        );
+        let ticks = grid_labels(&grid.values);
+        SweepAxis {
+            range,
+            ticks,
+            light: Vec::new(),
+            grid: Some(grid),
+        }
+    }
+
+    /// A linear axis over `bounds`, with a margin.
+    fn linear(bounds: Bounds, n_labels: usize) -> Self {
+        let range = padded_range(bounds);
+        let ticks = RangedCoordf64::from(range.0..range.1)
+            .key_points(n_labels)
+            .into_iter()
+            .map(|v| (v, tick_label(v, range, n_labels)))
+            .collect();
+        SweepAxis {
+            range,
+            ticks,
+            light: Vec::new(),
+            grid: None,
+        }
+    }
+
+    /// A log axis over `bounds` (decimal logarithms), with a margin: labelled at the decades
+    /// (every second or third one beyond ten), light lines at 2..9 x 10^k (up to six decades);
+    /// within 3.5 decades, labelled at 1, 2, 5 x 10^k (or 1..9 x 10^k, or at linear ticks
+    /// within less than a factor of two).
+    fn log(bounds: Bounds) -> Self {
+        let range = match bounds {
+            None => (-1.0, 1.0),
+            Some((lo, hi)) if hi - lo > 1e-9 => {
+                let m = MARGIN * (hi - lo);
+                (lo - m, hi + m)
+            }
+            Some((lo, hi)) => (lo - 0.5, hi + 0.5),
+        };
+        let (lo, hi) = range;
+        let (k0, k1) = (lo.ceil() as i32, hi.floor() as i32);
+        let within = |v: &f64| *v >= lo && *v <= hi;
+        let times = |ms: &[u32]| {
+            ((lo.floor() as i32)..=(hi.ceil() as i32))
+                .flat_map(|k| ms.iter().map(move |&m| f64::from(k) + f64::from(m).log10()))
+                .filter(within)
+                .collect::<Vec<_>>()
+        };
+        let all: Vec<u32> = (1..=9).collect();
+        let (bold, light) = if k1 > k0 && hi - lo > 3.5 {
+            let decades = k1 - k0 + 1;
+            let step = (decades + 9) / 10;
+            let bold = (k0..=k1)
+                .filter(|k| k.rem_euclid(step) == 0)
+                .map(f64::from)
+                .collect::<Vec<_>>();
+            let light = if step == 1 && decades <= 6 {
+                times(&all[1..])
+            } else {
+                Vec::new()
+            };
+            (bold, light)
+        } else {
+            let bold = [&[1, 2, 5][..], &all[..]]
+                .iter()
+                .map(|ms| times(ms))
+                .find(|b| b.len() >= 3);
+            match bold {
+                Some(bold) => {
+                    let light = times(&all)
+                        .into_iter()
+                        .filter(|v| !bold.contains(v))
+                        .collect();
+                    (bold, light)
+                }
+                None => {
+                    // Less than a factor of two: ticks of the values themselves.
+                    let (a, b) = (10f64.powf(lo), 10f64.powf(hi));
+                    let bold = RangedCoordf64::from(a..b)
+                        .key_points(Y_LABELS)
+                        .into_iter()
+                        .filter(|v| *v > 0.0)
+                        .map(f64::log10)
+                        .filter(within)
+                        .collect();
+                    (bold, Vec::new())
+                }
+            }
+        };
+        let plain = bold.iter().all(|v| (1e-3..1e5).contains(&10f64.powf(*v)));
+        let ticks = bold
+            .iter()
+            .map(|&v| {
+                let a = 10f64.powf(v);
+                (
+                    v,
+                    if plain {
+                        short_number(a)
+                    } else {
+                        sci_number(a)
+                    },
+                )
+            })
+            .collect();
+        SweepAxis {
+            range,
+            ticks,
+            light,
+            grid: None,
+        }
+    }
+
+    /// The label of a tick.
+    fn label(&self, v: f64) -> String {
+        self.ticks
+            .iter()
+            .find(|t| t.0 == v)
+            .map_or_else(|| short_number(v), |t| t.1.clone())
+    }
+}
+
+/// The labels of the values of a grid axis: as [`short_number`] writes them, with the same
+/// number of decimals for all (0.0, 0.2, 0.25 gives "0.00", "0.20", "0.25").
+fn grid_labels(values: &[f64]) -> Vec<(f64, String)> {
+    let short = values.iter().map(|&v| short_number(v)).collect::<Vec<_>>();
+    let plain = short.iter().all(|l| !l.contains('e'));
+    let decimals = short
+        .iter()
+        .map(|l| l.split_once('.').map_or(0, |(_, d)| d.len()))
+        .max()
+        .unwrap_or(0);
+    values
+        .iter()
+        .zip(short)
+        .map(|(&v, l)| (v, if plain { format!("{v:.decimals$}") } else { l }))
+        .collect()
+}
+
+/// A number in scientific notation, 4 significant digits without trailing zeros ("2e-5",
+/// "2.5e-4").
+fn sci_number(v: f64) -> String {
+    let s = format!("{v:.3e}");
+    match s.split_once('e') {
+        Some((m, e)) => {
+            let m = if m.contains('.') {
+                m.trim_end_matches('0').trim_end_matches('.')
+            } else {
+                m
+            };
+            format!("{m}e{e}")
+        }
+        None => s,
+    }
+}
+
+/// A linear axis of a sweep chart with the ticks of a [`SweepAxis`] (bold, labelled; light, not
+/// labelled). Log axes are plotted as decimal logarithms on it.
+struct Keyed {
+    linear: RangedCoordf64,
+    bold: Vec<f64>,
+    light: Vec<f64>,
+}
+
+impl Ranged for Keyed {
+    type FormatOption = DefaultFormatting;
+    type ValueType = f64;
+
+    fn map(&self, value: &f64, limit: (i32, i32)) -> i32 {
+        self.linear.map(value, limit)
+    }
+
+    fn key_points<Hint: KeyPointHint>(&self, hint: Hint) -> Vec<f64> {
+        if hint.weight().allow_light_points() {
+            self.light.clone()
+        } else {
+            self.bold.clone()
+        }
+    }
+
+    fn range(&self) -> std::ops::Range<f64> {
+        self.linear.range()
+    }
+}
+
+/// The coordinates of a sweep figure's charts.
+type SweepCoord = Cartesian2d<Keyed, Keyed>;
+type SweepChart<'a> = ChartContext<'a, BitMapBackend<'a>, SweepCoord>;
+
+/// The coordinate of a sweep axis, with its ticks.
+fn keyed(axis: &SweepAxis) -> Keyed {
+    Keyed {
+        linear: (axis.range.0..axis.range.1).into(),
+        bold: axis.ticks.iter().map(|t| t.0).collect(),
+        light: axis.light.clone(),
+    }
+}
+
+/// Axis labels and grid of a sweep chart.
+fn sweep_mesh(
+    chart: &mut SweepChart<'_>,
+    x: &SweepAxis,
+    y: &SweepAxis,
+    x_desc: &str,
+    y_desc: &str,
+) -> DResult<()> {
+    let fx = |v: &f64| x.label(*v);
+    let fy = |v: &f64| y.label(*v);
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .x_label_formatter(&fx)
+        .y_label_formatter(&fy)
+        .axis_desc_style((FONT, AXIS_DESC_FONT))
+        .label_style((FONT, TICK_FONT))
+        .bold_line_style(GRID_BOLD)
+        .light_line_style(GRID_LIGHT)
+        .axis_style(BLACK.stroke_width(1))
+        .draw()
+}
+
+/// Width of the y label area fitting the tick labels of `axis` and its description, px.
+fn ticks_label_area(area: &Area<'_>, axis: &SweepAxis) -> DResult<u32> {
+    let style = TextStyle::from((FONT, TICK_FONT).into_font());
+    let mut widest = 0;
+    for (_, label) in &axis.ticks {
+        widest = widest.max(area.estimate_text_size(label, &style)?.0);
+    }
+    Ok((widest + 20 + AXIS_DESC_FONT + 24).max(90))
+}
+
+/// The mapping of a chart from data to the pixels of its plotting area, in floating point.
+struct PxMap {
+    data0: (f64, f64),
+    px0: (f64, f64),
+    scale: (f64, f64),
+}
+
+impl PxMap {
+    fn of(chart: &SweepChart<'_>) -> Self {
+        let base = chart.plotting_area().strip_coord_spec().get_base_pixel();
+        let (xr, yr) = (chart.x_range(), chart.y_range());
+        let c0 = chart.backend_coord(&(xr.start, yr.start));
+        let c1 = chart.backend_coord(&(xr.end, yr.end));
+        let per = |a: i32, b: i32, w: f64| if w > 0.0 { f64::from(b - a) / w } else { 0.0 };
+        PxMap {
+            data0: (xr.start, yr.start),
+            px0: (f64::from(c0.0 - base.0), f64::from(c0.1 - base.1)),
+            scale: (
+                per(c0.0, c1.0, xr.end - xr.start),
+                per(c0.1, c1.1, yr.end - yr.start),
+            ),
+        }
+    }
+
+    fn xf(&self, x: f64) -> f64 {
+        self.px0.0 + (x - self.data0.0) * self.scale.0
+    }
+
+    fn yf(&self, y: f64) -> f64 {
+        self.px0.1 + (y - self.data0.1) * self.scale.1
+    }
+
+    fn x(&self, x: f64) -> i32 {
+        self.xf(x).clamp(-1e6, 1e6).round() as i32
+    }
+
+    fn y(&self, y: f64) -> i32 {
+        self.yf(y).clamp(-1e6, 1e6).round() as i32
+    }
+}
+
+/// A number in [0, 1) from an index, evenly spread and unrelated to its neighbours'
+/// (SplitMix64): the sample of the runs to draw.
+fn unit_hash(i: usize) -> f64 {
+    let mut z = (i as u64).wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// The sort key of a marker: its layer, then its series (drawn in this order), then its pixel.
+fn marker_key(layer: u64, series: usize, (x, y): (i32, i32)) -> u64 {
+    let px = |v: i32| (i64::from(v).clamp(-(1 << 23), (1 << 23) - 1) + (1 << 23)) as u64;
+    (layer << LAYER_SHIFT) | ((series.min(0xFFF) as u64) << 48) | (px(x) << 24) | px(y)
+}
+
+/// The layer, series and pixel of a [`marker_key`].
+fn marker_of_key(k: u64) -> (u64, usize, (i32, i32)) {
+    let px = |v: u64| ((v & 0xFF_FFFF) as i64 - (1 << 23)) as i32;
+    (
+        k >> LAYER_SHIFT,
+        ((k >> 48) & 0xFFF) as usize,
+        (px(k >> 24), px(k)),
+    )
+}
+
+/// How the runs of a sweep figure are marked.
+#[derive(Debug, Clone, Copy)]
+enum Marker {
+    /// An ok run (or any run of a success map): a dot.
+    Dot,
+    /// A failed run: a cross.
+    Cross,
+    /// A run pinned at the top edge: a triangle pointing up.
+    Up,
+    /// A run pinned at the bottom edge: a triangle pointing down.
+    Down,
+}
+
+/// Draw a marker of half-width `r` px centred at `(x, y)` (pixels of `area`).
+fn draw_marker(
+    area: &Area<'_>,
+    (x, y): (i32, i32),
+    marker: Marker,
+    color: RGBAColor,
+    r: i32,
+) -> DResult<()> {
+    match marker {
+        Marker::Dot => area.draw(&Circle::new((x, y), r.max(1) as u32, color.filled())),
+        Marker::Cross => {
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1)] {
+                for (a, b) in [((-r, -r), (r, r)), ((-r, r), (r, -r))] {
+                    area.draw(&PathElement::new(
+                        vec![(x + a.0 + dx, y + a.1 + dy), (x + b.0 + dx, y + b.1 + dy)],
+                        color.stroke_width(1),
+                    ))?;
+                }
+            }
+            Ok(())
+        }
+        Marker::Up => area.draw(&Polygon::new(
+            vec![(x, y - r), (x - r, y + r - 1), (x + r, y + r - 1)],
+            color.filled(),
+        )),
+        Marker::Down => area.draw(&Polygon::new(
+            vec![(x, y + r), (x - r, y - r + 1), (x + r, y - r + 1)],
+            color.filled(),
+        )),
+    }
+}
+
+/// Points every few pixels along two polylines (pixels): where a label would hide them.
+fn outline_points(a: &[(f64, f64)], b: &[(f64, f64)]) -> Vec<(i32, i32)> {
+    let mut out = Vec::new();
+    for line in [a, b] {
+        for w in line.windows(2) {
+            let d = (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1);
+            let n = (d / 6.0).ceil().clamp(1.0, 1e4) as usize;
+            out.extend((0..=n).map(|k| {
+                let f = k as f64 / n as f64;
+                let p = (
+                    w[0].0 + (w[1].0 - w[0].0) * f,
+                    w[0].1 + (w[1].1 - w[0].1) * f,
+                );
+                (
+                    p.0.clamp(-1e6, 1e6).round() as i32,
+                    p.1.clamp(-1e6, 1e6).round() as i32,
+                )
+            }));
+        }
+    }
+    out
+}
+
+/// The style of the text of [`text_box`].
+fn text_box_style() -> TextStyle<'static> {
+    TextStyle::from((FONT, TICK_FONT).into_font())
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Left, VPos::Top))
+}
+
+/// Text on a translucent white box (readable over markers) whose top left corner is `at`.
+fn text_box(area: &Area<'_>, text: &str, at: (i32, i32)) -> DResult<()> {
+    let style = text_box_style();
+    let (tw, th) = area.estimate_text_size(text, &style)?;
+    area.draw(&Rectangle::new(
+        [at, (at.0 + tw as i32 + 8, at.1 + th as i32 + 4)],
+        WHITE.mix(0.85).filled(),
+    ))?;
+    area.draw_text(text, &style, (at.0 + 4, at.1 + 2))
+}
+
+/// Where a run's metric goes on the y axis of a sweep figure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum YAt {
+    /// At this height (plotted units).
+    In(f64),
+    /// Pinned at the top edge.
+    Top,
+    /// Pinned at the bottom edge.
+    Bottom,
+}
+
+/// The y scale of a sweep figure.
+#[derive(Debug, Clone, Copy)]
+struct YScale {
+    log: bool,
+}
+
+impl YScale {
+    /// A metric in plotted units: its decimal logarithm on a log axis; `None` if it has no
+    /// place on the axis (non-finite, or <= 0 on a log axis).
+    fn value(self, y: f64) -> Option<f64> {
+        if !y.is_finite() || (self.log && y <= 0.0) {
+            None
+        } else if self.log {
+            Some(y.log10())
+        } else {
+            Some(clamp_value(y))
+        }
+    }
+
+    fn place(self, y: f64, (lo, hi): (f64, f64)) -> YAt {
+        match self.value(y) {
+            Some(v) if v > hi => YAt::Top,
+            Some(v) if v < lo => YAt::Bottom,
+            Some(v) => YAt::In(v),
+            None if y.is_nan() || y > 0.0 => YAt::Top,
+            None => YAt::Bottom,
+        }
+    }
+}
+
+/// The runs of a sweep figure pinned at an edge, by reason.
+#[derive(Debug, Clone, Copy, Default)]
+struct Pinned {
+    non_finite: usize,
+    above: usize,
+    not_positive: usize,
+    below: usize,
+}
+
+impl Pinned {
+    fn add(&mut self, at: YAt, y: f64, log: bool) {
+        match at {
+            YAt::In(_) => {}
+            YAt::Top if y.is_finite() => self.above += 1,
+            YAt::Top => self.non_finite += 1,
+            YAt::Bottom if y.is_finite() && !(log && y <= 0.0) => self.below += 1,
+            YAt::Bottom => self.not_positive += 1,
+        }
+    }
+
+    /// Their legend entries (none if no run is pinned).
+    fn keys(&self, log: bool) -> Vec<Key> {
+        let join = |parts: &[(usize, &str)]| {
+            parts
+                .iter()
+                .filter(|(n, _)| *n > 0)
+                .map(|(n, why)| format!("{} {why}", count(*n)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let mut out = Vec::new();
+        let top = join(&[
+            (self.non_finite, "NaN or +inf"),
+            (self.above, "above the axis"),
+        ]);
+        if !top.is_empty() {
+            out.push(Key {
+                sample: Sample::Marker(Marker::Up, SUMMARY_KEY_C.to_rgba()),
+                label: format!("pinned at the top: {top}"),
+            });
+        }
+        let low = if log { "with y ≤ 0" } else { "-inf" };
+        let bottom = join(&[(self.not_positive, low), (self.below, "below the axis")]);
+        if !bottom.is_empty() {
+            out.push(Key {
+                sample: Sample::Marker(Marker::Down, SUMMARY_KEY_C.to_rgba()),
+                label: format!("pinned at the bottom: {bottom}"),
+            });
+        }
+        out
+    }
+}
+
+/// Quartiles and median of some values (reordered), `None` if there are too few.
+fn quartiles(v: &mut [f64]) -> Option<(f64, f64, f64)> {
+    if v.len() < MIN_SUMMARY {
+        return None;
+    }
+    let mut at = |q: f64| {
+        let k = (q * (v.len() - 1) as f64).round() as usize;
+        *v.select_nth_unstable_by(k, f64::total_cmp).1
+    };
+    Some((at(0.25), at(0.5), at(0.75)))
+}
+
+/// The sample drawn before a label of a sweep figure's legend.
+#[derive(Debug, Clone, Copy)]
+enum Sample {
+    Marker(Marker, RGBAColor),
+    Line(LineStyle),
+    /// A box with a median line.
+    Quartiles(RGBColor),
+    /// None: the label only.
+    Text,
+}
+
+/// An entry of a sweep figure's legend.
+struct Key {
+    sample: Sample,
+    label: String,
+}
+
+/// Top of the legend rows in a sweep figure's header, and the height of a row, px.
+const KEY_TOP: u32 = 56;
+const KEY_ROW_H: u32 = 34;
+
+/// Split off the header of a sweep figure, draw its title and legend in it (each row centred,
+/// wrapped if it is wider than the figure), return the rest.
+fn sweep_header<'a>(root: &Area<'a>, title: &str, rows: &[Vec<Key>]) -> DResult<Area<'a>> {
+    let (w, _) = root.dim_in_pixel();
+    let text = TextStyle::from((FONT, LEGEND_FONT).into_font())
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Left, VPos::Center));
+    let (sample_w, gap, sep) = (36, 10, 44);
+    let room = w as i32 - 40;
+    let mut lines: Vec<Vec<(&Key, i32)>> = Vec::new();
+    for row in rows {
+        let mut line: Vec<(&Key, i32)> = Vec::new();
+        let mut used = 0;
+        for key in row {
+            let tw = root.estimate_text_size(&key.label, &text)?.0 as i32;
+            let kw = match key.sample {
+                Sample::Text => tw,
+                _ => sample_w + gap + tw,
+            };
+            if !line.is_empty() && used + sep + kw > room {
+                lines.push(std::mem::take(&mut line));
+            }
+            used = if line.is_empty() { kw } else { used + sep + kw };
+            line.push((key, kw));
+        }
+        if !line.is_empty() {
+            lines.push(line);
+        }
+    }
+    let head_h = KEY_TOP + KEY_ROW_H * lines.len() as u32 + 8;
+    let (head, body) = root.split_vertically(head_h);
+    let title_style = TextStyle::from((FONT, TITLE_FONT).into_font())
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Center, VPos::Top));
+    head.draw_text(title, &title_style, (w as i32 / 2, 14))?;
+    for (r, line) in lines.iter().enumerate() {
+        let total = line.iter().map(|(_, kw)| kw).sum::<i32>() + sep * (line.len() as i32 - 1);
+        let mut x = (w as i32 - total).max(0) / 2;
+        let y = (KEY_TOP + KEY_ROW_H * r as u32 + KEY_ROW_H / 2) as i32;
+        for (key, kw) in line {
+            let label_x = match key.sample {
+                Sample::Text => x,
+                sample => {
+                    draw_sample(&head, sample, (x, y), sample_w)?;
+                    x + sample_w + gap
+                }
+            };
+            head.draw_text(&key.label, &text, (label_x, y))?;
+            x += kw + sep;
+        }
+    }
+    Ok(body)
+}
+
+/// Draw a legend sample `w` px wide from `(x, y)` (its left middle).
+fn draw_sample(area: &Area<'_>, sample: Sample, (x, y): (i32, i32), w: i32) -> DResult<()> {
+    match sample {
+        Sample::Marker(m, c) => draw_marker(area, (x + w / 2, y), m, c, 6),
+        Sample::Line(style) => stroke_styled(
+            area,
+            &[
+                (f64::from(x), f64::from(y)),
+                (f64::from(x + w), f64::from(y)),
+            ],
+            LineStyle {
+                width: style.width + 1,
+                ..style
+            },
+            false,
+        ),
+        Sample::Quartiles(c) => {
+            area.draw(&Rectangle::new(
+                [(x + 8, y - 11), (x + w - 8, y + 11)],
+                c.stroke_width(2),
+            ))?;
+            stroke(
+                area,
+                &[(x + 8, y + 2), (x + w - 8, y + 2)],
+                LineStyle {
+                    color: c.to_rgba(),
+                    width: 3,
+                    dashed: false,
+                },
+            )
+        }
+        Sample::Text => Ok(()),
+    }
+}
+
+/// "no data" in the middle of an area.
+fn no_data_in(area: &Area<'_>) -> DResult<()> {
+    let (w, h) = area.dim_in_pixel();
+    let style = TextStyle::from((FONT, PANEL_TITLE_FONT).into_font())
+        .color(&RGBColor(120, 120, 120))
+        .pos(Pos::new(HPos::Center, VPos::Center));
+    area.draw_text("no data", &style, (w as i32 / 2, h as i32 / 2))
+}
+
+/// The edges of the cells of a binned success map along one axis: midway between the values
+/// of a grid axis, `n` equal bins over the data of a continuous one.
+fn cell_edges(axis: &SweepAxis, bounds: Bounds, n: usize) -> Vec<f64> {
+    match &axis.grid {
+        Some(g) => {
+            let v = &g.values;
+            let mut e = Vec::with_capacity(v.len() + 1);
+            e.push(v[0] - g.gap / 2.0);
+            e.extend(v.windows(2).map(|w| (w[0] + w[1]) / 2.0));
+            e.push(v[v.len() - 1] + g.gap / 2.0);
+            e
+        }
+        None => match bounds {
+            Some((lo, hi)) if hi > lo => (0..=n)
+                .map(|k| lo + (hi - lo) * k as f64 / n as f64)
+                .collect(),
+            _ => vec![axis.range.0, axis.range.1],
+        },
+    }
+}
+
+/// The cell of a value along an axis with these edges.
+fn cell_of(edges: &[f64], v: f64) -> usize {
+    let v = clamp_value(v);
+    edges[1..edges.len() - 1].partition_point(|e| *e <= v)
+}
+
+/// The colour of a share of successes: red (none), yellow (half), green (all).
+fn share_color(share: f64) -> RGBColor {
+    const STOPS: [(f64, (f64, f64, f64)); 3] = [
+        (0.0, (215.0, 48.0, 39.0)),
+        (0.5, (254.0, 224.0, 139.0)),
+        (1.0, (26.0, 152.0, 80.0)),
+    ];
+    let s = if share.is_finite() {
+        share.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (a, b) = if s <= 0.5 {
+        (STOPS[0], STOPS[1])
+    } else {
+        (STOPS[1], STOPS[2])
+    };
+    let f = (s - a.0) / (b.0 - a.0);
+    let mix = |p: f64, q: f64| (p + (q - p) * f).round() as u8;
+    RGBColor(
+        mix(a.1 .0, b.1 .0),
+        mix(a.1 .1, b.1 .1),
+        mix(a.1 .2, b.1 .2),
+    )
+}
+
+/// Draw the cells of a binned success map (`counts`: ok and total runs per cell, row by row
+/// from the bottom), with their share written in them where they are large enough.
+fn draw_cells(
+    area: &Area<'_>,
+    map: &PxMap,
+    xe: &[f64],
+    ye: &[f64],
+    counts: &[(u32, u32)],
+) -> DResult<()> {
+    let nx = xe.len() - 1;
+    let px = |i: usize, j: usize| (map.x(xe[i]), map.y(ye[j]));
+    let (cw, ch) = {
+        let (a, b) = (px(0, 0), px(1, 1));
+        ((b.0 - a.0).abs(), (b.1 - a.1).abs())
+    };
+    let filled = counts.iter().filter(|c| c.1 > 0).count();
+    let write = filled <= 400 && cw >= 48 && ch >= 24;
+    let text = TextStyle::from((FONT, TICK_FONT - 2).into_font())
+        .pos(Pos::new(HPos::Center, VPos::Center));
+    for (k, &(ok, total)) in counts.iter().enumerate() {
+        if total == 0 {
+            continue;
+        }
+        let (i, j) = (k % nx, k / nx);
+        let share = f64::from(ok) / f64::from(total);
+        let color = share_color(share);
+        let (a, b) = (px(i, j), px(i + 1, j + 1));
+        area.draw(&Rectangle::new([(a.0, b.1), (b.0, a.1)], color.filled()))?;
+        if write {
+            let lum = 0.299 * f64::from(color.0)
+                + 0.587 * f64::from(color.1)
+                + 0.114 * f64::from(color.2);
+            let ink = if lum < 140.0 { WHITE } else { BLACK };
+            let label = percent(ok as usize, total as usize);
+            area.draw_text(
+                &label,
+                &text.color(&ink),
+                ((a.0 + b.0) / 2, (a.1 + b.1) / 2),
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// The colour scale of a binned success map, from `top` to `bottom` (pixel rows of the
+/// backend, those of the plotting areas).
+fn share_scale(area: &Area<'_>, top: i32, bottom: i32) -> DResult<()> {
+    let base = area.get_base_pixel().1;
+    let (top, bottom) = (top - base, bottom - base);
+    let (x0, x1) = (24, 52);
+    let h = (bottom - top).max(1);
+    for y in top..bottom {
+        let share = f64::from(bottom - y) / f64::from(h);
+        area.draw(&Rectangle::new(
+            [(x0, y), (x1, y + 1)],
+            share_color(share).filled(),
+        ))?;
+    }
+    area.draw(&Rectangle::new(
+        [(x0, top), (x1, bottom)],
+        BLACK.stroke_width(1),
+    ))?;
+    let text = TextStyle::from((FONT, TICK_FONT).into_font())
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Left, VPos::Center));
+    for k in 0..=4 {
+        let y = bottom - h * k / 4;
+        area.draw(&PathElement::new(
+            vec![(x1, y), (x1 + 6, y)],
+            BLACK.stroke_width(1),
+        ))?;
+        area.draw_text(&format!("{} %", 25 * k), &text, (x1 + 10, y))?;
+    }
+    let title = TextStyle::from((FONT, TICK_FONT).into_font())
+        .color(&BLACK)
+        .pos(Pos::new(HPos::Left, VPos::Bottom));
+    area.draw_text("share ok", &title, (x0 - 8, top - 14))
 }
 
 #[cfg(test)]
@@ -2338,5 +4080,376 @@ mod tests {
         // Time order, NaN breaks included.
         assert!(pts.windows(2).all(|w| w[0].0 <= w[1].0));
         assert!(pts.iter().any(|p| p.1.is_nan()));
+    }
+
+    /// A deterministic uniform generator in [0, 1) (SplitMix64).
+    struct Uniform(u64);
+
+    impl Uniform {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// One synthetic run: the varied keys and the outcome.
+    struct Run {
+        controller: &'static str,
+        delta_m: f64,
+        disturbance: f64,
+        eta: f64,
+        status: &'static str,
+        rms: f64,
+    }
+
+    /// `n` runs per controller (ANSMC, SMC): `plant.delta_m` uniform in [-0.3, 0.5],
+    /// `plant.disturbance_scale` uniform in [0, 3], `controller.ansmc.eta` from [10, 20, 30];
+    /// the worst RMS error grows with both, the SMC's is larger; some runs saturate, diverge (a
+    /// huge or NaN error) or have an unstable gain (NaN).
+    fn synthetic_sweep(n: usize) -> Vec<Run> {
+        let mut u = Uniform(7);
+        let mut runs = Vec::with_capacity(2 * n);
+        for k in 0..n {
+            let delta_m = -0.3 + 0.8 * u.next();
+            let disturbance = 3.0 * u.next();
+            let eta = [10.0, 20.0, 30.0][k % 3];
+            for controller in ["ansmc", "smc"] {
+                let smc = controller == "smc";
+                let noise = (0.6 * (u.next() - 0.5)).exp();
+                let mut rms = 4e-5
+                    * (1.0 + 4.0 * delta_m.abs())
+                    * (1.0 + disturbance)
+                    * (20.0 / eta)
+                    * noise
+                    * if smc { 4.0 } else { 1.0 };
+                let mut status = "ok";
+                if smc && delta_m > 0.35 && disturbance > 2.0 {
+                    status = "diverged";
+                    rms = if k % 2 == 0 {
+                        f64::NAN
+                    } else {
+                        10.0 + 1e3 * u.next()
+                    };
+                } else if disturbance > 2.8 {
+                    status = "saturated";
+                    rms *= 3.0;
+                } else if !smc && eta == 30.0 && delta_m < -0.25 {
+                    status = "unstable-gain";
+                    rms = f64::NAN;
+                }
+                runs.push(Run {
+                    controller,
+                    delta_m,
+                    disturbance,
+                    eta,
+                    status,
+                    rms,
+                });
+            }
+        }
+        runs
+    }
+
+    fn assert_png(path: &Path, min_bytes: usize) {
+        let bytes = std::fs::read(path).unwrap();
+        assert!(bytes.len() > min_bytes, "{} is too small", path.display());
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", path.display());
+    }
+
+    fn axis_points(runs: &[Run], x: impl Fn(&Run) -> f64) -> Vec<SweepPoint<'static>> {
+        runs.iter()
+            .map(|r| SweepPoint {
+                controller: r.controller,
+                x: x(r),
+                y: r.rms,
+                status: r.status,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn sweep_figures_are_written_as_png() {
+        let dir = temp_dir("sweep");
+        let runs = synthetic_sweep(500);
+        let th = Some((3e-4, "requirement 3e-4 rad"));
+        let rms = "worst-joint RMS error (rad)";
+        let delta_m = axis_points(&runs, |r| r.delta_m);
+        let eta = axis_points(&runs, |r| r.eta);
+        let files = [
+            plot_sweep_axis(
+                "test sweep · worst-joint RMS error over plant.delta_m",
+                "plant.delta_m (relative mass error, -)",
+                rms,
+                &delta_m,
+                true,
+                th,
+                &dir,
+                "rms_delta_m.png",
+            ),
+            plot_sweep_axis(
+                "test sweep · worst-joint RMS error over controller.ansmc.eta",
+                "controller.ansmc.eta (-)",
+                rms,
+                &eta,
+                true,
+                th,
+                &dir,
+                "rms_eta.png",
+            ),
+            plot_sweep_axis(
+                "test sweep · linear y",
+                "plant.delta_m (-)",
+                rms,
+                &delta_m,
+                false,
+                None,
+                &dir,
+                "rms_delta_m_linear.png",
+            ),
+        ];
+        for (f, name) in
+            files
+                .iter()
+                .zip(["rms_delta_m.png", "rms_eta.png", "rms_delta_m_linear.png"])
+        {
+            let f = f.as_ref().unwrap();
+            assert_eq!(*f, dir.join(name));
+            assert_png(f, 30_000);
+        }
+        let map = |x: fn(&Run) -> f64, y: fn(&Run) -> f64| {
+            runs.iter()
+                .map(|r| SweepPoint {
+                    controller: r.controller,
+                    x: x(r),
+                    y: y(r),
+                    status: r.status,
+                })
+                .collect::<Vec<_>>()
+        };
+        let f = plot_success_map(
+            "test sweep · success map",
+            "plant.delta_m (-)",
+            "plant.disturbance_scale (-)",
+            &map(|r| r.delta_m, |r| r.disturbance),
+            &dir,
+            "success_delta_m_disturbance.png",
+        )
+        .unwrap();
+        assert_png(&f, 30_000);
+        let f = plot_success_map(
+            "test sweep · success map over a grid axis",
+            "controller.ansmc.eta (-)",
+            "plant.delta_m (-)",
+            &map(|r| r.eta, |r| r.delta_m),
+            &dir,
+            "success_eta_delta_m.png",
+        )
+        .unwrap();
+        assert_png(&f, 30_000);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn degenerate_sweeps_give_valid_figures() {
+        let dir = temp_dir("sweep-degenerate");
+        let p = |controller, x, y, status| SweepPoint {
+            controller,
+            x,
+            y,
+            status,
+        };
+        let cases: [Vec<SweepPoint<'static>>; 5] = [
+            Vec::new(),
+            vec![p("ansmc", 0.1, 1e-4, "ok")],
+            vec![p("smc", f64::NAN, f64::NAN, "diverged"); 10],
+            vec![
+                p("ansmc", 0.0, 0.0, "ok"),
+                p("ansmc", 1.0, -1.0, "ok"),
+                p("SMC", 2.0, f64::INFINITY, "diverged"),
+                p("pid", 3.0, f64::NEG_INFINITY, "weird"),
+                p("pid", f64::INFINITY, 1.0, "ok"),
+            ],
+            // The same value everywhere.
+            vec![p("ansmc", 5.0, 2e-4, "ok"); 20],
+        ];
+        for (k, points) in cases.iter().enumerate() {
+            for log_y in [true, false] {
+                let f = plot_sweep_axis(
+                    "degenerate",
+                    "x (-)",
+                    "y (rad)",
+                    points,
+                    log_y,
+                    Some((3e-4, "threshold")),
+                    &dir,
+                    &format!("axis-{k}-{log_y}.png"),
+                )
+                .unwrap();
+                assert_png(&f, 1000);
+            }
+            let f = plot_success_map(
+                "degenerate",
+                "x (-)",
+                "y (-)",
+                points,
+                &dir,
+                &format!("map-{k}.png"),
+            )
+            .unwrap();
+            assert_png(&f, 1000);
+        }
+        let missing = dir.join("does-not-exist");
+        assert!(matches!(
+            plot_success_map("t", "x", "y", &cases[1], &missing, "m.png"),
+            Err(PlotError::Io { .. })
+        ));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_million_runs_are_drawn_in_bounded_time() {
+        let dir = temp_dir("sweep-million");
+        let runs = synthetic_sweep(500_000);
+        assert_eq!(runs.len(), 1_000_000);
+        let points = axis_points(&runs, |r| r.delta_m);
+        let f = plot_sweep_axis(
+            "a million runs",
+            "plant.delta_m (-)",
+            "worst-joint RMS error (rad)",
+            &points,
+            true,
+            Some((3e-4, "requirement 3e-4 rad")),
+            &dir,
+            "million_axis.png",
+        )
+        .unwrap();
+        assert_png(&f, 30_000);
+        let points = axis_points(&runs, |r| r.eta);
+        let f = plot_sweep_axis(
+            "a million runs over a grid axis",
+            "controller.ansmc.eta (-)",
+            "worst-joint RMS error (rad)",
+            &points,
+            true,
+            None,
+            &dir,
+            "million_eta.png",
+        )
+        .unwrap();
+        assert_png(&f, 30_000);
+        let points = runs
+            .iter()
+            .map(|r| SweepPoint {
+                controller: r.controller,
+                x: r.delta_m,
+                y: r.disturbance,
+                status: r.status,
+            })
+            .collect::<Vec<_>>();
+        let f = plot_success_map(
+            "a million runs · success map",
+            "plant.delta_m (-)",
+            "plant.disturbance_scale (-)",
+            &points,
+            &dir,
+            "million_map.png",
+        )
+        .unwrap();
+        assert_png(&f, 30_000);
+        // Two grid axes: few large cells, their share written in them.
+        let points = runs
+            .iter()
+            .map(|r| SweepPoint {
+                controller: r.controller,
+                x: r.eta,
+                y: (r.delta_m * 5.0).round() / 5.0,
+                status: r.status,
+            })
+            .collect::<Vec<_>>();
+        let f = plot_success_map(
+            "a million runs · success map over two grid axes",
+            "controller.ansmc.eta (-)",
+            "plant.delta_m, rounded to 0.2 (-)",
+            &points,
+            &dir,
+            "million_map_grid.png",
+        )
+        .unwrap();
+        assert_png(&f, 30_000);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn sweep_axes_are_tidy() {
+        // Log axis over 1e-6 .. 1e-2: labelled at the decades.
+        let a = SweepAxis::log(Some((-6.0, -2.0)));
+        let labels = a.ticks.iter().map(|t| t.1.as_str()).collect::<Vec<_>>();
+        assert_eq!(labels, ["1e-6", "1e-5", "1e-4", "1e-3", "1e-2"]);
+        assert!(a.light.len() >= 4 * 8);
+        // Over 1e-4 .. 1e-2: at 1, 2, 5 x 10^k.
+        let a = SweepAxis::log(Some((-4.0, -2.0)));
+        let labels = a.ticks.iter().map(|t| t.1.as_str()).collect::<Vec<_>>();
+        assert_eq!(
+            labels,
+            ["1e-4", "2e-4", "5e-4", "1e-3", "2e-3", "5e-3", "1e-2"]
+        );
+        // Within a decade: 1, 2, 5 x 10^k.
+        let a = SweepAxis::log(Some((2e-4f64.log10(), 9e-4f64.log10())));
+        let labels = a.ticks.iter().map(|t| t.1.as_str()).collect::<Vec<_>>();
+        assert_eq!(
+            labels,
+            ["2e-4", "3e-4", "4e-4", "5e-4", "6e-4", "7e-4", "8e-4", "9e-4"]
+        );
+        // Plain numbers when they are all short.
+        let a = SweepAxis::log(Some((1e-3f64.log10(), 0.5f64.log10())));
+        let labels = a.ticks.iter().map(|t| t.1.as_str()).collect::<Vec<_>>();
+        assert_eq!(
+            labels,
+            ["0.001", "0.002", "0.005", "0.01", "0.02", "0.05", "0.1", "0.2", "0.5"]
+        );
+        // A grid: labelled at its values.
+        let g = grid_of([10.0, 20.0, 30.0, 10.0, 20.0, 30.0].into_iter()).unwrap();
+        assert_eq!(g.values, [10.0, 20.0, 30.0]);
+        assert_eq!(g.gap, 10.0);
+        assert_eq!(g.index(20.0), Some(1));
+        let a = SweepAxis::grid(g);
+        assert_eq!(
+            a.ticks.iter().map(|t| t.1.as_str()).collect::<Vec<_>>(),
+            ["10", "20", "30"]
+        );
+        let labels = grid_labels(&[-0.2, 0.0, 0.25]);
+        assert_eq!(
+            labels.iter().map(|t| t.1.as_str()).collect::<Vec<_>>(),
+            ["-0.20", "0.00", "0.25"]
+        );
+        // Random values are no grid, nor are a few values taken once each.
+        assert!(grid_of((0..100).map(|k| k as f64 * 0.37)).is_none());
+        assert!(grid_of([1.0, 2.0, 3.0].into_iter()).is_none());
+        // The jitter stays in its strip and is deterministic.
+        let g = grid_of([10.0, 20.0, 30.0, 10.0, 20.0, 30.0].into_iter()).unwrap();
+        for i in 0..1000 {
+            let x = strip_x(&g, 1, 0, 2, Some(i));
+            assert!(x > 15.0 && x < 20.0, "{x}");
+            assert_eq!(x, strip_x(&g, 1, 0, 2, Some(i)));
+        }
+        // Pinned runs.
+        let s = YScale { log: true };
+        assert_eq!(s.place(f64::NAN, (-5.0, -2.0)), YAt::Top);
+        assert_eq!(s.place(0.0, (-5.0, -2.0)), YAt::Bottom);
+        assert_eq!(s.place(1e3, (-5.0, -2.0)), YAt::Top);
+        assert_eq!(s.place(1e-4, (-5.0, -2.0)), YAt::In(-4.0));
+        assert_eq!(count(1_000_000), "1\u{2009}000\u{2009}000");
+        assert_eq!(percent(999, 1000), "99.9 %");
+        assert_eq!(percent(9999, 10000), "99.9 %");
+        // Marker keys round-trip.
+        for at in [(0, 0), (-12, 900), (1599, -3)] {
+            assert_eq!(
+                marker_of_key(marker_key(LAYER_TOP, 3, at)),
+                (LAYER_TOP, 3, at)
+            );
+        }
     }
 }

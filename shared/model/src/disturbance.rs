@@ -180,13 +180,19 @@ impl Active {
             return 0.0;
         }
         let tau = t - e.start_s;
+        // The paper's profiles are scaled by `amp` (0: the paper's amplitude, a factor of 1).
+        let scale = if e.amp == 0.0 { 1.0 } else { e.amp };
         match self.kind {
             ProfileKind::Paper => {
-                7.5 * (4.3575 * tau).sin() + 3.5 * (9.825 * tau).sin() + 3.5 * (2.7075 * tau).sin()
-                    - 4.5
+                (7.5 * (4.3575 * tau).sin()
+                    + 3.5 * (9.825 * tau).sin()
+                    + 3.5 * (2.7075 * tau).sin()
+                    - 4.5)
+                    * scale
             }
             ProfileKind::PaperLiteral => {
-                7.5 * (4.3575 * tau).sin() + 3.5 * 9.825f64.sin() + 3.5 * 2.7075f64.sin() - 4.5
+                (7.5 * (4.3575 * tau).sin() + 3.5 * 9.825f64.sin() + 3.5 * 2.7075f64.sin() - 4.5)
+                    * scale
             }
             ProfileKind::Step | ProfileKind::Impulse => e.amp,
             ProfileKind::Sine => {

@@ -142,7 +142,7 @@ pub const KINDS: [KindDoc; 10] = [
         keys: &[
             k("joint", true, "1..6 or all"),
             k("profile", true, "paper | paper-literal | step | sine | impulse | ramp | noise"),
-            k("amp", false, "N m (step, sine, impulse, ramp's final value, noise RMS); default 0"),
+            k("amp", false, "N m (step, sine, impulse, ramp's final value, noise RMS); paper, paper-literal: a scale of eq. 29 (0: 1, the paper's); default 0"),
             k("start", false, "s, >= 0; default 0"),
             k("end", false, "s, > start; default: the end of the run"),
             k("freq", false, "Hz > 0 (sine: frequency; noise: bandwidth); default 1 (sine), 20 (noise)"),
@@ -156,7 +156,7 @@ pub const KINDS: [KindDoc; 10] = [
         kind: "payload",
         what: "a payload added to link 6 (plant only; the controller keeps its nominal model)",
         keys: &[
-            k("mass", true, "kg, > 0 and <= 50"),
+            k("mass", true, "kg, >= 0 and <= 50 (0: none)"),
             k("at", false, "s, >= 0; default 0"),
             k("com", false, "m along the flange axis, |com| <= 0.5; default 0.05"),
             k("inertia", false, "kg m^2 about its centre of mass, >= 0 and <= 10; default that of a 5 cm solid sphere"),
@@ -432,7 +432,9 @@ fn build(kind: &str, map: &BTreeMap<String, String>, seed: u64) -> Result<FaultS
             })
         }
         "payload" => {
-            let mass = k.num("mass", None, "kg, > 0 and <= 50", |x| x > 0.0 && x <= 50.0)?;
+            let mass = k.num("mass", None, "kg, >= 0 and <= 50", |x| {
+                (0.0..=50.0).contains(&x)
+            })?;
             FaultSpec::Payload {
                 mass,
                 com_z: k.num(
@@ -759,7 +761,7 @@ mod tests {
             ),
             ("voltage-drop:share=2", "share", "0..=1"),
             ("motor-gain:joint=all,factor=0.5", "joint", "accepted: 1..6"),
-            ("payload:mass=-1", "mass", "> 0"),
+            ("payload:mass=-1", "mass", ">= 0"),
             ("voltage-delay:ticks=0", "ticks", "1..=1000"),
             ("controller-kill:at=1,at=2", "at", "given twice"),
             ("plant-kill", "-", "KIND:key=value"),

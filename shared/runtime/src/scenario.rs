@@ -251,6 +251,10 @@ pub struct PlantSpec {
     /// Disturbance torque.
     #[serde(default)]
     pub disturbance: DisturbanceChoice,
+    /// Scale of the `paper` and `paper-literal` disturbance (eq. 29), 0..=10 (0: none; 1: the
+    /// paper's).
+    #[serde(default = "default_disturbance_scale")]
+    pub disturbance_scale: f64,
     /// Initial joint positions, rad (default: the reference at t = 0, at rest).
     #[serde(default)]
     pub initial_q: Option<[f64; N_JOINTS]>,
@@ -260,6 +264,10 @@ fn default_v_max() -> f64 {
     V_MAX
 }
 
+fn default_disturbance_scale() -> f64 {
+    1.0
+}
+
 impl Default for PlantSpec {
     fn default() -> Self {
         PlantSpec {
@@ -267,6 +275,7 @@ impl Default for PlantSpec {
             delta_h: 0.0,
             v_max: V_MAX,
             disturbance: DisturbanceChoice::None,
+            disturbance_scale: 1.0,
             initial_q: None,
         }
     }
@@ -845,6 +854,18 @@ impl Scenario {
                 format!(
                     "{} is out of range: accepted -1 <= delta_h <= 10",
                     p.delta_h
+                ),
+            ));
+        }
+        if !(p.disturbance_scale.is_finite()
+            && p.disturbance_scale >= 0.0
+            && p.disturbance_scale <= 10.0)
+        {
+            return Err(self.error(
+                "plant.disturbance_scale",
+                format!(
+                    "{} is out of range: accepted 0 <= disturbance_scale <= 10 (1: eq. 29 as in the paper)",
+                    p.disturbance_scale
                 ),
             ));
         }

@@ -1,0 +1,216 @@
+//! `tools/dask_sweep.py` against the real binary: a small campaign swept once unsharded with
+//! `puma-supervisor sweep`, and once as 3 shards on a 2-worker Dask `LocalCluster` merged with
+//! `sweep-merge`, give byte-identical `results.csv`. Needs Python's `dask.distributed`
+//! (`pip install -r tools/requirements.txt`): without it the test is skipped, unless
+//! `PUMA_REQUIRE_DASK` is set. No timing assertions (a generous guard only stops a hung driver).
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+mod common;
+use common::{tmp, EXE};
+
+/// The campaign: 2 controllers, one uniform key, one 2-value grid key, short runs.
+const CAMPAIGN: &str = r#"base = "joint-nominal"
+controllers = ["ansmc", "smc"]
+seed = 11
+samples = 10
+
+[vary]
+"duration_s" = [0.8]
+"plant.delta_m" = { uniform = [-0.2, 0.3] }
+"controller.ansmc.eta" = [10.0, 20.0]
+"#;
+
+const SHARDS: usize = 3;
+
+/// Only stops a driver that hung (so CI is not held for its whole budget); never a measure.
+const HANG_GUARD: Duration = Duration::from_secs(20 * 60);
+
+fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("the supervisor crate sits in the repository root")
+        .to_path_buf()
+}
+
+/// Whether `python3` can import `dask.distributed`, and if not why.
+fn dask_missing() -> Option<String> {
+    match Command::new("python3")
+        .args(["-c", "import dask.distributed"])
+        .stdin(Stdio::null())
+        .output()
+    {
+        Ok(o) if o.status.success() => None,
+        Ok(o) => Some(
+            String::from_utf8_lossy(&o.stderr)
+                .lines()
+                .last()
+                .unwrap_or("import failed")
+                .to_string(),
+        ),
+        Err(e) => Some(format!("cannot run python3: {e}")),
+    }
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
+}
+
+/// The first line where the two files differ, for the failure message.
+fn first_difference(a: &str, b: &str) -> String {
+    let (la, lb): (Vec<&str>, Vec<&str>) = (a.lines().collect(), b.lines().collect());
+    for i in 0..la.len().max(lb.len()) {
+        let (x, y) = (la.get(i), lb.get(i));
+        if x != y {
+            return format!(
+                "line {}: unsharded {:?} vs dask {:?} ({} vs {} lines)",
+                i + 1,
+                x,
+                y,
+                la.len(),
+                lb.len()
+            );
+        }
+    }
+    "same lines, different bytes (line endings or a final newline)".to_string()
+}
+
+#[test]
+fn dask_shards_merge_to_the_unsharded_results() {
+    if let Some(why) = dask_missing() {
+        assert!(
+            std::env::var_os("PUMA_REQUIRE_DASK").is_none(),
+            "PUMA_REQUIRE_DASK is set but Python cannot import dask.distributed ({why}): \
+             pip install -r tools/requirements.txt"
+        );
+        eprintln!(
+            "note: dask_sweep test skipped: Python cannot import dask.distributed ({why}); \
+             pip install -r tools/requirements.txt to run it"
+        );
+        return;
+    }
+
+    let root = repo_root();
+    let work = tmp("dask-sweep", "work");
+    std::fs::create_dir_all(&work).unwrap();
+    let campaign = work.join("campaign.toml");
+    std::fs::write(&campaign, CAMPAIGN).unwrap();
+    let whole = work.join("whole");
+    let dask = work.join("dask");
+
+    // One unsharded sweep.
+    let out = Command::new(EXE)
+        .arg("sweep")
+        .arg(&campaign)
+        .arg("--out")
+        .arg(&whole)
+        .arg("--quiet")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "`puma-supervisor sweep` exited {:?}:\n{}{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    // The same campaign as shards on a local Dask cluster, then merged.
+    let log_out = work.join("driver.stdout");
+    let log_err = work.join("driver.stderr");
+    let mut child = Command::new("python3")
+        .arg(root.join("tools/dask_sweep.py"))
+        .arg(&campaign)
+        .args(["--scheduler", "local", "--workers", "2"])
+        .args(["--shards", &SHARDS.to_string()])
+        .arg("--out")
+        .arg(&dask)
+        .arg("--exe")
+        .arg(EXE)
+        .current_dir(&root)
+        .env("PYTHONDONTWRITEBYTECODE", "1")
+        .stdin(Stdio::null())
+        .stdout(File::create(&log_out).unwrap())
+        .stderr(File::create(&log_err).unwrap())
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if started.elapsed() > HANG_GUARD {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!(
+                "tools/dask_sweep.py still running after {HANG_GUARD:?} (hung?):\n{}{}",
+                read(&log_out),
+                read(&log_err)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert!(
+        status.success(),
+        "tools/dask_sweep.py exited {:?}:\n{}{}",
+        status.code(),
+        read(&log_out),
+        read(&log_err)
+    );
+
+    for i in 0..SHARDS {
+        let shard = dask.join("shards").join(i.to_string()).join("results.csv");
+        assert!(shard.is_file(), "no {}", shard.display());
+    }
+    assert!(
+        dask.join("sweep.json").is_file(),
+        "the merge wrote no sweep.json"
+    );
+
+    let a = read(&whole.join("results.csv"));
+    let b = read(&dask.join("results.csv"));
+    assert!(
+        a == b,
+        "the merged results.csv differs from the unsharded one: {}",
+        first_difference(&a, &b)
+    );
+
+    // Non-trivial: a header whose first column is `index`, then rows sorted by index, with
+    // rows from every shard (index % 3 takes every value).
+    let mut lines = a.lines();
+    let header = lines.next().expect("results.csv is empty");
+    assert_eq!(
+        header.split(',').next(),
+        Some("index"),
+        "first column of {header:?}"
+    );
+    let indices: Vec<usize> = lines
+        .map(|l| {
+            l.split(',')
+                .next()
+                .and_then(|x| x.trim().parse().ok())
+                .unwrap_or_else(|| panic!("row without an integer index: {l:?}"))
+        })
+        .collect();
+    assert!(
+        indices.len() >= SHARDS,
+        "only {} row(s) in results.csv",
+        indices.len()
+    );
+    assert!(
+        indices.windows(2).all(|w| w[0] < w[1]),
+        "rows not sorted by index: {indices:?}"
+    );
+    for r in 0..SHARDS {
+        assert!(
+            indices.iter().any(|i| i % SHARDS == r),
+            "no row of shard {r}/{SHARDS}: {indices:?}"
+        );
+    }
+
+    let _ = std::fs::remove_dir_all(&work);
+}
