@@ -51,6 +51,10 @@ enum Cmd {
         /// The supervisor's early wake before each release, µs (default: the scenario's).
         #[arg(long)]
         wake_lead_us: Option<u64>,
+        /// Tick rate, Hz, 1 to 4000 (default: the scenario's dt_s, 1000 Hz): the stack and the
+        /// bare timer run at this period, the plant's step follows.
+        #[arg(long)]
+        rate_hz: Option<f64>,
     },
     /// In-process and lock-step throughput on a scenario.
     Sim {
@@ -333,12 +337,14 @@ fn run(cli: &Cli) -> Result<()> {
             seconds,
             scenario,
             wake_lead_us,
+            rate_hz,
         } => {
             let opts = StackOptions {
                 scenario: scenario.clone(),
                 seconds: *seconds,
                 rt: Some(cli.rt == Rt::On),
                 wake_lead_us: *wake_lead_us,
+                rate_hz: *rate_hz,
             };
             let pb = progress_bar(2.0 * seconds);
             let r = stackbench::run_loop(&opts, &|f| {
@@ -351,17 +357,19 @@ fn run(cli: &Cli) -> Result<()> {
             }
             emit(cli.json, "loop", cli.rt, r, |r| {
                 format!(
-                    "{} s bare timer, then {} s of the three-process stack ({}), same run\n{}{}{}{}{}{}\
+                    "{} s bare timer, then {} s of the three-process stack ({}, {} Hz, hand-off {}), same run\n{}{}{}{}{}{}\
                      stack: {} ticks, {} deadline misses, {} skipped; {}\n\
+                     bare-timer wake-ups later than one period ({:.0} us): {}\n\
                      timer sleeps later than 100 us / 1 ms: bare timer {} / {}, stack {} / {}\n\
                      wake p99 ratio stack / timer (both timer-sleep overshoots): {:.2}; the supervisor wakes {} us early and spins to the release\n",
-                    seconds, seconds, scenario, pct_header(),
+                    seconds, seconds, scenario, r.rate_hz, r.handoff, pct_header(),
                     pct_row("timer: wake (sleep overshoot)", &r.timer.wake_latency_us),
                     pct_row("stack: wake (sleep overshoot)", &r.stack.wake_latency_us),
                     pct_row("stack: release error", &r.stack.release_error_us),
                     pct_row("stack: state latency", &r.stack.state_latency_us),
                     pct_row("stack: loop latency", &r.stack.loop_latency_us),
                     r.stack.ticks, r.stack.deadline_misses, r.stack.skipped_ticks, r.stack.outcome,
+                    1e6 / r.rate_hz, r.timer.over_period,
                     r.timer.over_100us, r.timer.over_1ms, r.stack.over_100us, r.stack.over_1ms,
                     r.wake_p99_ratio, r.stack.wake_lead_us
                 )
@@ -373,6 +381,7 @@ fn run(cli: &Cli) -> Result<()> {
                 seconds: *seconds,
                 rt: Some(cli.rt == Rt::On),
                 wake_lead_us: None,
+                rate_hz: None,
             };
             let pb = progress_bar(1.5);
             let r = stackbench::run_sim(&opts, 5, &|f| {
@@ -528,6 +537,7 @@ fn run(cli: &Cli) -> Result<()> {
                 seconds: *seconds,
                 rt: Some(cli.rt == Rt::On),
                 wake_lead_us: None,
+                rate_hz: None,
             };
             let sim = stackbench::run_sim(
                 &StackOptions {

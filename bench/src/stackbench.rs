@@ -23,6 +23,8 @@ pub struct StackOptions {
     pub rt: Option<bool>,
     /// The supervisor's early wake (None: the scenario's).
     pub wake_lead_us: Option<u64>,
+    /// Tick rate, Hz (None: the scenario's `dt_s`); the plant's step follows.
+    pub rate_hz: Option<f64>,
 }
 
 /// The stack's part of `loop`.
@@ -58,6 +60,10 @@ pub struct StackReport {
 /// `loop` in the JSON.
 #[derive(Debug, Clone, Serialize)]
 pub struct LoopReport {
+    /// Tick rate, Hz.
+    pub rate_hz: f64,
+    /// How the processes hand samples over (`event`: iceoryx2 event wake-ups).
+    pub handoff: &'static str,
     /// The bare timer, same run.
     pub timer: TimerReport,
     /// The stack.
@@ -67,8 +73,15 @@ pub struct LoopReport {
 }
 
 fn prepare(opts: &StackOptions) -> anyhow::Result<(Scenario, PathBuf)> {
-    let scenario =
+    let mut scenario =
         scenarios::resolve(Some(&opts.scenario))?.with_duration(opts.seconds, "--seconds")?;
+    if let Some(hz) = opts.rate_hz {
+        if !(hz.is_finite() && (1.0..=4000.0).contains(&hz)) {
+            anyhow::bail!("--rate-hz {hz}: accepted 1 to 4000 (the period is 1 / rate)");
+        }
+        let dt = toml::Value::Float(1.0 / hz);
+        scenario = scenario.with_overrides(&[("dt_s".into(), dt)], "--rate-hz")?;
+    }
     let dir = std::env::temp_dir().join(format!("puma-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let file = dir.join("scenario.toml");
@@ -181,6 +194,8 @@ pub fn run_loop(
         0.0
     };
     Ok(LoopReport {
+        rate_hz: 1.0 / scenario.dt_s,
+        handoff: "event",
         timer,
         stack,
         wake_p99_ratio: ratio,

@@ -25,8 +25,10 @@ pub struct TimerReport {
     pub wake_latency_us: Percentiles,
     /// Wake-ups more than 100 µs late.
     pub over_100us: u64,
-    /// Wake-ups more than 1 ms (a whole period) late.
+    /// Wake-ups more than 1 ms late.
     pub over_1ms: u64,
+    /// Wake-ups later than one period (at 1 kHz the same as `over_1ms`).
+    pub over_period: u64,
     /// Wake-ups.
     pub wakes: u64,
     /// RT knobs granted to the timer thread.
@@ -48,7 +50,7 @@ pub fn run(opts: &TimerOptions, progress: &(dyn Fn(f64) + Sync)) -> TimerReport 
             let n = (opts.seconds * 1e9 / opts.period_ns as f64)
                 .round()
                 .max(1.0) as u64;
-            let (mut over_100us, mut over_1ms) = (0, 0);
+            let (mut over_100us, mut over_1ms, mut over_period) = (0, 0, 0);
             let t0 = monotonic_ns() + opts.period_ns;
             for k in 0..n {
                 let release = t0 + k * opts.period_ns;
@@ -57,6 +59,7 @@ pub fn run(opts: &TimerOptions, progress: &(dyn Fn(f64) + Sync)) -> TimerReport 
                 hist.record_ns(late);
                 over_100us += u64::from(late > 100_000);
                 over_1ms += u64::from(late > 1_000_000);
+                over_period += u64::from(late > opts.period_ns);
                 if k % 500 == 0 {
                     progress(k as f64 / n as f64);
                 }
@@ -66,6 +69,7 @@ pub fn run(opts: &TimerOptions, progress: &(dyn Fn(f64) + Sync)) -> TimerReport 
                 wake_latency_us: hist.percentiles(),
                 over_100us,
                 over_1ms,
+                over_period,
                 wakes: n,
                 rt: granted,
             }
