@@ -357,7 +357,7 @@ fn run(cli: &Cli) -> Result<()> {
             }
             emit(cli.json, "loop", cli.rt, r, |r| {
                 format!(
-                    "{} s bare timer, then {} s of the three-process stack ({}, {} Hz, hand-off {}), same run\n{}{}{}{}{}{}\
+                    "{} s bare timer, then {} s of the three-process stack ({}, {} Hz, hand-off {}), same run\n{}{}{}{}{}{}{}\
                      stack: {} ticks, {} deadline misses, {} skipped; {}\n\
                      bare-timer wake-ups later than one period ({:.0} us): {}\n\
                      timer sleeps later than 100 us / 1 ms: bare timer {} / {}, stack {} / {}\n\
@@ -368,6 +368,11 @@ fn run(cli: &Cli) -> Result<()> {
                     pct_row("stack: release error", &r.stack.release_error_us),
                     pct_row("stack: state latency", &r.stack.state_latency_us),
                     pct_row("stack: loop latency", &r.stack.loop_latency_us),
+                    pct_row("  hop release -> plant", &r.stack.hops_us.release_to_plant)
+                        + &pct_row("  hop plant step", &r.stack.hops_us.plant_step)
+                        + &pct_row("  hop state -> controller", &r.stack.hops_us.state_to_controller)
+                        + &pct_row("  hop controller step", &r.stack.hops_us.controller_step)
+                        + &pct_row("  hop voltage -> plant", &r.stack.hops_us.voltage_to_plant),
                     r.stack.ticks, r.stack.deadline_misses, r.stack.skipped_ticks, r.stack.outcome,
                     1e6 / r.rate_hz, r.timer.over_period,
                     r.timer.over_100us, r.timer.over_1ms, r.stack.over_100us, r.stack.over_1ms,

@@ -39,6 +39,9 @@ pub struct StackReport {
     pub over_1ms: u64,
     /// Actual minus scheduled release, after the bounded spin.
     pub release_error_us: Percentiles,
+    /// The loop hop by hop: release -> plant, plant step, state -> controller, controller step,
+    /// voltage -> plant.
+    pub hops_us: puma_supervisor::accounting::HopsSummary,
     /// Release -> state published.
     pub state_latency_us: Percentiles,
     /// Release -> voltage received at the plant.
@@ -179,6 +182,7 @@ pub fn run_loop(
         over_100us: timing.wake_over_100us,
         over_1ms: timing.wake_over_1ms,
         release_error_us: timing.release_error_us,
+        hops_us: timing.hops_us.clone(),
         state_latency_us: timing.state_latency_us,
         loop_latency_us: timing.loop_latency_us,
         deadline_misses: timing.deadline_misses,

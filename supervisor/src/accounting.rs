@@ -68,6 +68,58 @@ const EMPTY: Slot = Slot {
     ordinal: 0,
 };
 
+/// The loop of a realtime run, hop by hop (one sample per released tick that has both ends).
+pub struct Hops {
+    /// Release -> the plant received the tick (its wake-up).
+    pub release_to_plant: LatencyHistogram,
+    /// The plant received the tick -> state published (the step and the publish).
+    pub plant_step: LatencyHistogram,
+    /// State published -> the controller received it (its wake-up).
+    pub state_to_controller: LatencyHistogram,
+    /// The controller received the state -> voltage published (the law and the publish).
+    pub controller_step: LatencyHistogram,
+    /// Voltage published -> the plant received it (its wake-up).
+    pub voltage_to_plant: LatencyHistogram,
+}
+
+impl Hops {
+    fn new() -> Self {
+        Hops {
+            release_to_plant: LatencyHistogram::new(),
+            plant_step: LatencyHistogram::new(),
+            state_to_controller: LatencyHistogram::new(),
+            controller_step: LatencyHistogram::new(),
+            voltage_to_plant: LatencyHistogram::new(),
+        }
+    }
+
+    /// Their percentiles, µs.
+    pub fn percentiles(&self) -> HopsSummary {
+        HopsSummary {
+            release_to_plant: self.release_to_plant.percentiles(),
+            plant_step: self.plant_step.percentiles(),
+            state_to_controller: self.state_to_controller.percentiles(),
+            controller_step: self.controller_step.percentiles(),
+            voltage_to_plant: self.voltage_to_plant.percentiles(),
+        }
+    }
+}
+
+/// [`Hops`] in `summary.json` (`timing.hops_us`) and `puma-bench loop` (`stack.hops_us`), µs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HopsSummary {
+    /// Release -> the plant received the tick.
+    pub release_to_plant: Percentiles,
+    /// The plant received the tick -> state published.
+    pub plant_step: Percentiles,
+    /// State published -> the controller received it.
+    pub state_to_controller: Percentiles,
+    /// The controller received the state -> voltage published.
+    pub controller_step: Percentiles,
+    /// Voltage published -> the plant received it.
+    pub voltage_to_plant: Percentiles,
+}
+
 /// Bookkeeping of one run.
 pub struct Accountant {
     ring: Vec<Slot>,
@@ -128,6 +180,8 @@ pub struct Accountant {
     /// Released ticks whose voltage never reached the plant (each a loop-latency sample of at
     /// least one period).
     pub voltages_lost: u64,
+    /// The loop hop by hop, from the samples' own time stamps (one clock for all processes).
+    pub hops: Hops,
     /// Released ticks whose state never came (each a state-latency sample of at least one
     /// period).
     pub states_lost: u64,
@@ -190,6 +244,7 @@ impl Accountant {
             loop_cursor: 0,
             state_cursor: 0,
             voltages_lost: 0,
+            hops: Hops::new(),
             states_lost: 0,
             finished: false,
         }
@@ -359,8 +414,12 @@ impl Accountant {
         }
         let first = slot.voltage.is_none();
         slot.voltage = Some(*v);
+        let has_state = slot.state.is_some();
         if first {
             self.controller_compute.record_ns(v.compute_ns);
+            if has_state {
+                self.controller_hops(v.seq);
+            }
         }
         self.controller_rt_bits = Some(v.rt_granted);
     }
@@ -442,8 +501,32 @@ impl Accountant {
             if self.clocked(seq) {
                 self.loop_latency
                     .record_ns(received_ns.saturating_sub(self.release_of(seq)));
+                if let Some(v) = self.voltage_of(seq) {
+                    self.hops
+                        .voltage_to_plant
+                        .record_ns(received_ns.saturating_sub(v.t_sent_ns));
+                }
             }
             self.loop_cursor += 1;
+        }
+    }
+
+    /// The controller's two hops of tick `seq`, once its state and its voltage are both in.
+    #[inline]
+    fn controller_hops(&mut self, seq: u64) {
+        if !self.clocked(seq) {
+            return;
+        }
+        let Some(slot) = self.slot(seq) else { return };
+        if let (Some(s), Some(v)) = (slot.state, slot.voltage) {
+            if v.t_state_received_ns != 0 {
+                self.hops
+                    .state_to_controller
+                    .record_ns(v.t_state_received_ns.saturating_sub(s.t_sent_ns));
+                self.hops
+                    .controller_step
+                    .record_ns(v.t_sent_ns.saturating_sub(v.t_state_received_ns));
+            }
         }
     }
 
@@ -515,6 +598,20 @@ impl Accountant {
         self.emit_before(s.seq);
         let slot = self.claim(s.seq, s.t_sent_ns)?;
         slot.state = Some(*s);
+        let has_voltage = slot.voltage.is_some();
+        if self.clocked(s.seq) && s.t_tick_received_ns != 0 {
+            let release = self.release_of(s.seq);
+            self.hops
+                .release_to_plant
+                .record_ns(s.t_tick_received_ns.saturating_sub(release));
+            self.hops
+                .plant_step
+                .record_ns(s.t_sent_ns.saturating_sub(s.t_tick_received_ns));
+        }
+        if has_voltage {
+            // The voltage came first (drained before the state that it answers).
+            self.controller_hops(s.seq);
+        }
         self.state_published(s.seq, s.t_sent_ns);
         self.plant_compute.record_ns(s.compute_ns);
         // What reached the plant, lower seq first (a higher one proves the lower ones lost).
@@ -759,6 +856,51 @@ mod tests {
     }
 
     #[test]
+    fn the_loop_is_measured_hop_by_hop_whichever_sample_comes_first() {
+        let us = 1_000u64;
+        let mut a = Accountant::with_period(20, 1_000 * us, tally());
+        let r = |k: u64| 10_000 * us + k * 1_000 * us;
+        for k in 1..=4u64 {
+            a.released(&tick(k), r(k), true);
+        }
+        // Tick k: plant woken 10 us after the release, state out 5 us later, controller woken
+        // 20 us after that, voltage out 3 us later, at the plant 7 us after that.
+        let st = |k: u64| State {
+            t_tick_received_ns: r(k) + 10 * us,
+            t_sent_ns: r(k) + 15 * us,
+            t_voltage_received_ns: if k > 1 { r(k - 1) + 45 * us } else { 0 },
+            ..state(k, if k > 1 { k - 1 } else { NO_SEQ })
+        };
+        let v = |k: u64| Voltage {
+            t_state_received_ns: r(k) + 35 * us,
+            t_sent_ns: r(k) + 38 * us,
+            ..Voltage::zeroed(k, ControllerKind::Ansmc)
+        };
+        a.state(&st(1));
+        a.voltage(&v(1));
+        // Tick 2: the voltage drained before its state.
+        a.voltage(&v(2));
+        a.state(&st(2));
+        a.state(&st(3));
+        let h = a.hops.percentiles();
+        assert_eq!(h.release_to_plant.count, 3);
+        assert_eq!(
+            h.state_to_controller.count, 2,
+            "ticks 1 and 2, in either order"
+        );
+        assert_eq!(
+            h.voltage_to_plant.count, 2,
+            "voltages 1 and 2 reached the plant"
+        );
+        let near = |p: &Percentiles, x: f64| (p.p50 - x).abs() < 0.1;
+        assert!(near(&h.release_to_plant, 10.0), "{h:?}");
+        assert!(near(&h.plant_step, 5.0), "{h:?}");
+        assert!(near(&h.state_to_controller, 20.0), "{h:?}");
+        assert!(near(&h.controller_step, 3.0), "{h:?}");
+        assert!(near(&h.voltage_to_plant, 7.0), "{h:?}");
+    }
+
+    #[test]
     fn the_overdue_streak_counts_released_ticks_not_skipped_releases() {
         let mut a = Accountant::new(100, tally());
         for k in 0..3u64 {
@@ -844,6 +986,9 @@ pub struct TimingSummary {
     /// Release -> voltage received at the plant (realtime), one sample per released tick: late
     /// voltages at their real lateness, a voltage that never came as at least one period.
     pub loop_latency_us: Percentiles,
+    /// The loop hop by hop (realtime): the ticks whose hops all happened (a lost sample has no
+    /// hop; the loop latency counts it).
+    pub hops_us: HopsSummary,
     /// The plant's step.
     pub plant_compute_us: Percentiles,
     /// The control law.
@@ -889,6 +1034,7 @@ impl TimingSummary {
             release_error_us: a.release_error.percentiles(),
             state_latency_us: a.state.percentiles(),
             loop_latency_us: a.loop_latency.percentiles(),
+            hops_us: a.hops.percentiles(),
             plant_compute_us: a.plant_compute.percentiles(),
             controller_compute_us: a.controller_compute.percentiles(),
             deadline_misses: a.deadline_misses,
