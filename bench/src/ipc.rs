@@ -220,6 +220,9 @@ pub struct IpcEntry {
     pub one_way_us: Percentiles,
     /// Send stamp to receipt of the echo's reply in the initiator, µs.
     pub round_trip_us: Percentiles,
+    /// One round trip per this many µs, the receivers idle in between (the loop's cadence);
+    /// `None`: back to back.
+    pub period_us: Option<u64>,
 }
 
 /// What [`run`] measures.
@@ -236,6 +239,9 @@ pub struct IpcOptions {
     pub transports: Vec<Transport>,
     /// Placements to measure for each transport, in this order.
     pub placements: Vec<Placement>,
+    /// One round trip per this many µs (an absolute-time sleep between them, so the receiver
+    /// has gone idle when the next message comes, as in the loop); `None`: back to back.
+    pub period_us: Option<u64>,
 }
 
 /// Why a measurement failed.
@@ -1087,6 +1093,7 @@ fn run_one(
             placement,
             one_way_us: one_way.percentiles(),
             round_trip_us: round_trip.percentiles(),
+            period_us: opts.period_us,
         },
         RtReport {
             transport,
@@ -1176,6 +1183,9 @@ fn measure<L: Link>(
             round_trip.record_ns(t2.saturating_sub(t0));
         }
         echo.feed(t2);
+        if let Some(p) = opts.period_us {
+            puma_runtime::clock::sleep_until_ns(t0 + p * 1_000);
+        }
     }
     Ok((hello.rt_bits, one_way, round_trip))
 }
@@ -1459,16 +1469,21 @@ pub fn table(entries: &[IpcEntry]) -> String {
     );
     let _ = writeln!(
         s,
-        "{:<19} {:<11} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
-        "transport", "placement", "path", "p50", "p90", "p99", "p99.9", "max", "count"
+        "{:<19} {:<11} {:<14} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
+        "transport", "placement", "cadence", "path", "p50", "p90", "p99", "p99.9", "max", "count"
     );
     for e in entries {
+        let cadence = match e.period_us {
+            None => "back-to-back".to_string(),
+            Some(p) => format!("1 per {p} us"),
+        };
         for (path, p) in [("one-way", &e.one_way_us), ("round-trip", &e.round_trip_us)] {
             let _ = writeln!(
                 s,
-                "{:<19} {:<11} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
+                "{:<19} {:<11} {:<14} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
                 e.transport,
                 e.placement,
+                cadence,
                 path,
                 fmt_us(p.p50),
                 fmt_us(p.p90),
@@ -1480,6 +1495,10 @@ pub fn table(entries: &[IpcEntry]) -> String {
         }
     }
     let _ = writeln!(s, "notes:");
+    let _ = writeln!(
+        s,
+        "- cadence: back-to-back sends the next message as soon as the reply is in (the receiver is still awake); \"1 per N us\" sleeps to the next period first, so the receiver has gone idle, as in the loop"
+    );
     let _ = writeln!(
         s,
         "- one-way = echo's receive stamp - initiator's send stamp (one CLOCK_MONOTONIC); round-trip = initiator's receipt of the echo - send stamp"
@@ -1661,6 +1680,7 @@ mod tests {
                 ..Percentiles::default()
             },
             round_trip_us: Percentiles::default(),
+            period_us: None,
         };
         let t = table(&[e]);
         assert_eq!(t.matches("unix-socket").count(), 3, "{t}"); // 2 rows + the notes line

@@ -7,6 +7,7 @@
 
 pub mod dynamics;
 pub mod ipc;
+pub mod livebench;
 pub mod record;
 pub mod stackbench;
 pub mod sweepbench;

@@ -55,6 +55,10 @@ enum Cmd {
         /// bare timer run at this period, the plant's step follows.
         #[arg(long)]
         rate_hz: Option<f64>,
+        /// Hand-off mode: event or timed-poll (default: the scenario's
+        /// realtime.handoff).
+        #[arg(long, value_parser = puma_runtime::child::parse_handoff)]
+        handoff: Option<puma_runtime::scenario::Handoff>,
     },
     /// In-process and lock-step throughput on a scenario.
     Sim {
@@ -76,6 +80,13 @@ enum Cmd {
         /// Round trips discarded first.
         #[arg(long, default_value_t = 2_000)]
         warmup: usize,
+        /// Also measure every path at the loop's cadence: one round trip per this many µs, the
+        /// receiver idle in between (0: back to back only).
+        #[arg(long, default_value_t = 1_000)]
+        cadence_us: u64,
+        /// Round trips per transport and placement at the cadence.
+        #[arg(long, default_value_t = 2_000)]
+        cadence_iterations: usize,
     },
     /// Throughput of the MCAP recorder: real records of an in-process run, with the per-tick
     /// records of a real-time run (Tick, Woke, State, Voltage), pushed as fast as possible
@@ -104,6 +115,20 @@ enum Cmd {
         /// Repeats of each measurement.
         #[arg(long, default_value_t = 3)]
         repeats: usize,
+    },
+    /// Loop latency of the realtime stack with a live Foxglove-protocol client connected vs
+    /// without (`--live` off, on without a client, on with a client of every topic), alternated
+    /// over rounds in one invocation.
+    Live {
+        /// Length of each run, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Rounds (each runs the three conditions).
+        #[arg(long, default_value_t = 2)]
+        rounds: usize,
+        /// Scenario (file or built-in name).
+        #[arg(long, default_value = "joint-uncertain")]
+        scenario: String,
     },
     /// Everything above in one invocation (dynamics, sim, record, ipc, loop with its timer), as
     /// one table: the README's Performance table.
@@ -193,12 +218,14 @@ fn pct_header() -> String {
 }
 
 /// The README's Performance table (markdown).
+#[allow(clippy::too_many_arguments)]
 fn performance_table(
     dynamics: &std::collections::BTreeMap<&'static str, f64>,
     sim: &stackbench::SimReport,
     rec: &record::RecordReport,
     ipc: &[puma_bench::ipc::IpcEntry],
     lp: &stackbench::LoopReport,
+    loops: &[stackbench::LoopReport],
     machine: &puma_runtime::system::Machine,
     seconds: f64,
 ) -> String {
@@ -283,8 +310,8 @@ fn performance_table(
     for e in ipc {
         let _ = writeln!(
             s,
-            "| ipc {} {}: one way | {:.2} us | {:.2} us | {:.1} us | {:.1} us | round trip p50 {:.2} us | |",
-            e.transport, e.placement, e.one_way_us.p50, e.one_way_us.p99, e.one_way_us.p999, e.one_way_us.max, e.round_trip_us.p50
+            "| ipc {} {} {}: one way | {:.2} us | {:.2} us | {:.1} us | {:.1} us | round trip p50 {:.2} us | |",
+            e.transport, e.placement, e.period_us.map_or("back to back".to_string(), |p| format!("1 per {p} us")), e.one_way_us.p50, e.one_way_us.p99, e.one_way_us.p999, e.one_way_us.max, e.round_trip_us.p50
         );
     }
     for (k, v) in &sim.runs {
@@ -302,8 +329,42 @@ fn performance_table(
     for (k, v) in dynamics {
         let _ = writeln!(s, "| {k} (per call, median) | {v:.0} ns | | | | | |");
     }
+    let _ = writeln!(
+        s,
+        "\nThe loop at each rate and hand-off mode ({seconds} s each, the bare timer of the same invocation beside it):\n"
+    );
+    let _ = writeln!(
+        s,
+        "| rate | hand-off | loop p50 | loop p99 | floor p50 | loop / floor | misses | bare-timer wake-ups later than a period | polling us/tick (plant, controller) | hops p50: release->plant, plant step, state->controller, controller step, voltage->plant (us) |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    for l in loops {
+        let h = &l.stack.hops_us;
+        let _ = writeln!(
+            s,
+            "| {:.0} Hz | {} | {:.1} us | {:.1} us | {:.1} us | {:.2} | {} | {} | {:.1}, {:.1} | {:.1}, {:.1}, {:.1}, {:.1}, {:.1} |",
+            l.rate_hz,
+            l.handoff,
+            l.stack.loop_latency_us.p50,
+            l.stack.loop_latency_us.p99,
+            l.floor_us,
+            l.loop_to_floor,
+            l.stack.deadline_misses,
+            l.timer.over_period,
+            l.stack.poll_us_per_tick.plant,
+            l.stack.poll_us_per_tick.controller,
+            h.release_to_plant.p50,
+            h.plant_step.p50,
+            h.state_to_controller.p50,
+            h.controller_step.p50,
+            h.voltage_to_plant.p50
+        );
+    }
     s
 }
+
+/// The hand-off modes `all` measures.
+const ALL_HANDOFFS: [puma_runtime::scenario::Handoff; 2] = puma_runtime::scenario::Handoff::ALL;
 
 fn run(cli: &Cli) -> Result<()> {
     let machine = puma_runtime::system::machine();
@@ -338,6 +399,7 @@ fn run(cli: &Cli) -> Result<()> {
             scenario,
             wake_lead_us,
             rate_hz,
+            handoff,
         } => {
             let opts = StackOptions {
                 scenario: scenario.clone(),
@@ -345,6 +407,7 @@ fn run(cli: &Cli) -> Result<()> {
                 rt: Some(cli.rt == Rt::On),
                 wake_lead_us: *wake_lead_us,
                 rate_hz: *rate_hz,
+                handoff: *handoff,
             };
             let pb = progress_bar(2.0 * seconds);
             let r = stackbench::run_loop(&opts, &|f| {
@@ -372,7 +435,13 @@ fn run(cli: &Cli) -> Result<()> {
                         + &pct_row("  hop plant step", &r.stack.hops_us.plant_step)
                         + &pct_row("  hop state -> controller", &r.stack.hops_us.state_to_controller)
                         + &pct_row("  hop controller step", &r.stack.hops_us.controller_step)
-                        + &pct_row("  hop voltage -> plant", &r.stack.hops_us.voltage_to_plant),
+                        + &pct_row("  hop voltage -> plant", &r.stack.hops_us.voltage_to_plant)
+                        + &format!(
+                            "floor (p50): {:.1} us = plant {:.1} + controller {:.1} + 3 x {:.2} ({}); loop p50 / floor {:.2}\npolling, us per tick: plant {:.1}, controller {:.1}\n",
+                            r.floor_us, r.floor.plant_compute_us, r.floor.controller_compute_us,
+                            r.floor.handoff_one_way_us.p50, r.floor.handoff_path, r.loop_to_floor,
+                            r.stack.poll_us_per_tick.plant, r.stack.poll_us_per_tick.controller
+                        ),
                     r.stack.ticks, r.stack.deadline_misses, r.stack.skipped_ticks, r.stack.outcome,
                     1e6 / r.rate_hz, r.timer.over_period,
                     r.timer.over_100us, r.timer.over_1ms, r.stack.over_100us, r.stack.over_1ms,
@@ -387,6 +456,7 @@ fn run(cli: &Cli) -> Result<()> {
                 rt: Some(cli.rt == Rt::On),
                 wake_lead_us: None,
                 rate_hz: None,
+                handoff: None,
             };
             let pb = progress_bar(1.5);
             let r = stackbench::run_sim(&opts, 5, &|f| {
@@ -468,7 +538,12 @@ fn run(cli: &Cli) -> Result<()> {
                 s
             })
         }
-        Cmd::Ipc { iterations, warmup } => {
+        Cmd::Ipc {
+            iterations,
+            warmup,
+            cadence_us,
+            cadence_iterations,
+        } => {
             use puma_bench::ipc::{self, IpcOptions, Placement, Transport};
             #[derive(Serialize)]
             struct I {
@@ -488,17 +563,29 @@ fn run(cli: &Cli) -> Result<()> {
                     Transport::Pipe,
                 ],
                 placements: vec![Placement::SameCore, Placement::CrossCore],
+                period_us: None,
             };
             let pb = progress_bar(4.0);
             if let Some(pb) = &pb {
                 pb.set_length(8);
             }
-            let entries = ipc::run(&opts, &mut |done, total| {
+            let mut entries = ipc::run(&opts, &mut |done, total| {
                 if let Some(pb) = &pb {
                     pb.set_length(total as u64);
                     pb.set_position(done as u64);
                 }
             })?;
+            if *cadence_us > 0 {
+                entries.extend(ipc::run(
+                    &IpcOptions {
+                        iterations: *cadence_iterations,
+                        warmup: cadence_iterations / 10,
+                        period_us: Some(*cadence_us),
+                        ..opts.clone()
+                    },
+                    &mut |_, _| {},
+                )?);
+            }
             if let Some(pb) = pb {
                 pb.finish_and_clear();
             }
@@ -529,6 +616,8 @@ fn run(cli: &Cli) -> Result<()> {
                 ipc_rt_granted: Vec<ipc::RtReport>,
                 #[serde(rename = "loop")]
                 loop_: stackbench::LoopReport,
+                /// The loop at every rate in every hand-off mode.
+                loops: Vec<stackbench::LoopReport>,
             }
             let pb = progress_bar(2.0 * seconds + 32.0);
             let set = |f: f64| {
@@ -543,6 +632,7 @@ fn run(cli: &Cli) -> Result<()> {
                 rt: Some(cli.rt == Rt::On),
                 wake_lead_us: None,
                 rate_hz: None,
+                handoff: None,
             };
             let sim = stackbench::run_sim(
                 &StackOptions {
@@ -560,22 +650,57 @@ fn run(cli: &Cli) -> Result<()> {
                 },
                 &|f| set(0.1 + 0.02 * f),
             )?;
-            let entries = ipc::run(
+            let ipc_opts = IpcOptions {
+                iterations: *iterations,
+                warmup: iterations / 10,
+                rt: cli.rt == Rt::On,
+                transports: vec![
+                    Transport::Iceoryx2BusyPoll,
+                    Transport::Iceoryx2Event,
+                    Transport::UnixSocket,
+                    Transport::Pipe,
+                ],
+                placements: vec![Placement::SameCore, Placement::CrossCore],
+                period_us: None,
+            };
+            let mut entries = ipc::run(&ipc_opts, &mut |d, t| {
+                set(0.12 + 0.1 * d as f64 / t.max(1) as f64)
+            })?;
+            entries.extend(ipc::run(
                 &IpcOptions {
-                    iterations: *iterations,
-                    warmup: iterations / 10,
-                    rt: cli.rt == Rt::On,
-                    transports: vec![
-                        Transport::Iceoryx2BusyPoll,
-                        Transport::Iceoryx2Event,
-                        Transport::UnixSocket,
-                        Transport::Pipe,
-                    ],
-                    placements: vec![Placement::SameCore, Placement::CrossCore],
+                    iterations: 2_000,
+                    warmup: 200,
+                    period_us: Some(1_000),
+                    ..ipc_opts.clone()
                 },
-                &mut |d, t| set(0.12 + 0.28 * d as f64 / t.max(1) as f64),
-            )?;
-            let lp = stackbench::run_loop(&opts, &|f| set(0.4 + 0.6 * f))?;
+                &mut |d, t| set(0.22 + 0.08 * d as f64 / t.max(1) as f64),
+            )?);
+            // Every rate in every hand-off mode; `loop` is the scenario's own (1 kHz, its mode).
+            let mut loops = Vec::new();
+            let plan: Vec<(f64, puma_runtime::scenario::Handoff)> = [1000.0, 2000.0, 4000.0]
+                .into_iter()
+                .flat_map(|hz| ALL_HANDOFFS.map(|h| (hz, h)))
+                .collect();
+            for (i, &(hz, h)) in plan.iter().enumerate() {
+                let base = 0.3 + 0.7 * i as f64 / plan.len() as f64;
+                let r = stackbench::run_loop(
+                    &StackOptions {
+                        rate_hz: Some(hz),
+                        handoff: Some(h),
+                        ..opts.clone()
+                    },
+                    &|f| set(base + 0.7 * f / plan.len() as f64),
+                )?;
+                loops.push(r);
+            }
+            let default = puma_supervisor::scenarios::resolve(Some(&opts.scenario))?
+                .realtime
+                .handoff;
+            let lp = loops
+                .iter()
+                .find(|l| l.rate_hz == 1000.0 && l.handoff == default.name())
+                .cloned()
+                .ok_or_else(|| anyhow::anyhow!("no 1 kHz loop in the scenario's hand-off"))?;
             if let Some(pb) = pb {
                 pb.finish_and_clear();
             }
@@ -586,6 +711,7 @@ fn run(cli: &Cli) -> Result<()> {
                 ipc: entries,
                 ipc_rt_granted: ipc::last_rt_granted(),
                 loop_: lp,
+                loops,
             };
             emit(cli.json, "all", cli.rt, all, |a| {
                 performance_table(
@@ -594,10 +720,26 @@ fn run(cli: &Cli) -> Result<()> {
                     &a.record,
                     &a.ipc,
                     &a.loop_,
+                    &a.loops,
                     &machine,
                     *seconds,
                 )
             })
+        }
+        Cmd::Live {
+            seconds,
+            rounds,
+            scenario,
+        } => {
+            let opts = puma_bench::livebench::LiveBenchOptions {
+                scenario: scenario.clone(),
+                seconds: *seconds,
+                rounds: *rounds,
+                rt: Some(cli.rt == Rt::On),
+            };
+            let r = puma_bench::livebench::run(&opts, &|f| eprint!("\r{:3.0} %", f * 100.0))?;
+            eprintln!();
+            emit(cli.json, "live", cli.rt, r, puma_bench::livebench::table)
         }
         Cmd::Plant(_) | Cmd::Controller(_) => bail!("internal subcommand"),
     }

@@ -3,8 +3,8 @@
 
 use crate::timer::{self, TimerOptions, TimerReport};
 use puma_runtime::rt::{RtOverrides, RtPlan};
-use puma_runtime::scenario::{ControllerChoice, Scenario};
-use puma_supervisor::accounting::{Percentiles, TimingSummary};
+use puma_runtime::scenario::{ControllerChoice, Handoff, Scenario};
+use puma_supervisor::accounting::{Percentiles, PollSummary, TimingSummary};
 use puma_supervisor::outcome::Outcome;
 use puma_supervisor::stack::{self, ProcessMode, StackConfig, StopFlag};
 use puma_supervisor::{inprocess, scenarios};
@@ -25,6 +25,8 @@ pub struct StackOptions {
     pub wake_lead_us: Option<u64>,
     /// Tick rate, Hz (None: the scenario's `dt_s`); the plant's step follows.
     pub rate_hz: Option<f64>,
+    /// Hand-off mode (None: the scenario's `realtime.handoff`).
+    pub handoff: Option<Handoff>,
 }
 
 /// The stack's part of `loop`.
@@ -56,6 +58,8 @@ pub struct StackReport {
     pub outcome: String,
     /// The supervisor's early wake, µs.
     pub wake_lead_us: u64,
+    /// CPU time spent polling, µs per tick, per process (`timed-poll`).
+    pub poll_us_per_tick: PollSummary,
     /// Everything the supervisor measured.
     pub timing: TimingSummary,
 }
@@ -65,12 +69,19 @@ pub struct StackReport {
 pub struct LoopReport {
     /// Tick rate, Hz.
     pub rate_hz: f64,
-    /// How the processes hand samples over (`event`: iceoryx2 event wake-ups).
+    /// How the processes hand samples over (`event`, `timed-poll`).
     pub handoff: &'static str,
     /// The bare timer, same run.
     pub timer: TimerReport,
     /// The stack.
     pub stack: StackReport,
+    /// The loop's floor, p50, µs: the measured compute of plant and controller (p50) plus three
+    /// hand-offs of the mode's path (p50 one way, measured at the loop's cadence in this run).
+    pub floor_us: f64,
+    /// How the floor was made up.
+    pub floor: Floor,
+    /// Loop latency p50 / floor.
+    pub loop_to_floor: f64,
     /// Stack wake p99 / bare timer wake p99, both timer-sleep overshoots of the same run.
     pub wake_p99_ratio: f64,
 }
@@ -98,7 +109,8 @@ fn config(
     mode: ProcessMode,
     opts: &StackOptions,
 ) -> anyhow::Result<StackConfig> {
-    let overrides = opts.rt.map(RtOverrides::all).unwrap_or_default();
+    let mut overrides = opts.rt.map(RtOverrides::all).unwrap_or_default();
+    overrides.handoff = opts.handoff;
     let lead = opts.wake_lead_us.unwrap_or(if opts.rt == Some(false) {
         0
     } else {
@@ -136,6 +148,9 @@ pub fn run_loop(
 ) -> anyhow::Result<LoopReport> {
     let (scenario, file) = prepare(opts)?;
     let cfg = config(&scenario, file, ProcessMode::Realtime, opts)?;
+    if cfg.rt.handoff == Handoff::TimedPoll {
+        scenario.validate_poll()?;
+    }
     // The timer gets exactly the supervisor's knobs.
     let timer = timer::run(
         &TimerOptions {
@@ -190,19 +205,83 @@ pub fn run_loop(
         ticks: run.ticks_scheduled,
         outcome: outcome_name(&run.outcome),
         wake_lead_us: cfg.wake_lead_us,
+        poll_us_per_tick: timing.poll_us_per_tick,
         timing,
     };
+    let floor = measure_floor(&cfg, &scenario, &stack)?;
     let ratio = if timer.wake_latency_us.p99 > 0.0 {
         stack.wake_latency_us.p99 / timer.wake_latency_us.p99
     } else {
         0.0
     };
+    let floor_us =
+        floor.plant_compute_us + floor.controller_compute_us + 3.0 * floor.handoff_one_way_us.p50;
     Ok(LoopReport {
         rate_hz: 1.0 / scenario.dt_s,
-        handoff: "event",
+        handoff: cfg.rt.handoff.name(),
         timer,
+        loop_to_floor: if floor_us > 0.0 {
+            stack.loop_latency_us.p50 / floor_us
+        } else {
+            0.0
+        },
         stack,
+        floor_us,
+        floor,
         wake_p99_ratio: ratio,
+    })
+}
+
+/// The parts of a loop's floor.
+#[derive(Debug, Clone, Serialize)]
+pub struct Floor {
+    /// The plant's step, p50 of the stack run, µs.
+    pub plant_compute_us: f64,
+    /// The control law, p50 of the stack run, µs.
+    pub controller_compute_us: f64,
+    /// The hand-off path measured: transport and placement of `puma-bench ipc`.
+    pub handoff_path: String,
+    /// Its one-way latency at the loop's cadence (one message per period), µs.
+    pub handoff_one_way_us: Percentiles,
+}
+
+/// Round trips of the floor's hand-off measurement.
+const FLOOR_ROUND_TRIPS: usize = 2_000;
+
+/// The hand-off of `cfg`'s mode, measured at the loop's period with `puma-bench ipc`'s code:
+/// the event modes wake a process on the same core (their layout), `timed-poll` polls across
+/// cores.
+fn measure_floor(
+    cfg: &StackConfig,
+    scenario: &Scenario,
+    stack: &StackReport,
+) -> anyhow::Result<Floor> {
+    use crate::ipc::{self, IpcOptions, Placement, Transport};
+    let (transport, placement) = match cfg.rt.handoff {
+        Handoff::TimedPoll => (Transport::Iceoryx2BusyPoll, Placement::CrossCore),
+        Handoff::Event => (Transport::Iceoryx2Event, Placement::SameCore),
+    };
+    let period_us = ((scenario.dt_s * 1e6).round() as u64).max(1);
+    let entries = ipc::run(
+        &IpcOptions {
+            iterations: FLOOR_ROUND_TRIPS,
+            warmup: FLOOR_ROUND_TRIPS / 10,
+            rt: cfg.rt.supervisor.fifo_priority.is_some(),
+            transports: vec![transport],
+            placements: vec![placement],
+            period_us: Some(period_us),
+        },
+        &mut |_, _| {},
+    )?;
+    let e = entries
+        .into_iter()
+        .next()
+        .ok_or_else(|| anyhow::anyhow!("the floor's hand-off measurement gave nothing"))?;
+    Ok(Floor {
+        plant_compute_us: stack.timing.plant_compute_us.p50,
+        controller_compute_us: stack.timing.controller_compute_us.p50,
+        handoff_path: format!("{} {} 1 per {period_us} us", e.transport, e.placement),
+        handoff_one_way_us: e.one_way_us,
     })
 }
 

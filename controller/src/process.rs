@@ -5,7 +5,9 @@
 use crate::node::{ControllerNode, Decision};
 use puma_runtime::child::ChildArgs;
 use puma_runtime::messages::{ControllerFault, State, Tick, TickMode, Voltage, TICK_FLAG_LOCKSTEP};
-use puma_runtime::node::{self, IpcNode, NodeError, OpenError, ReactiveNode, Reply};
+use puma_runtime::node::{
+    self, has_samples, Due, IpcNode, NodeError, OpenError, ReactiveNode, Reply,
+};
 use puma_runtime::scenario::ControllerChoice;
 use puma_runtime::topology::{
     drain, retry, Pub, Role, Sub, Topology, TopologyError, Wake, MAX_BUFFER, RT_BUFFER,
@@ -47,7 +49,19 @@ pub struct ControllerProcess {
     tick: Option<Tick>,
     state: Option<(State, u64)>,
     last_fault_seq: u64,
+    /// The period, ns.
+    period_ns: u64,
+    /// `timed-poll`: how long after its release a state comes, learnt (the smallest of the
+    /// previous block of [`OFFSET_BLOCK`] ticks; 0 until then), ns.
+    state_offset_ns: u64,
+    /// The smallest offset of the current block, ns.
+    block_min_ns: u64,
+    /// States in the current block.
+    block_len: u32,
 }
+
+/// Ticks over which the state's arrival offset is learnt anew.
+const OFFSET_BLOCK: u32 = 256;
 
 impl ReactiveNode for ControllerProcess {
     const ROLE: Role = Role::Controller;
@@ -100,11 +114,18 @@ impl ReactiveNode for ControllerProcess {
         });
         let now = now_ns();
         let state = &mut self.state;
+        let mut fresh = false;
         drain(&inputs.states, |s| {
             if state.is_none_or(|(old, _)| s.seq >= old.seq) {
                 *state = Some((s, now));
+                fresh = true;
             }
         });
+        if let (true, Some(t), Some((s, _))) = (fresh, self.tick, self.state) {
+            if s.seq == t.seq && t.t_release_ns != 0 {
+                self.learn_offset(now.saturating_sub(t.t_release_ns));
+            }
+        }
         let Some(t) = self.tick else {
             return Reply::idle();
         };
@@ -140,6 +161,41 @@ impl ReactiveNode for ControllerProcess {
             _ => Reply::ticked(),
         }
     }
+
+    /// The state of the newest tick, or once it is answered the next tick's: its release plus
+    /// the learnt offset. (Polling from before the release is harmless: the supervisor, on the
+    /// same core, has the higher priority; the supervisor refuses a layout where it would not.)
+    fn due(&self) -> Option<Due> {
+        let t = self.tick?;
+        if t.t_release_ns == 0 || t.mode() != Some(TickMode::Run) {
+            return None;
+        }
+        let answered = self.state.is_some_and(|(s, _)| s.seq >= t.seq);
+        let release = if answered {
+            t.t_release_ns + self.period_ns
+        } else {
+            t.t_release_ns
+        };
+        Some(Due {
+            expected_ns: release + self.state_offset_ns,
+        })
+    }
+
+    fn input_ready(&self, inputs: &ControllerInputs) -> bool {
+        has_samples(&inputs.states) || has_samples(&inputs.ticks)
+    }
+}
+
+impl ControllerProcess {
+    fn learn_offset(&mut self, offset_ns: u64) {
+        self.block_min_ns = self.block_min_ns.min(offset_ns);
+        self.block_len += 1;
+        if self.block_len == OFFSET_BLOCK {
+            self.state_offset_ns = self.block_min_ns;
+            self.block_min_ns = u64::MAX;
+            self.block_len = 0;
+        }
+    }
 }
 
 /// Run the controller process until a shutdown tick. Returns the process exit status.
@@ -152,6 +208,10 @@ pub fn run(args: &ChildArgs) -> Result<i32, NodeError> {
             tick: None,
             state: None,
             last_fault_seq: 0,
+            period_ns: puma_runtime::clock::dt_ns(scenario.dt_s),
+            state_offset_ns: 0,
+            block_min_ns: u64::MAX,
+            block_len: 0,
         })
     })
 }

@@ -3,7 +3,7 @@
 use puma_controller::{ControllerNode, Decision};
 use puma_runtime::alloc_counter::{count_allocations, CountingAllocator};
 use puma_runtime::messages::{State, Tick, TickMode};
-use puma_runtime::scenario::{ControllerChoice, Scenario};
+use puma_runtime::scenario::{parse_set, ControllerChoice, Scenario};
 use std::path::Path;
 
 #[global_allocator]
@@ -21,11 +21,28 @@ fn state(seq: u64, q: [f64; 6]) -> State {
 #[test]
 fn controller_state_handling_does_not_allocate() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/butterfly-nominal.toml");
-    let scenario = Scenario::load(&path).unwrap();
-    let model = scenario.nominal_model();
-    let reference = scenario.reference();
-    for choice in [ControllerChoice::Ansmc, ControllerChoice::Smc] {
-        let mut node = ControllerNode::from_scenario(&scenario, Some(choice));
+    let paper = Scenario::load(&path).unwrap();
+    let model = paper.nominal_model();
+    let reference = paper.reference();
+    // The ANSMC beyond the paper (issue 18): every feed-forward.
+    let variant = |friction: &str| {
+        let sets = [
+            format!("controller.ansmc.friction_feedforward={friction}"),
+            "controller.ansmc.gravity_feedforward=desired".to_string(),
+        ]
+        .map(|t| parse_set(&t, "--set").unwrap());
+        paper.with_overrides(&sets, "--set").unwrap()
+    };
+    let runs = [
+        (paper.clone(), ControllerChoice::Ansmc),
+        (paper.clone(), ControllerChoice::Smc),
+        (variant("model"), ControllerChoice::Ansmc),
+        (variant("smooth"), ControllerChoice::Ansmc),
+        (variant("desired"), ControllerChoice::Ansmc),
+    ];
+    for (scenario, choice) in &runs {
+        let choice = *choice;
+        let mut node = ControllerNode::from_scenario(scenario, Some(choice));
         let ticks: Vec<Tick> = (0..200u64)
             .map(|k| {
                 let r = reference.sample(&model, k as f64 * 1e-3).unwrap();
@@ -57,7 +74,11 @@ fn controller_state_handling_does_not_allocate() {
             }
             assert_eq!(commands, ticks.len());
         });
-        assert_eq!(n, 0, "{choice:?} allocated {n} times");
+        let ff = scenario.controller.ansmc.friction_feedforward.name();
+        assert_eq!(
+            n, 0,
+            "{choice:?} (friction feed-forward {ff}) allocated {n} times"
+        );
     }
 }
 

@@ -428,6 +428,7 @@ impl Plant {
             t_late_voltage_received_ns,
             rejected_voltages: self.rejected,
             stale_voltages: self.stale,
+            poll_ns: 0,
             flags,
             saturated_mask,
             rt_granted: self.rt_granted,

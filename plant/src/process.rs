@@ -6,8 +6,10 @@
 
 use crate::plant::Plant;
 use puma_runtime::child::ChildArgs;
-use puma_runtime::messages::{DisturbanceCommand, PlantFault, State, Tick, TickMode, Voltage};
-use puma_runtime::node::{self, IpcNode, NodeError, ReactiveNode, Reply};
+use puma_runtime::messages::{
+    DisturbanceCommand, PlantFault, State, Tick, TickMode, Voltage, NO_SEQ,
+};
+use puma_runtime::node::{self, has_samples, Due, IpcNode, NodeError, ReactiveNode, Reply};
 use puma_runtime::topology::{
     drain, retry, Pub, Role, Sub, Topology, TopologyError, Wake, MAX_BUFFER, RT_BUFFER,
 };
@@ -28,6 +30,12 @@ pub struct PlantNode {
     last_disturbance_seq: u64,
     last_fault_seq: u64,
     send_warned: bool,
+    /// The period, ns (the next release is the newest tick's plus this).
+    period_ns: u64,
+    /// Newest voltage seq received ([`NO_SEQ`]: none).
+    newest_voltage_seq: u64,
+    /// When the newest tick was answered (its voltage is due from then on), ns.
+    answered_ns: u64,
 }
 
 impl ReactiveNode for PlantNode {
@@ -63,7 +71,11 @@ impl ReactiveNode for PlantNode {
     fn on_wake(&mut self, inputs: &PlantInputs, now_ns: fn() -> u64) -> Reply<State> {
         let now = now_ns();
         let plant = &mut self.plant;
+        let newest = &mut self.newest_voltage_seq;
         drain(&inputs.voltages, |v| {
+            if *newest == NO_SEQ || v.seq > *newest {
+                *newest = v.seq;
+            }
             plant.receive_voltage(&v, now);
         });
         // Commands are numbered 1, 2, ... across both services; each is applied once.
@@ -118,12 +130,38 @@ impl ReactiveNode for PlantNode {
             eprintln!("puma-plant: {e}");
         }
         let shutdown = tick.mode() == Some(TickMode::Shutdown);
+        self.answered_ns = now_ns();
         Reply {
             publish: Some(state),
             wake_supervisor: shutdown,
             tick_seen: true,
             stop: shutdown,
         }
+    }
+
+    /// After answering a tick, its voltage (due at once: the controller is on another core);
+    /// once it came, the next tick at the next release. (A voltage whose poll ran out is
+    /// waited for on the event, so a late one is received when it comes.)
+    fn due(&self) -> Option<Due> {
+        let t = self.newest_tick?;
+        if t.t_release_ns == 0 {
+            return None;
+        }
+        let voltage_pending = t.mode() == Some(TickMode::Run)
+            && (self.newest_voltage_seq == NO_SEQ || self.newest_voltage_seq < t.seq);
+        Some(if voltage_pending {
+            Due {
+                expected_ns: self.answered_ns,
+            }
+        } else {
+            Due {
+                expected_ns: t.t_release_ns + self.period_ns,
+            }
+        })
+    }
+
+    fn input_ready(&self, inputs: &PlantInputs) -> bool {
+        has_samples(&inputs.ticks) || has_samples(&inputs.voltages)
     }
 
     fn on_send_failed(&mut self, state: &State) {
@@ -150,6 +188,9 @@ pub fn run(args: &ChildArgs) -> Result<i32, NodeError> {
             last_disturbance_seq: 0,
             last_fault_seq: 0,
             send_warned: false,
+            period_ns: puma_runtime::clock::dt_ns(scenario.dt_s),
+            newest_voltage_seq: NO_SEQ,
+            answered_ns: 0,
         })
     })
 }

@@ -182,6 +182,12 @@ pub struct Accountant {
     pub voltages_lost: u64,
     /// The loop hop by hop, from the samples' own time stamps (one clock for all processes).
     pub hops: Hops,
+    /// The hand-off mode of the run (`None`: no processes, in-process).
+    pub handoff: Option<puma_runtime::scenario::Handoff>,
+    /// Time the plant process spent polling, from its newest state, ns.
+    pub plant_poll_ns: u64,
+    /// Time the controller process spent polling, from its newest voltage, ns.
+    pub controller_poll_ns: u64,
     /// Released ticks whose state never came (each a state-latency sample of at least one
     /// period).
     pub states_lost: u64,
@@ -245,6 +251,9 @@ impl Accountant {
             state_cursor: 0,
             voltages_lost: 0,
             hops: Hops::new(),
+            handoff: None,
+            plant_poll_ns: 0,
+            controller_poll_ns: 0,
             states_lost: 0,
             finished: false,
         }
@@ -404,6 +413,7 @@ impl Accountant {
     /// A voltage sample arrived (or the marker of a withheld one).
     #[inline]
     pub fn voltage(&mut self, v: &Voltage) {
+        self.controller_poll_ns = self.controller_poll_ns.max(v.poll_ns);
         let carries = v.carries_voltage();
         let Some(slot) = self.claim(v.seq, v.t_sent_ns) else {
             return;
@@ -581,6 +591,7 @@ impl Accountant {
     /// misses, the safe stop and the `/log` lines follow. Returns the misses it decided.
     #[inline]
     pub fn state(&mut self, s: &State) -> Option<Missed> {
+        self.plant_poll_ns = self.plant_poll_ns.max(s.poll_ns);
         if let Some(last) = self.last_state_seq {
             if s.seq < last {
                 self.reordered_states += 1;
@@ -989,6 +1000,12 @@ pub struct TimingSummary {
     /// The loop hop by hop (realtime): the ticks whose hops all happened (a lost sample has no
     /// hop; the loop latency counts it).
     pub hops_us: HopsSummary,
+    /// How plant and controller waited for their inputs (`event`, `timed-poll`; `none`
+    /// in-process).
+    pub handoff: &'static str,
+    /// CPU time each process spent polling for its inputs, µs per released tick (0 unless
+    /// `timed-poll`).
+    pub poll_us_per_tick: PollSummary,
     /// The plant's step.
     pub plant_compute_us: Percentiles,
     /// The control law.
@@ -1019,6 +1036,31 @@ pub struct TimingSummary {
     pub rt: RtSummary,
 }
 
+/// CPU time spent polling, µs per released tick, per process.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct PollSummary {
+    /// The plant's.
+    pub plant: f64,
+    /// The controller's.
+    pub controller: f64,
+}
+
+impl PollSummary {
+    fn of(a: &Accountant) -> Self {
+        let per_tick = |ns: u64| {
+            if a.released == 0 {
+                0.0
+            } else {
+                ns as f64 * 1e-3 / a.released as f64
+            }
+        };
+        PollSummary {
+            plant: per_tick(a.plant_poll_ns),
+            controller: per_tick(a.controller_poll_ns),
+        }
+    }
+}
+
 impl TimingSummary {
     /// The timing of a process run.
     pub fn of(
@@ -1035,6 +1077,8 @@ impl TimingSummary {
             state_latency_us: a.state.percentiles(),
             loop_latency_us: a.loop_latency.percentiles(),
             hops_us: a.hops.percentiles(),
+            handoff: a.handoff.map_or("none", |h| h.name()),
+            poll_us_per_tick: PollSummary::of(a),
             plant_compute_us: a.plant_compute.percentiles(),
             controller_compute_us: a.controller_compute.percentiles(),
             deadline_misses: a.deadline_misses,

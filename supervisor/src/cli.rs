@@ -137,6 +137,10 @@ pub struct RtArgs {
     /// default: the scenario's realtime.wake_lead_us; `--rt off` makes it 0).
     #[arg(long)]
     pub wake_lead_us: Option<u64>,
+    /// How plant and controller wait for their inputs in a realtime run (default: the
+    /// scenario's realtime.handoff): event or timed-poll.
+    #[arg(long, value_parser = puma_runtime::child::parse_handoff, value_name = "MODE")]
+    pub handoff: Option<puma_runtime::scenario::Handoff>,
 }
 
 impl RtArgs {
@@ -150,6 +154,7 @@ impl RtArgs {
             mlockall: pick(self.mlockall),
             timer_slack: pick(self.timer_slack),
             pm_qos: pick(self.pm_qos),
+            handoff: self.handoff,
         }
     }
 }
@@ -229,6 +234,15 @@ pub struct RunArgs {
     /// Control law (default: the scenario's `controller.kind`).
     #[arg(long, value_enum)]
     pub controller: Option<ControllerArg>,
+    /// Serve every topic of the recording live over the Foxglove WebSocket protocol on ADDR
+    /// (default 127.0.0.1:8765; port 0: any free port); in Foxglove: Open connection ->
+    /// Foxglove WebSocket -> ws://ADDR.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::live::DEFAULT_ADDR)]
+    pub live: Option<String>,
+    /// With --live: at most this many ticks per second of wall-clock time go live (default 60 in
+    /// lock-step and in-process, which run faster than real time; every tick in realtime).
+    #[arg(long, value_name = "HZ")]
+    pub live_rate_hz: Option<f64>,
     /// Shared options.
     #[command(flatten)]
     pub common: CommonArgs,
@@ -239,6 +253,11 @@ pub struct RunArgs {
 pub struct CompareArgs {
     /// Scenario file, or a built-in name.
     pub scenario: String,
+    /// Also run an ANSMC variant: this key of `[controller.ansmc]` changed (repeatable), e.g.
+    /// `controller.ansmc.friction_feedforward=desired`. Compared with the paper's ANSMC and
+    /// the SMC; a scenario that sets a key beyond the paper is its own variant.
+    #[arg(long = "variant", value_name = "controller.ansmc.KEY=VALUE")]
+    pub variant: Vec<String>,
     /// Shared options.
     #[command(flatten)]
     pub common: CommonArgs,

@@ -4,7 +4,7 @@ use crate::accounting::TimingSummary;
 use crate::cli::{AttachArg, CommonArgs, CompareArgs, Mode, RunArgs};
 use crate::faults::Schedule;
 use crate::mcap_log::{self, LogInfo, LogRecord, Logger};
-use crate::metrics::{comparison_table, RunSummary};
+use crate::metrics::{comparison_table, per_joint_table, RunSummary};
 use crate::outcome::{Outcome, Pids};
 use crate::output::{ensure_writable, run_dir, write_atomic, BadInput, ReservedJson};
 use crate::record::RunMeta;
@@ -67,6 +67,10 @@ pub struct SummaryFile {
     /// far. Absent from the final file.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub running: Option<RunningCounters>,
+    /// `--live`: the live stream's URL and rate, clients, messages sent and dropped (absent
+    /// without `--live`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub live: Option<crate::live::LiveSummary>,
 }
 
 /// The counters of a run still going.
@@ -120,6 +124,7 @@ fn running_file(
             deadline_misses: snap.deadline_misses,
             voltages_lost: snap.voltages_lost,
         }),
+        live: None,
     }
 }
 
@@ -298,6 +303,13 @@ fn prepare(arg: Option<&str>, common: &CommonArgs) -> Result<Prepared> {
         injected.push(f);
     }
     let schedule = Schedule::build(&scenario, &injected);
+    if common.mode == Mode::Realtime
+        && common.rt.handoff == Some(puma_runtime::scenario::Handoff::TimedPoll)
+    {
+        scenario
+            .validate_poll()
+            .map_err(|e| BadInput(format!("--handoff timed-poll: {e}")))?;
+    }
     if common.mode == Mode::Inprocess {
         if let Some(f) = schedule.needs_processes() {
             return Err(BadInput(format!(
@@ -328,6 +340,19 @@ pub fn execute(
     dir: &Path,
     stop: &StopFlag,
 ) -> Result<RunOutput> {
+    execute_with(prepared, controller, common, dir, stop, None)
+}
+
+/// [`execute`], serving the recording live on `live` (`--live`; listening already, so a
+/// port in use was bad input before anything started).
+pub fn execute_with(
+    prepared: &Prepared,
+    controller: ControllerChoice,
+    common: &CommonArgs,
+    dir: &Path,
+    stop: &StopFlag,
+    mut live: Option<crate::live::LiveServer>,
+) -> Result<RunOutput> {
     let scenario = &prepared.scenario;
     let schedule = &prepared.schedule;
     let mut warnings = prepared.warnings.clone();
@@ -348,6 +373,12 @@ pub fn execute(
         );
     }
     let info = log_info(scenario, controller, common, &run_id);
+    // The live server's threads start here: before any RT policy is raised (they inherit it),
+    // off the control path, fed by the recorder.
+    let mut tap = live.as_mut().map(|l| {
+        let core = crate::live::off_control_core(scenario);
+        l.start(&info.metadata, &run_id, core)
+    });
     let mut logger = None;
     let mut stats_inprocess = None;
     let snapshot = std::sync::Arc::new(crate::tally::SnapshotSlot::default());
@@ -361,6 +392,9 @@ pub fn execute(
             let mut writer =
                 mcap_log::RecordWriter::create(&mcap_path, &info, &meta, &schedule.log)
                     .with_context(|| format!("creating {}", mcap_path.display()))?;
+            if let Some(t) = tap.take() {
+                writer.set_live(t);
+            }
             let mut interrupted = None;
             let mut next_summary = std::time::Instant::now() + SUMMARY_EVERY;
             let (scenario_path, mcap_text) = (
@@ -410,8 +444,13 @@ pub fn execute(
         }
         Mode::Realtime | Mode::Lockstep => {
             // The writer thread first: it must not inherit the supervisor's RT policy.
-            let l = Logger::spawn(&mcap_path, info.clone(), common.mode == Mode::Lockstep)
-                .with_context(|| format!("creating {}", mcap_path.display()))?;
+            let l = Logger::spawn_live(
+                &mcap_path,
+                info.clone(),
+                common.mode == Mode::Lockstep,
+                tap.take(),
+            )
+            .with_context(|| format!("creating {}", mcap_path.display()))?;
             let log = l.sender();
             logger = Some(l);
             let cfg = StackConfig {
@@ -537,6 +576,19 @@ pub fn execute(
     if let Some(line) = recording_line(&recording, &mcap_path.display().to_string()) {
         warnings.push(line);
     }
+    // The recorder is done, so is the stream: the final counts.
+    drop(tap);
+    let live = live.map(|l| l.finish());
+    if let Some(l) = &live {
+        if l.messages_dropped > 0 {
+            let text = format!(
+                "live stream incomplete: {} message(s) of subscribed topics never reached a client ({} client(s) disconnected for falling behind); run.mcap has every message",
+                l.messages_dropped, l.clients_dropped_behind
+            );
+            eprintln!("warning: {text}");
+            warnings.push(text);
+        }
+    }
     // The figures before the summary, so that one that cannot be written is in its warnings.
     if !common.no_plots && tally.ticks > 1 {
         for e in plots::envelope_figures(&tally.envelope, dir).failed {
@@ -585,6 +637,7 @@ pub fn execute(
         voltages_stale: tally.last.map(|t| t.state.stale_voltages).unwrap_or(0),
         recording,
         running: None,
+        live,
     };
     let json = serde_json::to_vec_pretty(&file)?;
     let summary_written = write_or_print(&summary_file, &json);
@@ -682,6 +735,7 @@ fn log_info(
     put("started_utc", crate::output::utc_stamp());
     if common.mode != Mode::Inprocess {
         let plan = rt_plan(scenario, common);
+        put("handoff", plan.handoff.name().to_string());
         put(
             "rt_requested",
             format!(
@@ -743,13 +797,23 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         .controller
         .map(ControllerChoice::from)
         .unwrap_or(scenario.controller.kind);
+    // --live: checked and listening before anything is written (a port in use is bad input).
+    let live = crate::live::options(args.live.as_deref(), args.live_rate_hz, args.common.mode)?
+        .map(|o| crate::live::LiveServer::bind(&o))
+        .transpose()?;
+    if let Some(l) = &live {
+        eprintln!("{}", l.announce());
+    }
     let dir = run_dir(
         args.common.out.as_deref(),
         &scenario.name,
         controller.kind().name(),
     )?;
-    let out = execute(&prepared, controller, &args.common, &dir, &stop)?;
+    let out = execute_with(&prepared, controller, &args.common, &dir, &stop, live)?;
     print_run(&out, scenario.dt_s);
+    if let Some(l) = &out.file.live {
+        println!("{}", l.line());
+    }
     if out.summary_written {
         println!("wrote {}", dir.join("summary.json").display());
     }
@@ -762,13 +826,20 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     Ok(out.exit_code())
 }
 
-/// `compare.json`: both summaries and the ratios SMC / ANSMC.
+/// `compare.json`: both summaries and the ratios SMC / ANSMC; with an ANSMC variant, its
+/// summary and what it changed.
 #[derive(Debug, Clone, Serialize)]
 struct CompareFile<'a> {
     scenario: &'a str,
     ansmc: &'a RunSummary,
     smc: &'a RunSummary,
     ratios_smc_over_ansmc: Ratios,
+    /// The ANSMC variant's run (`--variant`, or a scenario beyond the paper's law).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    ansmc_variant: Option<&'a RunSummary>,
+    /// What the variant is.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    variant: Option<VariantFile<'a>>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -779,22 +850,109 @@ struct Ratios {
     peak_abs_v: f64,
 }
 
+impl Ratios {
+    /// `b / a` of the worst-joint RMS, the total variation, the energy and the peak |V|.
+    fn of(a: &RunSummary, b: &RunSummary) -> Self {
+        let peak = |s: &RunSummary| s.control.peak_abs_v.iter().fold(0.0f64, |m, x| m.max(*x));
+        Ratios {
+            worst_rms_error: b.worst_rms() / a.worst_rms(),
+            total_variation: b.control.total_variation_sum() / a.control.total_variation_sum(),
+            energy: b.control.energy_sum() / a.control.energy_sum(),
+            peak_abs_v: peak(b) / peak(a),
+        }
+    }
+}
+
+/// The variant of `compare.json`.
+#[derive(Debug, Clone, Serialize)]
+struct VariantFile<'a> {
+    /// The `--variant` overrides, as given (empty: the scenario's own `[controller.ansmc]`).
+    set: &'a [String],
+    /// The variant's effective `[controller.ansmc]`.
+    controller_ansmc: &'a puma_runtime::scenario::AnsmcGains,
+    /// SMC / variant.
+    ratios_smc_over_variant: Ratios,
+}
+
+/// `--variant` of `compare`: `controller.ansmc.KEY=VALUE` overrides, parsed.
+fn variant_sets(texts: &[String]) -> Result<Vec<(String, toml::Value)>> {
+    texts
+        .iter()
+        .map(|t| {
+            let (key, value) = puma_runtime::scenario::parse_set(t, "--variant")?;
+            if !key.starts_with("controller.ansmc.") {
+                return Err(BadInput(format!(
+                    "--variant {t:?}: {key} is not a key of the ANSMC; accepted: \
+                     controller.ansmc.KEY=VALUE, e.g. controller.ansmc.friction_feedforward=desired \
+                     (--mode, --duration and --inject change all the runs of a comparison)"
+                ))
+                .into());
+            }
+            Ok((key, value))
+        })
+        .collect()
+}
+
+/// The paper's ANSMC of `scenario`: every key beyond the paper's law set back to `none`.
+fn paper_law(scenario: &Scenario) -> Result<Scenario> {
+    if scenario.controller.ansmc.is_paper_law() {
+        return Ok(scenario.clone());
+    }
+    let none = puma_runtime::scenario::AnsmcGains::BEYOND_PAPER_KEYS.map(|k| {
+        (
+            format!("controller.ansmc.{k}"),
+            toml::Value::String("none".into()),
+        )
+    });
+    Ok(scenario.with_overrides(&none, "compare (the paper's ANSMC)")?)
+}
+
 /// `puma-supervisor compare`.
 pub fn compare(args: &CompareArgs) -> Result<ExitCode> {
     let stop = StopFlag::install().context("installing the signal handlers")?;
     let prepared = prepare(Some(&args.scenario), &args.common)?;
     let scenario = &prepared.scenario;
+    // The variant: the scenario with the --variant overrides, or the scenario itself when it
+    // goes beyond the paper's law; the ANSMC and SMC columns then run the paper's law.
+    let sets = variant_sets(&args.variant)?;
+    let variant = if !sets.is_empty() || !scenario.controller.ansmc.is_paper_law() {
+        let s = scenario.with_overrides(&sets, "--variant")?;
+        let mut warnings = prepared.warnings.clone();
+        if !sets.is_empty() {
+            for w in puma_controller::stability::check(&s)? {
+                eprintln!("warning: variant: {w}");
+                warnings.push(w);
+            }
+        }
+        Some(Prepared {
+            scenario: s,
+            schedule: prepared.schedule.clone(),
+            warnings,
+        })
+    } else {
+        None
+    };
+    let paper = Prepared {
+        scenario: paper_law(scenario)?,
+        schedule: prepared.schedule.clone(),
+        warnings: prepared.warnings.clone(),
+    };
     let dir = run_dir(args.common.out.as_deref(), &scenario.name, "compare")?;
+    let mut plan = vec![(&paper, ControllerChoice::Ansmc, "ansmc")];
+    if let Some(v) = &variant {
+        plan.push((v, ControllerChoice::Ansmc, "ansmc-variant"));
+    }
+    plan.push((&paper, ControllerChoice::Smc, "smc"));
     let mut results = Vec::new();
-    for c in [ControllerChoice::Ansmc, ControllerChoice::Smc] {
-        let sub = dir.join(c.kind().name());
+    for (p, c, name) in plan {
+        let sub = dir.join(name);
         ensure_writable(&sub, "--out")?;
-        let out = execute(&prepared, c, &args.common, &sub, &stop)?;
+        let out = execute(p, c, &args.common, &sub, &stop)?;
         if let Some(line) = out.recording_line() {
-            eprintln!("{}: {line}", c.kind().name());
+            eprintln!("{name}: {line}");
         }
         if let Some(line) = out.stop_line(scenario.dt_s) {
-            eprintln!("{}: {line}", c.kind().name());
+            eprintln!("{name}: {line}");
             return Ok(out.exit_code());
         }
         results.push(out);
@@ -803,19 +961,20 @@ pub fn compare(args: &CompareArgs) -> Result<ExitCode> {
     let mut incomplete = results
         .iter()
         .any(|o| !(o.file.recording.complete && o.summary_written));
-    let (a, b) = (&results[0], &results[1]);
-    let peak = |s: &RunSummary| s.control.peak_abs_v.iter().fold(0.0f64, |m, x| m.max(*x));
+    let a = &results[0];
+    let b = &results[results.len() - 1];
+    let v = variant.as_ref().map(|p| (&results[1], p));
     let file = CompareFile {
         scenario: &scenario.name,
         ansmc: &a.summary,
         smc: &b.summary,
-        ratios_smc_over_ansmc: Ratios {
-            worst_rms_error: b.summary.worst_rms() / a.summary.worst_rms(),
-            total_variation: b.summary.control.total_variation_sum()
-                / a.summary.control.total_variation_sum(),
-            energy: b.summary.control.energy_sum() / a.summary.control.energy_sum(),
-            peak_abs_v: peak(&b.summary) / peak(&a.summary),
-        },
+        ratios_smc_over_ansmc: Ratios::of(&a.summary, &b.summary),
+        ansmc_variant: v.map(|(o, _)| &o.summary),
+        variant: v.map(|(o, p)| VariantFile {
+            set: &args.variant,
+            controller_ansmc: &p.scenario.controller.ansmc,
+            ratios_smc_over_variant: Ratios::of(&o.summary, &b.summary),
+        }),
     };
     let compare_json = serde_json::to_vec_pretty(&file)?;
     let compare_path = dir.join("compare.json");
@@ -833,21 +992,80 @@ pub fn compare(args: &CompareArgs) -> Result<ExitCode> {
         }
     }
     print!("{}", comparison_table(&a.summary, &b.summary));
-    for (o, name) in [(a, "ANSMC"), (b, "SMC")] {
+    let mut columns = vec![("ANSMC", &a.summary)];
+    if let Some((o, p)) = v {
+        println!("variant: ANSMC with {}", variant_label(&p.scenario));
+        columns.push(("variant", &o.summary));
+    }
+    columns.push(("SMC", &b.summary));
+    print!("{}", per_joint_table(&columns));
+    let mut names = vec![(a, "ANSMC")];
+    if let Some((o, _)) = v {
+        names.push((o, "ANSMC variant"));
+    }
+    names.push((b, "SMC"));
+    for (o, name) in names {
         if let Some(t) = &o.file.timing {
             println!("{name}:");
             print!("{}", t.table(&o.summary.mode));
         }
     }
     println!(
-        "wrote {} (ansmc/, smc/, compare.json, compare-*.png)",
-        dir.display()
+        "wrote {} (ansmc/, {}smc/, compare.json, compare-*.png)",
+        dir.display(),
+        if v.is_some() { "ansmc-variant/, " } else { "" }
     );
     Ok(if incomplete {
         ExitCode::from(EXIT_RECORDING_INCOMPLETE)
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// What an ANSMC variant is, in the words of its scenario keys: its `[controller.ansmc]` keys
+/// beyond the paper (with `friction_epsilon` where a smooth sign uses it), and any gain that
+/// differs from the paper's defaults.
+fn variant_label(s: &Scenario) -> String {
+    use puma_runtime::scenario::{AnsmcGains, FrictionFeedforward};
+    let a = &s.controller.ansmc;
+    let d = AnsmcGains::default();
+    let mut parts = vec![format!(
+        "friction_feedforward = {}",
+        a.friction_feedforward.name()
+    )];
+    if matches!(
+        a.friction_feedforward,
+        FrictionFeedforward::Smooth | FrictionFeedforward::Desired
+    ) {
+        parts.push(format!(
+            "friction_epsilon = {}",
+            gains_text(&a.friction_epsilon)
+        ));
+    }
+    parts.push(format!(
+        "gravity_feedforward = {}",
+        a.gravity_feedforward.name()
+    ));
+    for (name, x, y) in [
+        ("lambda", a.lambda, d.lambda),
+        ("d", a.d, d.d),
+        ("eta", a.eta, d.eta),
+    ] {
+        if x != y {
+            parts.push(format!("{name} = {}", gains_text(&x)));
+        }
+    }
+    parts.join(", ")
+}
+
+/// A per-joint gain as a scenario file writes it: one number, or an array of six.
+fn gains_text(g: &puma_runtime::scenario::JointGains) -> String {
+    let v = g.0;
+    if v.iter().all(|x| *x == v[0]) {
+        format!("{}", v[0])
+    } else {
+        format!("{v:?}")
+    }
 }
 
 /// `puma-supervisor info`.

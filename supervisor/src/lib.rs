@@ -11,6 +11,7 @@ pub mod cli;
 pub mod commands;
 pub mod faults;
 pub mod inprocess;
+pub mod live;
 pub mod mcap_log;
 pub mod mcap_read;
 pub mod metrics;

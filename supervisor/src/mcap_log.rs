@@ -566,6 +566,8 @@ pub struct McapSink<W: Write + Seek> {
     pub non_finite: u64,
     /// The `run` metadata until it is written.
     run_metadata: Option<BTreeMap<String, String>>,
+    /// `--live`: every message written also goes to the live server ([`crate::live`]).
+    live: Option<crate::live::LiveTap>,
 }
 
 impl McapSink<BufWriter<File>> {
@@ -635,7 +637,23 @@ impl<W: Write + Seek> McapSink<W> {
             messages: 0,
             non_finite: 0,
             run_metadata: Some(info.metadata.clone()),
+            live: None,
         })
+    }
+
+    /// Serve every message written from now on live too (`--live`).
+    pub fn set_live(&mut self, tap: crate::live::LiveTap) {
+        self.live = Some(tap);
+    }
+
+    /// Write the live server's `/log` lines (at tick `k`).
+    fn live_notes(&mut self, k: u64) -> Result<(), LogError> {
+        if let Some(l) = &mut self.live {
+            for (level, text) in l.take_notes() {
+                self.write_log(k, level, &text)?;
+            }
+        }
+        Ok(())
     }
 
     /// Write the `run` metadata record (once), with `rt_granted` (JSON) added.
@@ -729,6 +747,9 @@ impl<W: Write + Seek> McapSink<W> {
             }
         };
         r.map_err(self.mcap_err())?;
+        if let Some(l) = &mut self.live {
+            l.offer(topic, seq, log_time, &self.buf);
+        }
         self.chunk_bytes += bytes;
         let (t, ns) = self.open_last.unwrap_or((seq, log_time));
         self.open_last = Some((t.max(seq), ns.max(log_time)));
@@ -738,6 +759,10 @@ impl<W: Write + Seek> McapSink<W> {
 
     /// Write every per-tick message of one tick (and `/tf` every tenth).
     pub fn write_bundle(&mut self, b: &Bundle) -> Result<(), LogError> {
+        if let Some(l) = &mut self.live {
+            l.begin_tick(b.tick.seq);
+        }
+        self.live_notes(b.tick.seq)?;
         if let Some(v) = &b.sample {
             self.write_voltage(v)?;
         }
@@ -999,6 +1024,15 @@ impl<W: Write + Seek> McapSink<W> {
     /// messages written. After an error the file still ends at its last complete chunk once
     /// [`McapSink::abandon`] is called.
     pub fn finish(&mut self) -> Result<u64, LogError> {
+        if self.live.is_some() {
+            let k = self.open_last.or(self.durable.last).map_or(0, |(t, _)| t);
+            self.live_notes(k)?;
+            if let Some(line) = self.live.as_ref().and_then(|l| l.end_line()) {
+                self.write_log(k, Level::Info, &line)?;
+            }
+            // The stream ends with the recording.
+            self.live = None;
+        }
         self.flush()?;
         let r = self.writer()?.finish();
         r.map_err(self.mcap_err())?;
@@ -1134,6 +1168,11 @@ impl<'a> RecordWriter<'a> {
         self.sink.account(tick_records(rec));
         self.last = tick.seq;
         Ok(())
+    }
+
+    /// Serve the recording live too (`--live`).
+    pub fn set_live(&mut self, tap: crate::live::LiveTap) {
+        self.sink.set_live(tap);
     }
 
     /// How the recording stands so far (`None`: healthy).
@@ -1403,6 +1442,20 @@ impl Logger {
     /// scheduling policy: threads inherit it).
     pub fn spawn(path: &Path, info: LogInfo, lockstep: bool) -> Result<Self, LogError> {
         Self::start(McapSink::create(path, &info)?, lockstep)
+    }
+
+    /// [`Logger::spawn`], and every message written also served live (`--live`).
+    pub fn spawn_live(
+        path: &Path,
+        info: LogInfo,
+        lockstep: bool,
+        live: Option<crate::live::LiveTap>,
+    ) -> Result<Self, LogError> {
+        let mut sink = McapSink::create(path, &info)?;
+        if let Some(tap) = live {
+            sink.set_live(tap);
+        }
+        Self::start(sink, lockstep)
     }
 
     /// Start the writer thread on `sink`.

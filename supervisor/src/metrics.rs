@@ -263,3 +263,48 @@ pub fn comparison_table(a: &RunSummary, b: &RunSummary) -> String {
     );
     s
 }
+
+/// The per-joint comparison of runs of one scenario, each named by its label (`compare`): RMS
+/// and max error, total variation, peak |V| and saturated steps, one row per run and quantity.
+pub fn per_joint_table(runs: &[(&str, &RunSummary)]) -> String {
+    type Of = fn(&RunSummary) -> [f64; N_JOINTS];
+    let blocks: [(&str, Of, usize); 5] = [
+        (
+            "rms error (mrad)",
+            |r| r.tracking.rms_rad.map(|x| x * 1e3),
+            4,
+        ),
+        (
+            "max error (mrad)",
+            |r| r.tracking.max_rad.map(|x| x * 1e3),
+            4,
+        ),
+        (
+            "total variation (V/s)",
+            |r| r.control.total_variation_v_per_s,
+            1,
+        ),
+        ("peak |V| (V)", |r| r.control.peak_abs_v, 2),
+        (
+            "saturated steps (%)",
+            |r| r.control.saturated_fraction.map(|x| x * 100.0),
+            2,
+        ),
+    ];
+    let mut s = String::new();
+    let _ = write!(s, "{:<23}{:<9}", "per joint", "");
+    for j in 1..=N_JOINTS {
+        let _ = write!(s, "{:>9}", format!("j{j}"));
+    }
+    s.push('\n');
+    for (title, of, prec) in blocks {
+        for (i, (label, r)) in runs.iter().enumerate() {
+            let _ = write!(s, "{:<23}{:<9}", if i == 0 { title } else { "" }, label);
+            for x in of(r) {
+                let _ = write!(s, "{:>9.*}", prec, x);
+            }
+            s.push('\n');
+        }
+    }
+    s
+}

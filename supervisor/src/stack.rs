@@ -228,6 +228,15 @@ impl Ports {
     }
 }
 
+/// A tick the realtime loop released, with its wake-up, for the recorder.
+#[derive(Clone, Copy)]
+struct Released {
+    tick: Tick,
+    asked_ns: u64,
+    woke_ns: u64,
+    released_ns: u64,
+}
+
 /// Run `scenario` as three processes.
 ///
 /// The supervisor's side runs on a thread of its own ("puma-loop"), which takes the run's
@@ -300,6 +309,12 @@ fn run_here(
             source,
         })?,
     };
+    // Lock-step has no clock: nothing is due, the event wait.
+    let handoff = if cfg.mode == ProcessMode::Lockstep {
+        puma_runtime::scenario::Handoff::Event
+    } else {
+        cfg.rt.handoff
+    };
     let child_args = |role: Role, req: &RtRequest| ChildArgs {
         run_id: run_id.clone(),
         scenario: cfg.scenario_file.clone(),
@@ -323,6 +338,7 @@ fn run_here(
             },
         parent_pid: Some(std::process::id()),
         connect_timeout_ms: cfg.connect_timeout.as_millis() as u64,
+        handoff,
     };
     let mut children: Vec<ChildProcess> = Vec::new();
     let mut pids = Pids {
@@ -377,6 +393,7 @@ fn run_here(
         tally = tally.keeping_record(ticks_scheduled as usize);
     }
     let mut acc = Accountant::with_period(ticks_scheduled, period_ns, tally);
+    acc.handoff = Some(handoff);
     let lockstep_flag = if cfg.mode == ProcessMode::Lockstep {
         TICK_FLAG_LOCKSTEP
     } else {
@@ -868,6 +885,23 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
         )
     }
 
+    /// The records of a released tick to the recorder, and the summary snapshot if asked for.
+    #[inline]
+    fn log_released(&self, r: Option<Released>) {
+        let Some(r) = r else { return };
+        // The wake-up first: the tick's record completes its bundle in the writer.
+        self.log.send(LogRecord::Woke {
+            seq: r.tick.seq,
+            asked_ns: r.asked_ns,
+            woke_ns: r.woke_ns,
+            released_ns: r.released_ns,
+        });
+        self.log.send(LogRecord::Tick(r.tick));
+        if let Some(slot) = self.snapshot {
+            slot.offer(|| self.acc.snapshot());
+        }
+    }
+
     fn realtime(&mut self) -> Result<Option<Outcome>, StackError> {
         let period = puma_runtime::clock::dt_ns(self.scenario.dt_s);
         let n = self.acc_ticks();
@@ -876,23 +910,41 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
         let lead = self.wake_lead_ns;
         let mut prev = 0u64;
         let mut k = 1u64;
+        // The records of the tick released last, handed to the recorder in the next lead:
+        // waking the writer thread must not delay plant and controller.
+        let mut released: Option<Released> = None;
         while k < n {
             let r = release(k);
-            // Off the tick path: the reference of tick k is computed before the sleep.
-            let mut tick = (self.make)(k, TickMode::Run)?;
             let asked = r.saturating_sub(lead);
             sleep_until_ns(asked);
             let slept = monotonic_ns();
             // The timer's own overshoot (what `puma-bench timer` measures for a bare timer).
             self.acc.woke(slept.saturating_sub(asked));
-            let mut woke = slept;
+            self.log_released(released.take());
+            let late = slept >= r + period;
+            if !late {
+                // The release's bookkeeping runs in the lead, before the spin, so none of it
+                // delays the tick: the samples so far, the plant's decisions plus the states
+                // overdue, and the schedule's actions due at this tick.
+                self.ports
+                    .drain(&mut self.acc, &mut self.latest, self.log)?;
+                let misses = self.acc.miss_streak(prev);
+                if let Some(o) = self.check(k, misses) {
+                    return Ok(Some(o));
+                }
+                self.scheduled(k);
+            }
+            // The reference of tick k, in the lead too: after the previous release the loop
+            // only sleeps, so plant and controller have the control core to themselves.
+            let mut tick = (self.make)(k, TickMode::Run)?;
+            let mut woke = monotonic_ns();
             while woke < r {
                 core::hint::spin_loop();
                 woke = monotonic_ns();
             }
             // What the bounded spin leaves: actual minus scheduled release.
             self.acc.release_error.record_ns(woke.saturating_sub(r));
-            if woke >= r + period {
+            if late || woke >= r + period {
                 // More than a period late: no catch-up burst, go to the first future release.
                 let next = ((woke - t0) / period + 2).min(n);
                 self.acc.skip(k, next - k);
@@ -903,30 +955,19 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
                 k = next;
                 continue;
             }
-            self.ports
-                .drain(&mut self.acc, &mut self.latest, self.log)?;
-            // The plant's decisions so far, plus the states overdue.
-            let misses = self.acc.miss_streak(prev);
-            if let Some(o) = self.check(k, misses) {
-                return Ok(Some(o));
-            }
-            self.scheduled(k);
             tick.t_release_ns = r;
             let sent = self.ports.publish(&tick, false)?;
             self.acc.released(&sent, r, true);
-            self.log.send(LogRecord::Tick(sent));
-            self.log.send(LogRecord::Woke {
-                seq: k,
+            released = Some(Released {
+                tick: sent,
                 asked_ns: asked,
                 woke_ns: slept,
                 released_ns: woke,
             });
-            if let Some(slot) = self.snapshot {
-                slot.offer(|| self.acc.snapshot());
-            }
             prev = k;
             k += 1;
         }
+        self.log_released(released.take());
         // The last voltage gets its full period too: the shutdown tick carries this release,
         // so the plant applies the same deadline rule to it.
         self.final_release_ns = release(n);
@@ -940,6 +981,11 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
         let n = self.acc_ticks();
         let watchdog = Duration::from_millis(100);
         for k in 1..n {
+            // Every tick, not only when the chain falls silent: a lock-step run that never
+            // waits twice must stop on SIGINT/SIGTERM too.
+            if let Some(signal) = self.stop.signal() {
+                return Ok(Some(Outcome::Interrupted { tick: k, signal }));
+            }
             self.scheduled(k);
             let tick = (self.make)(k, TickMode::Run)?;
             let sent = self.ports.publish(&tick, false)?;

@@ -561,6 +561,45 @@ pub fn summary_text(columns: &[String], rows: &[Row], tracking_rms_rad: f64) -> 
             finite.iter().copied().reduce(f64::min),
             finite.iter().copied().reduce(f64::max),
         ) else {
+            // A text axis (e.g. controller.ansmc.friction_feedforward = ["none", "desired"]):
+            // by its values.
+            let mut distinct: Vec<&str> = rows
+                .iter()
+                .map(|r| r.values[i].as_str())
+                .filter(|v| !v.is_empty())
+                .collect();
+            distinct.sort_unstable();
+            distinct.dedup();
+            if distinct.is_empty() || distinct.len() > 8 {
+                continue;
+            }
+            let _ = writeln!(s, "\ntracked, by {col}:");
+            let _ = write!(s, "  {:<22}", col);
+            for c in &controllers {
+                let _ = write!(s, " {:>12}", c.to_uppercase());
+            }
+            s.push('\n');
+            for v in distinct {
+                let _ = write!(s, "  {v:<22}");
+                for c in &controllers {
+                    let mut n = 0u64;
+                    let mut t = 0u64;
+                    for r in rows
+                        .iter()
+                        .filter(|r| &r.controller == *c && r.values[i] == v)
+                    {
+                        n += 1;
+                        t += u64::from(tracks(r, tracking_rms_rad));
+                    }
+                    let share = if n == 0 {
+                        "-".to_string()
+                    } else {
+                        format!("{:.0}% of {n}", 100.0 * t as f64 / n as f64)
+                    };
+                    let _ = write!(s, " {share:>12}");
+                }
+                s.push('\n');
+            }
             continue;
         };
         let mut distinct: Vec<f64> = finite.clone();
@@ -760,6 +799,48 @@ mod tests {
             (7.0f64 / 3.0).to_bits()
         );
         assert!(read_csv("a,b\n", Path::new("x.csv")).is_err());
+    }
+
+    #[test]
+    fn a_text_axis_is_summarised_by_its_values() {
+        let m = |rms: f64| Metrics {
+            rms_rad: [rms; 6],
+            max_rad: [rms; 6],
+            cartesian_rms_mm: None,
+            peak_abs_v: [10.0; 6],
+            saturated_fraction: [0.0; 6],
+            energy_v2s: 1.0,
+            total_variation_v_per_s: 1.0,
+            ticks: 100,
+        };
+        let rows: Vec<Row> = [("none", 5e-4), ("desired", 1e-4), ("desired", 2e-4)]
+            .iter()
+            .enumerate()
+            .map(|(i, (v, rms))| Row {
+                index: i as u64,
+                controller: "ansmc".into(),
+                values: vec![v.to_string()],
+                status: Status::Ok,
+                summary: Some(m(*rms)),
+            })
+            .collect();
+        let cols = vec!["controller.ansmc.friction_feedforward".to_string()];
+        let text = summary_text(&cols, &rows, 3e-4);
+        assert!(
+            text.contains("tracked, by controller.ansmc.friction_feedforward:"),
+            "{text}"
+        );
+        let row = |v: &str| {
+            text.lines()
+                .find(|l| l.split_whitespace().next() == Some(v))
+                .map(|l| l.split_whitespace().collect::<Vec<_>>().join(" "))
+        };
+        assert_eq!(
+            row("desired").as_deref(),
+            Some("desired 100% of 2"),
+            "{text}"
+        );
+        assert_eq!(row("none").as_deref(), Some("none 0% of 1"), "{text}");
     }
 
     #[test]

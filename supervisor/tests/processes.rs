@@ -2,7 +2,7 @@
 //! point 11). No timing assertions: counts, invariants, `seq` integrity, exit statuses.
 
 use puma_runtime::rt::{RtOverrides, RtPlan};
-use puma_runtime::scenario::{ControllerChoice, Scenario};
+use puma_runtime::scenario::{ControllerChoice, Handoff, Scenario};
 use puma_supervisor::faults::Schedule;
 use puma_supervisor::inprocess;
 use puma_supervisor::mcap_log::LogSender;
@@ -131,19 +131,41 @@ fn lockstep_reproduces_the_in_process_run_bit_for_bit() {
 
 #[test]
 fn a_realtime_run_accounts_for_every_tick() {
+    for handoff in Handoff::ALL {
+        realtime_run_accounts_for_every_tick(handoff);
+    }
+}
+
+fn realtime_run_accounts_for_every_tick(handoff: Handoff) {
     let _g = serial();
     let mut s = scenario("joint-uncertain", 2.0);
     // Host stalls of tens of ms happen on this VM; this test is about accounting, not about
     // surviving them, so a long miss run must not end it.
     s.realtime.max_consecutive_misses = 100_000;
+    let mut cfg = config(&s, ProcessMode::Realtime, ControllerChoice::Ansmc);
+    cfg.rt = RtPlan::from_scenario(
+        &s,
+        &RtOverrides {
+            handoff: Some(handoff),
+            ..RtOverrides::default()
+        },
+    );
     let run = stack::run(
         &s,
-        &config(&s, ProcessMode::Realtime, ControllerChoice::Ansmc),
+        &cfg,
         &StopFlag::default(),
         &LogSender::disabled(),
         &Schedule::build(&s, &[]),
     )
     .unwrap();
+    assert_eq!(run.accountant.handoff, Some(handoff));
+    // Only timed polling polls (the plant polls for every tick it is not woken for).
+    assert_eq!(
+        run.accountant.plant_poll_ns > 0,
+        handoff == Handoff::TimedPoll,
+        "{handoff}: plant polled {} ns",
+        run.accountant.plant_poll_ns
+    );
     assert_eq!(run.outcome, Outcome::Completed);
     let a = &run.accountant;
     assert_eq!(run.ticks_scheduled, 2000);
@@ -175,7 +197,7 @@ fn a_realtime_run_accounts_for_every_tick() {
     assert!(a.wake.percentiles().count >= a.released - 1);
     assert!(a.loop_latency.percentiles().count > 0);
     eprintln!(
-        "realtime 2 s: {} released, {} skipped, {} misses; loop p50 {:.1} us",
+        "realtime 2 s, {handoff}: {} released, {} skipped, {} misses; loop p50 {:.1} us",
         a.released,
         a.skipped,
         a.deadline_misses,

@@ -3,6 +3,7 @@
 
 use crate::clock::monotonic_ns;
 use crate::rt::RtRequest;
+use crate::scenario::Handoff;
 use clap::Parser;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -49,6 +50,16 @@ pub struct ChildArgs {
     /// How long to keep trying to open the run's services, ms.
     #[arg(long, default_value_t = 10_000)]
     pub connect_timeout_ms: u64,
+    /// How the process waits for its input (event, timed-poll); the
+    /// supervisor passes its run's. `timed-poll` takes its lead and window from the scenario.
+    #[arg(long, value_parser = parse_handoff, default_value = "event")]
+    pub handoff: Handoff,
+}
+
+/// `--handoff`'s value.
+pub fn parse_handoff(s: &str) -> Result<Handoff, String> {
+    Handoff::from_name(s)
+        .ok_or_else(|| format!("{s:?} is not a hand-off mode; accepted: {}", Handoff::NAMES))
 }
 
 impl ChildArgs {
@@ -74,6 +85,8 @@ impl ChildArgs {
             self.watchdog_ms.to_string(),
             "--connect-timeout-ms".to_string(),
             self.connect_timeout_ms.to_string(),
+            "--handoff".to_string(),
+            self.handoff.name().to_string(),
         ];
         if let Some(c) = &self.controller {
             a.extend(["--controller".to_string(), c.clone()]);
@@ -345,6 +358,7 @@ mod tests {
             watchdog_ms: 500,
             parent_pid: Some(42),
             connect_timeout_ms: 3000,
+            handoff: Handoff::TimedPoll,
         };
         let mut argv = vec!["puma-plant".to_string()];
         argv.extend(a.to_args());

@@ -151,6 +151,8 @@ pub struct State {
     pub rejected_voltages: u64,
     /// Voltages ignored so far because they were stale or out of order.
     pub stale_voltages: u64,
+    /// Time the plant process has spent polling for its inputs so far (`timed-poll`), ns.
+    pub poll_ns: u64,
     /// Bit set of `STATE_FLAG_*`.
     pub flags: u32,
     /// Bit `i` set: joint `i`'s applied voltage was clipped at the limit.
@@ -186,6 +188,7 @@ impl State {
             t_late_voltage_received_ns: 0,
             rejected_voltages: 0,
             stale_voltages: 0,
+            poll_ns: 0,
             flags: 0,
             saturated_mask: 0,
             rt_granted: 0,
@@ -247,6 +250,8 @@ pub struct Voltage {
     pub t_sent_ns: u64,
     /// Time the control law took, ns.
     pub compute_ns: u64,
+    /// Time the controller process has spent polling for its inputs so far (`timed-poll`), ns.
+    pub poll_ns: u64,
     /// [`ControllerKind`] as `u32`.
     pub controller: u32,
     /// The controller's real-time knobs, [`crate::rt::RtGranted::to_bits`].
@@ -286,6 +291,7 @@ impl Voltage {
             t_state_received_ns: 0,
             t_sent_ns: 0,
             compute_ns: 0,
+            poll_ns: 0,
             controller: controller as u32,
             rt_granted: 0,
             faults_applied: 0,
@@ -469,11 +475,17 @@ impl crate::node::Stamped for State {
     fn set_sent_ns(&mut self, ns: u64) {
         self.t_sent_ns = ns;
     }
+    fn set_poll_ns(&mut self, ns: u64) {
+        self.poll_ns = ns;
+    }
 }
 
 impl crate::node::Stamped for Voltage {
     fn set_sent_ns(&mut self, ns: u64) {
         self.t_sent_ns = ns;
+    }
+    fn set_poll_ns(&mut self, ns: u64) {
+        self.poll_ns = ns;
     }
 }
 
@@ -498,9 +510,9 @@ mod tests {
             core::mem::size_of::<Tick>(),
             8 + 4 + 4 + 3 * 8 + 3 * 48 + 24
         );
-        assert_eq!(core::mem::size_of::<State>(), 10 * 8 + 4 * 4 + 5 * 48);
+        assert_eq!(core::mem::size_of::<State>(), 11 * 8 + 4 * 4 + 5 * 48);
         assert_eq!(core::mem::size_of::<PlantFault>(), 8 + 4 + 4 + 8 + 5 * 8);
-        assert_eq!(core::mem::size_of::<Voltage>(), 4 * 8 + 4 * 4 + 4 * 48 + 8);
+        assert_eq!(core::mem::size_of::<Voltage>(), 5 * 8 + 4 * 4 + 4 * 48 + 8);
     }
 
     #[test]

@@ -11,9 +11,9 @@
 //! on the control core), open every port, apply the knobs, lock memory, build the node, loop.
 
 use crate::child::{parent_pid, set_process_name, ChildArgs, Watchdog};
-use crate::clock::monotonic_ns;
+use crate::clock::{monotonic_ns, sleep_until_ns};
 use crate::rt::{self, RtGranted};
-use crate::scenario::{Scenario, ScenarioError};
+use crate::scenario::{Handoff, Scenario, ScenarioError};
 use crate::topology::{quiet_iceoryx_logs, retry, Ipc, Pub, Role, Topology, TopologyError, Wake};
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::Listener;
@@ -84,6 +84,34 @@ impl From<TopologyError> for NodeError {
 pub trait Stamped {
     /// Set the CLOCK_MONOTONIC send time, ns.
     fn set_sent_ns(&mut self, ns: u64);
+    /// Set the time the process has spent polling so far, ns (`timed-poll`).
+    fn set_poll_ns(&mut self, _ns: u64) {}
+}
+
+/// When a node's next input is due by the tick schedule (`timed-poll`), CLOCK_MONOTONIC ns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Due {
+    /// When the input is expected.
+    pub expected_ns: u64,
+}
+
+/// The `timed-poll` knobs of a process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PollPlan {
+    /// Start polling this long before the input is due, ns.
+    pub lead_ns: u64,
+    /// Poll at most this long for one input, then fall back to the event wait, ns.
+    pub window_ns: u64,
+}
+
+impl PollPlan {
+    /// The plan of hand-off `handoff` with the scenario's knobs (`None`: not polled).
+    pub fn of(handoff: Handoff, s: &Scenario) -> Option<Self> {
+        (handoff == Handoff::TimedPoll).then(|| PollPlan {
+            lead_ns: s.realtime.poll_lead_us * 1_000,
+            window_ns: s.realtime.poll_window_us * 1_000,
+        })
+    }
 }
 
 /// What the node wants done after one wake-up.
@@ -151,6 +179,30 @@ pub trait ReactiveNode {
     /// A publish or wake-up failed (a peer died): the first time, say so; the supervisor runs
     /// the safe stop, so the node goes on.
     fn on_send_failed(&mut self, _sample: &Self::Output) {}
+
+    /// `timed-poll`: when the next input is due, from the tick schedule and what the node has
+    /// seen (`None`: not known yet, e.g. before the first tick; the loop waits for the event).
+    fn due(&self) -> Option<Due> {
+        None
+    }
+
+    /// `timed-poll`: the poll for the input [`Self::due`] named ran out; the node may name a
+    /// later one (the plant gives up on a voltage and waits for the next tick).
+    fn poll_expired(&mut self) {}
+
+    /// `timed-poll`: an input is waiting (a look at the subscribers that receives nothing).
+    /// Only a wake-up with an input ready reaches [`Self::on_wake`] in that mode.
+    fn input_ready(&self, _inputs: &Self::Inputs) -> bool {
+        true
+    }
+}
+
+/// Whether subscriber `sub` holds a sample (an error, a dead publisher, counts as no).
+#[inline]
+pub fn has_samples<T: core::fmt::Debug + ZeroCopySend + 'static>(
+    sub: &crate::topology::Sub<T>,
+) -> bool {
+    sub.has_samples().unwrap_or(false)
 }
 
 /// The ports of a running node.
@@ -227,13 +279,19 @@ pub fn run<N: ReactiveNode>(
         warnings.extend(w);
     }
     warnings.iter().for_each(|w| eprintln!("warning: {w}"));
+    let poll = PollPlan::of(args.handoff, &scenario);
     let mut n = build(&scenario, &granted)?;
     drop(scenario);
 
     let mut failed_waits = 0u32;
+    let mut polled_ns = 0u64;
     loop {
-        // Woken by a peer or the supervisor.
-        if let Err(e) = ports.listener.blocking_wait(|_| {}) {
+        // Woken by a peer or the supervisor, or (timed-poll) finding the input by polling.
+        let woke = match poll {
+            Some(p) => wait_polled(&ports, &mut n, p, &mut polled_ns),
+            None => ports.listener.blocking_wait(|_| {}).map(|_| ()),
+        };
+        if let Err(e) = woke {
             failed_waits += 1;
             if failed_waits >= MAX_FAILED_WAITS {
                 return Err(RunError::Wait {
@@ -250,6 +308,7 @@ pub fn run<N: ReactiveNode>(
             watchdog.feed(monotonic_ns());
         }
         if let Some(mut sample) = reply.publish {
+            sample.set_poll_ns(polled_ns);
             sample.set_sent_ns(monotonic_ns());
             let sent = ports.output.send_copy(sample).is_ok() & ports.wake_peer.notify().is_ok();
             if !sent {
@@ -261,6 +320,57 @@ pub fn run<N: ReactiveNode>(
         }
         if reply.stop {
             return Ok(0);
+        }
+    }
+}
+
+/// `timed-poll`: wait for the node's next input. Sleep until `lead` before it is due, poll the
+/// subscribers for at most `window`, and fall back to the event wait when the window runs out
+/// (an input that is late is received when it comes, as in the event modes). Adds the time
+/// spent polling to `polled_ns`.
+fn wait_polled<N: ReactiveNode>(
+    ports: &Ports<N>,
+    n: &mut N,
+    p: PollPlan,
+    polled_ns: &mut u64,
+) -> Result<(), iceoryx2::port::listener::ListenerWaitError> {
+    let mut last_expected = None;
+    while let Some(due) = n.due() {
+        if last_expected.is_some_and(|e| due.expected_ns <= e) {
+            break;
+        }
+        last_expected = Some(due.expected_ns);
+        let start = due.expected_ns.saturating_sub(p.lead_ns);
+        // Asleep until the poll starts, on the absolute-time timer (the listener's timed wait
+        // would not do: iceoryx2's socket trigger times out on a socket timeout, which the
+        // kernel rounds to its tick). Nothing can come before the input named: the tick of
+        // the next release, or the voltage of the tick just answered.
+        if monotonic_ns() < start && !n.input_ready(&ports.inputs) {
+            // The notifications of inputs already taken by polling are stale: drop them before
+            // sleeping, off the path of any input (a full socket would refuse the peers').
+            let _ = ports.listener.try_wait(|_| {});
+            sleep_until_ns(start);
+        }
+        let from = monotonic_ns();
+        let until = from + p.window_ns;
+        loop {
+            if n.input_ready(&ports.inputs) {
+                *polled_ns += monotonic_ns() - from;
+                return Ok(());
+            }
+            if monotonic_ns() >= until {
+                break;
+            }
+            core::hint::spin_loop();
+        }
+        *polled_ns += monotonic_ns() - from;
+        n.poll_expired();
+    }
+    // Nothing due, or the poll ran out: the event wait, as in the event modes.
+    loop {
+        ports.listener.blocking_wait(|_| {})?;
+        if n.input_ready(&ports.inputs) {
+            return Ok(());
         }
     }
 }

@@ -2,7 +2,7 @@
 //! and holding `/dev/cpu_dma_latency` at 0 (PM QoS). Each is optional; a refused knob gives one
 //! warning naming it and how to grant it, and the run goes on. What was granted is reported.
 
-use crate::scenario::Scenario;
+use crate::scenario::{Handoff, Scenario};
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::Write;
@@ -231,6 +231,8 @@ pub struct RtPlan {
     pub plant: RtRequest,
     /// The controller's.
     pub controller: RtRequest,
+    /// How plant and controller wait for their inputs.
+    pub handoff: Handoff,
 }
 
 impl RtPlan {
@@ -242,6 +244,7 @@ impl RtPlan {
         let mlock = o.mlockall.unwrap_or(r.mlockall);
         let slack = o.timer_slack.unwrap_or(r.timer_slack);
         let pm_qos = o.pm_qos.unwrap_or(r.pm_qos);
+        let [core_supervisor, core_plant, core_controller] = r.cores(o.handoff(s));
         let req = |prio: i32, core: usize, qos: bool| RtRequest {
             fifo_priority: fifo.then_some(prio),
             core: pin.then_some(core),
@@ -251,9 +254,10 @@ impl RtPlan {
         };
         RtPlan {
             // One process holding /dev/cpu_dma_latency is enough for the whole machine.
-            supervisor: req(r.priority_supervisor, r.core_supervisor, pm_qos),
-            plant: req(r.priority_plant, r.core_plant, false),
-            controller: req(r.priority_controller, r.core_controller, false),
+            supervisor: req(r.priority_supervisor, core_supervisor, pm_qos),
+            plant: req(r.priority_plant, core_plant, false),
+            controller: req(r.priority_controller, core_controller, false),
+            handoff: o.handoff(s),
         }
     }
 }
@@ -274,6 +278,8 @@ impl RtPlan {
                 ..*o
             },
         );
+        // No clock, nothing due: the event wait.
+        plan.handoff = Handoff::Event;
         if o.pin.is_none() {
             let control = control_cores(s);
             let off_control = (0..cores).find(|c| !control.contains(c));
@@ -285,10 +291,10 @@ impl RtPlan {
     }
 }
 
-/// The cores of the scenario's realtime loop (supervisor, plant, controller).
+/// The cores of the scenario's realtime loop (supervisor, plant, controller), in the
+/// scenario's hand-off mode.
 fn control_cores(s: &Scenario) -> [usize; 3] {
-    let r = &s.realtime;
-    [r.core_supervisor, r.core_plant, r.core_controller]
+    s.realtime.cores(s.realtime.handoff)
 }
 
 /// Pin the calling thread (and the threads it starts later) to the first core the scenario's
@@ -314,6 +320,8 @@ pub struct RtOverrides {
     pub timer_slack: Option<bool>,
     /// /dev/cpu_dma_latency at 0.
     pub pm_qos: Option<bool>,
+    /// The hand-off mode (`--handoff`), instead of the scenario's `realtime.handoff`.
+    pub handoff: Option<Handoff>,
 }
 
 impl RtOverrides {
@@ -325,7 +333,13 @@ impl RtOverrides {
             mlockall: Some(on),
             timer_slack: Some(on),
             pm_qos: Some(on),
+            handoff: None,
         }
+    }
+
+    /// The hand-off mode of a realtime run of `s`.
+    pub fn handoff(&self, s: &Scenario) -> Handoff {
+        self.handoff.unwrap_or(s.realtime.handoff)
     }
 }
 
@@ -336,7 +350,7 @@ mod tests {
     #[test]
     fn runs_without_deadline_stay_off_the_control_core_and_take_no_priority() {
         let s = Scenario::from_toml(
-            "duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n",
+            "duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[realtime]\nhandoff = \"event\"\n",
             std::path::Path::new("t.toml"),
         )
         .unwrap();
@@ -356,7 +370,28 @@ mod tests {
         assert_eq!(asked, RtPlan::from_scenario(&s, &RtOverrides::all(true)));
         let realtime = RtPlan::from_scenario(&s, &RtOverrides::default());
         assert!(realtime.plant.fifo_priority.is_some());
-        assert_eq!(realtime.plant.core, Some(s.realtime.core_plant));
+        assert_eq!(realtime.plant.core, Some(1));
+        // Timed polling gives the plant a core of its own.
+        let polled = RtPlan::from_scenario(
+            &s,
+            &RtOverrides {
+                handoff: Some(Handoff::TimedPoll),
+                ..RtOverrides::default()
+            },
+        );
+        assert_eq!(polled.plant.core, Some(0));
+        assert_eq!(polled.controller.core, Some(1));
+        // A timed-poll scenario: both cores are the loop's, so a run without deadline is
+        // unpinned, and waits on events (it has no clock).
+        let mut polling = s.clone();
+        polling.realtime.handoff = Handoff::TimedPoll;
+        let free = RtPlan::without_deadline(&polling, &RtOverrides::default(), 2);
+        assert_eq!(free.plant.core, None);
+        assert_eq!(free.handoff, Handoff::Event);
+        assert_eq!(
+            RtPlan::from_scenario(&polling, &RtOverrides::default()).handoff,
+            Handoff::TimedPoll
+        );
     }
 
     #[test]

@@ -321,6 +321,84 @@ pub struct AnsmcGains {
     /// Learning rate eta of the ADALINE weights.
     #[serde(default = "ansmc_eta")]
     pub eta: JointGains,
+    /// Beyond the paper (issue 18): the nominal drivetrain velocity torque (Coulomb and viscous
+    /// friction, back-EMF damping) added to u_eq: `none` (the paper's law, the default),
+    /// `model`, `smooth` or `desired` (docs/paper.md, "Beyond the paper").
+    #[serde(default)]
+    pub friction_feedforward: FrictionFeedforward,
+    /// Width `epsilon` of the smooth Coulomb sign `tanh(v / epsilon)` of `smooth` and
+    /// `desired`, rad/s (unused otherwise).
+    #[serde(default = "ansmc_friction_epsilon")]
+    pub friction_epsilon: JointGains,
+    /// Beyond the paper (issue 18): the nominal gravity torque added to u_eq: `none` (the
+    /// paper's law, the default) or `desired` (at the desired position).
+    #[serde(default)]
+    pub gravity_feedforward: GravityFeedforward,
+}
+
+/// How the ANSMC compensates the drivetrain's velocity torque, `K^-1 f(v)` with
+/// `f(v) = (G^2 B + G^2 Km Ke / Ra) v + |G| Tc(sign v)` (issue 18; the paper's law has none).
+/// The equations are in docs/paper.md, "Beyond the paper".
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FrictionFeedforward {
+    /// None: the paper's ANSMC.
+    #[default]
+    None,
+    /// `K^-1 f(qd)` at the measured velocity, Coulomb by `sign qd`.
+    Model,
+    /// As `model` with the Coulomb sign smoothed, `tanh(qd / epsilon)`.
+    Smooth,
+    /// As `smooth` at the desired velocity `qd_d`: no measured-velocity switching.
+    Desired,
+}
+
+impl FrictionFeedforward {
+    /// The name in scenario files.
+    pub fn name(self) -> &'static str {
+        match self {
+            FrictionFeedforward::None => "none",
+            FrictionFeedforward::Model => "model",
+            FrictionFeedforward::Smooth => "smooth",
+            FrictionFeedforward::Desired => "desired",
+        }
+    }
+}
+
+/// Whether the ANSMC adds the nominal gravity torque `K^-1 g_hat(q_d)` to u_eq (issue 18; the
+/// paper's law does not). docs/paper.md, "Beyond the paper".
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GravityFeedforward {
+    /// None: the paper's ANSMC.
+    #[default]
+    None,
+    /// `K^-1 g_hat(q_d)` at the desired position.
+    Desired,
+}
+
+impl GravityFeedforward {
+    /// The name in scenario files.
+    pub fn name(self) -> &'static str {
+        match self {
+            GravityFeedforward::None => "none",
+            GravityFeedforward::Desired => "desired",
+        }
+    }
+}
+
+impl AnsmcGains {
+    /// The keys of `[controller.ansmc]` that go beyond the paper's law (issue 18); `none` in
+    /// each is the paper's ANSMC.
+    pub const BEYOND_PAPER_KEYS: [&'static str; 2] =
+        ["friction_feedforward", "gravity_feedforward"];
+
+    /// Whether these gains run the paper's law (every key of [`Self::BEYOND_PAPER_KEYS`] is
+    /// `none`; `friction_epsilon` is then unused).
+    pub fn is_paper_law(&self) -> bool {
+        self.friction_feedforward == FrictionFeedforward::None
+            && self.gravity_feedforward == GravityFeedforward::None
+    }
 }
 
 fn ansmc_lambda() -> JointGains {
@@ -332,6 +410,12 @@ fn ansmc_d() -> JointGains {
 fn ansmc_eta() -> JointGains {
     JointGains::uniform(20.0)
 }
+fn ansmc_friction_epsilon() -> JointGains {
+    JointGains::uniform(FRICTION_EPSILON)
+}
+
+/// Default width of the ANSMC's smooth friction sign, rad/s (docs/paper.md, "Beyond the paper").
+pub const FRICTION_EPSILON: f64 = 0.005;
 
 impl Default for AnsmcGains {
     /// The gains docs/paper.md explains: alpha = 40, D = 200, eta = 20.
@@ -340,6 +424,9 @@ impl Default for AnsmcGains {
             lambda: ansmc_lambda(),
             d: ansmc_d(),
             eta: ansmc_eta(),
+            friction_feedforward: FrictionFeedforward::None,
+            friction_epsilon: ansmc_friction_epsilon(),
+            gravity_feedforward: GravityFeedforward::None,
         }
     }
 }
@@ -432,7 +519,7 @@ pub struct RealtimeSpec {
     /// Pin each process to its core.
     #[serde(default = "d_true")]
     pub pin: bool,
-    /// Core of the supervisor.
+    /// Core of the supervisor ([`RealtimeSpec::cores`]: `timed-poll` moves the default layout).
     #[serde(default = "d_one")]
     pub core_supervisor: usize,
     /// Core of the plant.
@@ -441,6 +528,16 @@ pub struct RealtimeSpec {
     /// Core of the controller.
     #[serde(default = "d_one")]
     pub core_controller: usize,
+    /// How plant and controller learn that their input is there ([`Handoff`]).
+    #[serde(default)]
+    pub handoff: Handoff,
+    /// `timed-poll`: a process starts polling this long before its input is due, µs.
+    #[serde(default = "d_poll_lead")]
+    pub poll_lead_us: u64,
+    /// `timed-poll`: the longest a process polls for one input before it falls back to the
+    /// event wait, µs.
+    #[serde(default = "d_poll_window")]
+    pub poll_window_us: u64,
     /// mlockall in every process.
     #[serde(default = "d_true")]
     pub mlockall: bool,
@@ -474,6 +571,82 @@ fn d_prio_controller() -> i32 {
 fn d_one() -> usize {
     1
 }
+fn d_poll_lead() -> u64 {
+    50
+}
+fn d_poll_window() -> u64 {
+    150
+}
+
+/// How a reactive process (plant, controller) learns that its input is there. Every mode
+/// publishes the same samples and notifies the same events; they differ in how the receiver
+/// waits. Only realtime runs use `timed-poll`; lock-step and in-process runs have no clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Handoff {
+    /// Block on the process's iceoryx2 wake-up event (iceoryx2's default trigger, a Unix
+    /// datagram socket). The default: `timed-poll` measures better, but takes both cores of a
+    /// 2-vCPU machine, and a lock-step run beside it gets stuck (README, "Hand-off modes").
+    #[default]
+    Event,
+    /// Time-triggered: sleep on the absolute-time timer until shortly before the input is due
+    /// by the tick schedule, poll the subscriber for a bounded window, then fall back to the
+    /// event wait.
+    TimedPoll,
+}
+
+impl Handoff {
+    /// Every mode, in the order the benchmark runs them.
+    pub const ALL: [Handoff; 2] = [Handoff::Event, Handoff::TimedPoll];
+
+    /// The name in scenario files, on the command line and in the outputs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Handoff::Event => "event",
+            Handoff::TimedPoll => "timed-poll",
+        }
+    }
+
+    /// The mode of a name, if it is one.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|h| h.name() == name)
+    }
+
+    /// The accepted names, for error messages.
+    pub const NAMES: &'static str = "event, timed-poll";
+
+    /// The cores (supervisor, plant, controller) of this mode's default layout. Event wake-ups are cheapest within one core (a halted vCPU takes ~100 µs to wake), so
+    /// the event modes keep all three processes on core 1 and leave core 0 to the recorder. A
+    /// poller must have its core to itself while it polls, so `timed-poll` gives the plant core
+    /// 0 and leaves the supervisor and the controller on core 1 (the controller only polls once
+    /// the supervisor has released the tick and gone back to sleep).
+    pub fn default_cores(self) -> [usize; 3] {
+        match self {
+            Handoff::Event => [1, 1, 1],
+            Handoff::TimedPoll => [1, 0, 1],
+        }
+    }
+}
+
+impl std::fmt::Display for Handoff {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl RealtimeSpec {
+    /// The cores (supervisor, plant, controller) of a run with hand-off `handoff`: the
+    /// scenario's, except that the default layout (all on core 1, which `timed-poll` cannot
+    /// use: its plant polls for the controller's voltage) becomes the mode's own.
+    pub fn cores(&self, handoff: Handoff) -> [usize; 3] {
+        let given = [self.core_supervisor, self.core_plant, self.core_controller];
+        if given == Handoff::Event.default_cores() {
+            handoff.default_cores()
+        } else {
+            given
+        }
+    }
+}
 fn d_lead() -> u64 {
     30
 }
@@ -490,6 +663,9 @@ impl Default for RealtimeSpec {
             core_supervisor: 1,
             core_plant: 1,
             core_controller: 1,
+            handoff: Handoff::Event,
+            poll_lead_us: d_poll_lead(),
+            poll_window_us: d_poll_window(),
             mlockall: true,
             timer_slack: true,
             pm_qos: true,
@@ -759,6 +935,62 @@ impl Scenario {
                 ));
             }
         }
+        if r.handoff == Handoff::TimedPoll {
+            self.validate_poll()?;
+        }
+        Ok(())
+    }
+
+    /// The `timed-poll` knobs fit the period: a poll longer than a period would run into the
+    /// next tick. (Checked for every scenario that asks for `timed-poll`, and by the supervisor
+    /// when `--handoff timed-poll` asks for it.)
+    pub fn validate_poll(&self) -> Result<(), ScenarioError> {
+        let r = &self.realtime;
+        let period_us = (self.dt_s * 1e6).floor() as u64;
+        for (key, v) in [
+            ("realtime.poll_lead_us", r.poll_lead_us),
+            ("realtime.poll_window_us", r.poll_window_us),
+        ] {
+            if v == 0 || v >= period_us {
+                return Err(self.error(
+                    key,
+                    format!(
+                        "{v} is out of range: accepted 1..{period_us} us (more than 0, less than one period, dt_s = {} s)",
+                        self.dt_s
+                    ),
+                ));
+            }
+        }
+        // A poller takes its core while it polls: the process it waits for must not be the
+        // one it keeps from running.
+        let [sup, plant, controller] = r.cores(Handoff::TimedPoll);
+        if plant == controller {
+            return Err(self.error(
+                "realtime.core_plant",
+                format!(
+                    "plant and controller share core {plant}; timed-poll needs them on different cores (the plant polls for the voltage the controller computes); accepted: realtime.core_plant != realtime.core_controller"
+                ),
+            ));
+        }
+        for (key, core, prio, who) in [
+            ("realtime.priority_plant", plant, r.priority_plant, "plant"),
+            (
+                "realtime.priority_controller",
+                controller,
+                r.priority_controller,
+                "controller",
+            ),
+        ] {
+            if core == sup && prio >= r.priority_supervisor {
+                return Err(self.error(
+                    key,
+                    format!(
+                        "{prio}: the {who} shares core {core} with the supervisor and would poll ahead of it; timed-poll needs it below realtime.priority_supervisor ({}); accepted: 1..{}",
+                        r.priority_supervisor, r.priority_supervisor
+                    ),
+                ));
+            }
+        }
         Ok(())
     }
 
@@ -936,6 +1168,7 @@ impl Scenario {
             ("controller.ansmc.lambda", a.lambda),
             ("controller.ansmc.d", a.d),
             ("controller.ansmc.eta", a.eta),
+            ("controller.ansmc.friction_epsilon", a.friction_epsilon),
             ("controller.smc.lambda", s.lambda),
             ("controller.smc.k", s.k),
         ] {
@@ -1377,6 +1610,75 @@ kind = "joint-elliptic"
     }
 
     #[test]
+    fn friction_feedforward_is_off_by_default_and_set_by_file_or_override() {
+        let s = parse(MINIMAL).unwrap();
+        let a = &s.controller.ansmc;
+        assert_eq!(a.friction_feedforward, FrictionFeedforward::None);
+        assert_eq!(a.friction_epsilon, JointGains::uniform(FRICTION_EPSILON));
+        assert_eq!(a.gravity_feedforward, GravityFeedforward::None);
+        assert!(a.is_paper_law());
+        let g = parse(&format!(
+            "{MINIMAL}[controller.ansmc]\ngravity_feedforward = \"desired\"\n"
+        ))
+        .unwrap();
+        assert_eq!(
+            g.controller.ansmc.gravity_feedforward,
+            GravityFeedforward::Desired
+        );
+        let set = parse_set("controller.ansmc.gravity_feedforward=desired", "--set").unwrap();
+        let o = s.with_overrides(&[set], "--set").unwrap();
+        assert_eq!(o.controller.ansmc.gravity_feedforward.name(), "desired");
+        let file = parse(&format!(
+            "{MINIMAL}[controller.ansmc]\nfriction_feedforward = \"desired\"\nfriction_epsilon = 0.05\n"
+        ))
+        .unwrap();
+        assert_eq!(
+            file.controller.ansmc.friction_feedforward,
+            FrictionFeedforward::Desired
+        );
+        assert_eq!(file.controller.ansmc.friction_epsilon.0, [0.05; 6]);
+        assert!(!file.controller.ansmc.is_paper_law());
+        assert!(!g.controller.ansmc.is_paper_law());
+        // The effective configuration names the mode and reads back to the same scenario.
+        let again = parse(&file.effective_toml()).unwrap();
+        assert_eq!(again.controller, file.controller);
+        for mode in ["none", "model", "smooth", "desired"] {
+            let set = parse_set(
+                &format!("controller.ansmc.friction_feedforward={mode}"),
+                "--set",
+            )
+            .unwrap();
+            let o = s.with_overrides(&[set], "--set").unwrap();
+            assert_eq!(o.controller.ansmc.friction_feedforward.name(), mode);
+        }
+        let eps = parse_set("controller.ansmc.friction_epsilon=0.02", "--set").unwrap();
+        let o = s.with_overrides(&[eps], "--set").unwrap();
+        assert_eq!(o.controller.ansmc.friction_epsilon.0, [0.02; 6]);
+        for (text, needle) in [
+            (
+                "controller.ansmc.friction_feedforward=magic",
+                "unknown variant `magic`, expected one of `none`, `model`, `smooth`, `desired` \
+                 (given by --set controller.ansmc.friction_feedforward=\"magic\")",
+            ),
+            (
+                "controller.ansmc.gravity_feedforward=measured",
+                "unknown variant `measured`, expected `none` or `desired` (given by --set \
+                 controller.ansmc.gravity_feedforward=\"measured\")",
+            ),
+            (
+                "controller.ansmc.friction_epsilon=0",
+                "joint 1 = 0 is out of range: accepted a finite number > 0 (given by --set \
+                 controller.ansmc.friction_epsilon=0)",
+            ),
+        ] {
+            let set = parse_set(text, "--set").unwrap();
+            let e = s.with_overrides(&[set], "--set").unwrap_err();
+            assert_eq!(e.key, text.split('=').next().unwrap(), "{e}");
+            assert!(e.to_string().contains(needle), "{text}: {e}");
+        }
+    }
+
+    #[test]
     fn errors_name_the_file_and_key() {
         let cases = [
             ("duration_s = 2.0\nbogus = 1\n[reference]\nkind = \"joint-elliptic\"\n", "bogus", "unknown field `bogus`"),
@@ -1388,6 +1690,13 @@ kind = "joint-elliptic"
             ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\neta = [1, 2]\n", "controller.ansmc.eta", "array of 6 numbers"),
             ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\nd = -3\n", "controller.ansmc.d", "accepted a finite number > 0"),
             ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller]\nkind = \"pid\"\n", "controller.kind", "unknown variant `pid`"),
+            ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\nfriction_feedforward = \"magic\"\n", "controller.ansmc.friction_feedforward", "unknown variant `magic`, expected one of `none`, `model`, `smooth`, `desired`"),
+            ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\ngravity_feedforward = \"yes\"\n", "controller.ansmc.gravity_feedforward", "unknown variant `yes`, expected `none` or `desired`"),
+            ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\nfriction_feedforward = 1\n", "controller.ansmc.friction_feedforward", "wanted string or table (line 5)"),
+            ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\nfriction_epsilon = 0\n", "controller.ansmc.friction_epsilon", "joint 1 = 0 is out of range: accepted a finite number > 0"),
+            ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\nfriction_epsilon = [0.01, 0.01, -1, 0.01, 0.01, 0.01]\n", "controller.ansmc.friction_epsilon", "joint 3 = -1 is out of range"),
+            ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\nfriction_epsilon = nan\n", "controller.ansmc.friction_epsilon", "joint 1 = NaN is out of range"),
+            ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\nfriction_epsilon = inf\n", "controller.ansmc.friction_epsilon", "joint 1 = inf is out of range"),
             ("duration_s = 1.0\n[reference]\nkind = \"butterfly\"\ncentre_x_m = 2.0\n", "reference", "out of the arm's reach"),
             ("duration_s = 1.0\n[reference\n", "-", "TOML syntax error (line 2)"),
             ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[plant]\ndisturbance = \"storm\"\n", "plant.disturbance", "unknown variant `storm`"),
@@ -1631,7 +1940,8 @@ mod override_tests {
                 "controller.ansmc.etaa=10",
                 "--set",
                 "controller.ansmc.etaa",
-                "no such key; accepted in [controller.ansmc]: d, eta, lambda",
+                "no such key; accepted in [controller.ansmc]: d, eta, friction_epsilon, \
+                 friction_feedforward, gravity_feedforward, lambda",
             ),
             (
                 &plain,
@@ -1897,6 +2207,57 @@ mod override_tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn handoff_modes_parse_and_timed_poll_checks_its_layout() {
+        let s = Scenario::from_toml(
+            "duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n",
+            Path::new("h.toml"),
+        )
+        .unwrap();
+        assert_eq!(s.realtime.handoff, Handoff::Event);
+        assert_eq!(s.realtime.cores(Handoff::Event), [1, 1, 1]);
+        assert_eq!(s.realtime.cores(Handoff::TimedPoll), [1, 0, 1]);
+        for h in Handoff::ALL {
+            assert_eq!(Handoff::from_name(h.name()), Some(h));
+            let t = set(&s, &[&format!("realtime.handoff=\"{}\"", h.name())]).unwrap();
+            assert_eq!(t.realtime.handoff, h);
+        }
+        let e = set(&s, &["realtime.handoff=\"poll\""]).unwrap_err();
+        assert!(e.message.contains("timed-poll"), "{e}");
+        // The default layout passes; a poll window of a period, a shared plant and controller
+        // core, or a poller above the supervisor on its core do not.
+        let tp = set(&s, &["realtime.handoff=\"timed-poll\""]).unwrap();
+        tp.validate_poll().unwrap();
+        for (text, key, needle) in [
+            (
+                "realtime.poll_window_us=1000",
+                "realtime.poll_window_us",
+                "less than one period",
+            ),
+            (
+                "realtime.poll_lead_us=0",
+                "realtime.poll_lead_us",
+                "accepted 1..1000",
+            ),
+            (
+                "realtime.core_supervisor=0",
+                "realtime.core_plant",
+                "different cores",
+            ),
+            (
+                "realtime.priority_controller=90",
+                "realtime.priority_controller",
+                "below",
+            ),
+        ] {
+            let e = set(&tp, &[text]).unwrap_err();
+            assert_eq!(e.key, key, "{e}");
+            assert!(e.message.contains(needle), "{e}");
+            // The same values are fine for the event mode.
+            set(&s, &["realtime.handoff=\"event\"", text]).unwrap();
         }
     }
 }

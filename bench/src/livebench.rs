@@ -1,0 +1,316 @@
+//! `puma-bench live`: the loop latency of the realtime stack with a live viewer connected vs
+//! without, in the same invocation.
+//!
+//! Three conditions, run one after the other and alternated over `rounds` (so a slow phase of
+//! the host hits all of them alike), each a realtime run of the three processes recording a
+//! real `run.mcap` through the supervisor's writer thread (a temporary file, deleted):
+//!
+//! - `no-live`: no `--live` (nothing of the server exists);
+//! - `live-idle`: `--live` serving, no client connected;
+//! - `live-client`: `--live` with a client of the protocol (`puma_supervisor::live::client`)
+//!   subscribed to every topic, every tick (the heaviest stream a viewer can ask for).
+//!
+//! Per condition: the median over the rounds of each run's loop-latency p50, p99, p99.9 and max
+//! (release -> voltage at the plant, as `summary.json` reports it), deadline misses, and for the
+//! client the messages it received and the server's counts (sent, dropped).
+
+use puma_runtime::rt::{RtOverrides, RtPlan};
+use puma_runtime::scenario::{ControllerChoice, Scenario};
+use puma_supervisor::accounting::{Percentiles, TimingSummary};
+use puma_supervisor::cli::Mode;
+use puma_supervisor::live::{self, LiveServer, LiveSummary};
+use puma_supervisor::mcap_log::{LogInfo, Logger};
+use puma_supervisor::scenarios;
+use puma_supervisor::stack::{self, ProcessMode, StackConfig, StopFlag};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct LiveBenchOptions {
+    /// Scenario (file or built-in name).
+    pub scenario: String,
+    /// Length of each run, s.
+    pub seconds: f64,
+    /// Rounds (each runs the three conditions).
+    pub rounds: usize,
+    /// RT knobs on/off (None: the scenario's).
+    pub rt: Option<bool>,
+}
+
+/// One run.
+#[derive(Debug, Clone, Serialize)]
+pub struct LiveRun {
+    /// `no-live`, `live-idle` or `live-client`.
+    pub condition: &'static str,
+    /// Round.
+    pub round: usize,
+    /// Release -> voltage at the plant, µs.
+    pub loop_latency_us: Percentiles,
+    /// Deadline misses.
+    pub deadline_misses: u64,
+    /// Ticks scheduled.
+    pub ticks: u64,
+    /// Messages the client received (`live-client`).
+    pub client_messages: Option<u64>,
+    /// The server's counts (`live-*`).
+    pub live: Option<LiveSummary>,
+}
+
+/// One condition over the rounds.
+#[derive(Debug, Clone, Serialize)]
+pub struct LiveCondition {
+    /// Its name.
+    pub condition: &'static str,
+    /// Median over the rounds of each run's p50, µs.
+    pub p50_us: f64,
+    /// ... p99.
+    pub p99_us: f64,
+    /// ... p99.9.
+    pub p999_us: f64,
+    /// ... max.
+    pub max_us: f64,
+    /// Deadline misses, all rounds.
+    pub deadline_misses: u64,
+    /// Ticks, all rounds.
+    pub ticks: u64,
+}
+
+/// `live` in the JSON.
+#[derive(Debug, Clone, Serialize)]
+pub struct LiveBenchReport {
+    /// Scenario.
+    pub scenario: String,
+    /// Length of each run, s.
+    pub seconds: f64,
+    /// Rounds.
+    pub rounds: usize,
+    /// Per condition.
+    pub conditions: Vec<LiveCondition>,
+    /// `live-client` p50 / `no-live` p50.
+    pub p50_ratio_client_vs_no_live: f64,
+    /// `live-client` p99 / `no-live` p99.
+    pub p99_ratio_client_vs_no_live: f64,
+    /// `live-client` p50 / `live-idle` p50.
+    pub p50_ratio_client_vs_idle: f64,
+    /// Every run.
+    pub runs: Vec<LiveRun>,
+}
+
+fn prepare(opts: &LiveBenchOptions) -> anyhow::Result<(Scenario, PathBuf, PathBuf)> {
+    let scenario =
+        scenarios::resolve(Some(&opts.scenario))?.with_duration(opts.seconds, "--seconds")?;
+    let dir = std::env::temp_dir().join(format!("puma-bench-live-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let file = dir.join("scenario.toml");
+    std::fs::write(&file, &scenario.source)?;
+    Ok((scenario, file, dir))
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn one(
+    scenario: &Scenario,
+    file: &std::path::Path,
+    dir: &std::path::Path,
+    opts: &LiveBenchOptions,
+    condition: &'static str,
+    round: usize,
+    stop: &StopFlag,
+) -> anyhow::Result<LiveRun> {
+    let overrides = opts.rt.map(RtOverrides::all).unwrap_or_default();
+    let cfg = StackConfig {
+        mode: ProcessMode::Realtime,
+        controller: ControllerChoice::Ansmc,
+        rt: RtPlan::from_scenario(scenario, &overrides),
+        scenario_file: file.to_path_buf(),
+        attach: None,
+        connect_timeout: Duration::from_secs(20),
+        verbose: false,
+        wake_lead_us: if opts.rt == Some(false) {
+            0
+        } else {
+            scenario.realtime.wake_lead_us
+        },
+        child_exe: Some(std::env::current_exe()?),
+        run_id: None,
+        progress: None,
+        keep_record: false,
+        snapshot: None,
+    };
+    let mcap = dir.join(format!("{condition}-{round}.mcap"));
+    let mut metadata = BTreeMap::new();
+    metadata.insert("scenario".to_string(), scenario.name.clone());
+    metadata.insert("controller".to_string(), "ansmc".to_string());
+    metadata.insert("mode".to_string(), "realtime".to_string());
+    let info = LogInfo {
+        metadata: metadata.clone(),
+        dt_s: scenario.dt_s,
+        controller: ControllerChoice::Ansmc.kind(),
+        wall_offset_ns: puma_supervisor::mcap_log::wall_offset_ns(),
+    };
+    let mut server = if condition == "no-live" {
+        None
+    } else {
+        let o = live::options(Some("127.0.0.1:0"), None, Mode::Realtime)
+            .map_err(|e| anyhow::anyhow!(e.0))?
+            .expect("--live given");
+        Some(LiveServer::bind(&o).map_err(|e| anyhow::anyhow!(e.0))?)
+    };
+    let tap = server.as_mut().map(|s| {
+        let core = live::off_control_core(scenario);
+        s.start(&metadata, &format!("bench-{condition}-{round}"), core)
+    });
+    let stop_client = Arc::new(AtomicBool::new(false));
+    let client = if condition == "live-client" {
+        let url = server.as_ref().expect("a server").url();
+        let stop = stop_client.clone();
+        Some(std::thread::spawn(move || {
+            live::client::drain(&url, &[], Duration::from_secs(10), &stop)
+        }))
+    } else {
+        None
+    };
+    // The writer thread first: it must not inherit the supervisor's RT policy.
+    let logger = Logger::spawn_live(&mcap, info, false, tap)?;
+    let log = logger.sender();
+    let schedule = puma_supervisor::faults::Schedule::build(scenario, &[]);
+    // On its own thread, so the supervisor's RT knobs do not stay on the caller's.
+    let run = std::thread::scope(|s| {
+        s.spawn(|| stack::run(scenario, &cfg, stop, &log, &schedule))
+            .join()
+            .expect("the stack thread")
+    })?;
+    drop(log);
+    logger.finish()?;
+    let live = server.map(|s| s.finish());
+    stop_client.store(true, Ordering::Relaxed);
+    let client_messages = match client {
+        Some(c) => Some(
+            c.join()
+                .map_err(|_| anyhow::anyhow!("the client thread panicked"))??
+                .messages,
+        ),
+        None => None,
+    };
+    let _ = std::fs::remove_file(&mcap);
+    let timing = TimingSummary::of(
+        &run.accountant,
+        run.ticks_scheduled,
+        run.loop_wall_s,
+        &run.rt,
+    );
+    Ok(LiveRun {
+        condition,
+        round,
+        loop_latency_us: timing.loop_latency_us,
+        deadline_misses: timing.deadline_misses,
+        ticks: run.ticks_scheduled,
+        client_messages,
+        live,
+    })
+}
+
+/// Run the three conditions `rounds` times, alternating their order.
+pub fn run(
+    opts: &LiveBenchOptions,
+    progress: &(dyn Fn(f64) + Sync),
+) -> anyhow::Result<LiveBenchReport> {
+    let (scenario, file, dir) = prepare(opts)?;
+    let stop = StopFlag::install()?;
+    let names: [&'static str; 3] = ["no-live", "live-idle", "live-client"];
+    let mut runs = Vec::new();
+    let total = (opts.rounds * names.len()).max(1);
+    for round in 0..opts.rounds {
+        let mut order = names;
+        if round % 2 == 1 {
+            order.reverse();
+        }
+        for c in order {
+            progress(runs.len() as f64 / total as f64);
+            runs.push(one(&scenario, &file, &dir, opts, c, round, &stop)?);
+        }
+    }
+    progress(1.0);
+    let _ = std::fs::remove_dir_all(&dir);
+    let conditions: Vec<LiveCondition> = names
+        .iter()
+        .map(|&c| {
+            let rs: Vec<&LiveRun> = runs.iter().filter(|r| r.condition == c).collect();
+            let m = |f: fn(&Percentiles) -> f64| {
+                median(rs.iter().map(|r| f(&r.loop_latency_us)).collect())
+            };
+            LiveCondition {
+                condition: c,
+                p50_us: m(|p| p.p50),
+                p99_us: m(|p| p.p99),
+                p999_us: m(|p| p.p999),
+                max_us: m(|p| p.max),
+                deadline_misses: rs.iter().map(|r| r.deadline_misses).sum(),
+                ticks: rs.iter().map(|r| r.ticks).sum(),
+            }
+        })
+        .collect();
+    let ratio = |a: f64, b: f64| if b > 0.0 { a / b } else { 0.0 };
+    Ok(LiveBenchReport {
+        scenario: scenario.name.clone(),
+        seconds: opts.seconds,
+        rounds: opts.rounds,
+        p50_ratio_client_vs_no_live: ratio(conditions[2].p50_us, conditions[0].p50_us),
+        p99_ratio_client_vs_no_live: ratio(conditions[2].p99_us, conditions[0].p99_us),
+        p50_ratio_client_vs_idle: ratio(conditions[2].p50_us, conditions[1].p50_us),
+        conditions,
+        runs,
+    })
+}
+
+/// The printed table.
+pub fn table(r: &LiveBenchReport) -> String {
+    use std::fmt::Write;
+    let mut s = format!(
+        "loop latency (release -> voltage at the plant), realtime {}, {} s per run, {} round(s), medians over the rounds\n",
+        r.scenario, r.seconds, r.rounds
+    );
+    let _ = writeln!(
+        s,
+        "{:<12} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8}",
+        "condition", "p50 us", "p99 us", "p99.9 us", "max us", "misses", "ticks"
+    );
+    for c in &r.conditions {
+        let _ = writeln!(
+            s,
+            "{:<12} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>8} {:>8}",
+            c.condition, c.p50_us, c.p99_us, c.p999_us, c.max_us, c.deadline_misses, c.ticks
+        );
+    }
+    let _ = writeln!(
+        s,
+        "with a client vs without --live: p50 {:.2}x, p99 {:.2}x (vs --live without a client: p50 {:.2}x)",
+        r.p50_ratio_client_vs_no_live, r.p99_ratio_client_vs_no_live, r.p50_ratio_client_vs_idle
+    );
+    for run in r.runs.iter().filter(|x| x.condition == "live-client") {
+        if let (Some(m), Some(l)) = (run.client_messages, &run.live) {
+            let _ = writeln!(
+                s,
+                "  round {}: the client received {} message(s); server: {} sent, {} dropped",
+                run.round, m, l.messages_sent, l.messages_dropped
+            );
+        }
+    }
+    s
+}
