@@ -1143,6 +1143,21 @@ impl TimingSummary {
             knob(self.rt.timer_slack),
             knob(self.rt.pm_qos)
         );
+        if mode == "realtime" {
+            let h = &self.hops_us;
+            let _ = writeln!(
+                s,
+                "hand-off: {} (polling, us per tick: plant {:.1}, controller {:.1}); loop hop by hop, p50 us: release -> plant {:.1}, plant step {:.1}, state -> controller {:.1}, controller step {:.1}, voltage -> plant {:.1}",
+                self.handoff,
+                self.poll_us_per_tick.plant,
+                self.poll_us_per_tick.controller,
+                h.release_to_plant.p50,
+                h.plant_step.p50,
+                h.state_to_controller.p50,
+                h.controller_step.p50,
+                h.voltage_to_plant.p50
+            );
+        }
         s
     }
 }

@@ -121,7 +121,8 @@ pub struct RtArgs {
     /// SCHED_FIFO priorities.
     #[arg(long, value_enum)]
     pub sched_fifo: Option<Switch>,
-    /// Core pinning (supervisor on one core, plant and controller on another).
+    /// Core pinning (the scenario's realtime.core_*: all three on core 1 with event hand-offs;
+    /// the plant on core 0 with timed-poll).
     #[arg(long, value_enum)]
     pub pin: Option<Switch>,
     /// mlockall in every process.

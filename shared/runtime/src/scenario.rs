@@ -775,7 +775,15 @@ impl Scenario {
         let raw: ScenarioFile = serde_path_to_error::deserialize(de).map_err(|e| {
             let key = e.path().to_string();
             let inner = e.into_inner();
-            let key = if key == "." { "-".to_string() } else { key };
+            let key = match key.as_str() {
+                "." => "-".to_string(),
+                // An empty key name (`'' = 1`), written as TOML writes it.
+                _ => key
+                    .split('.')
+                    .map(|k| if k.is_empty() { "''" } else { k })
+                    .collect::<Vec<_>>()
+                    .join("."),
+            };
             err(
                 key,
                 format!("{}{}", inner.message(), line_of(text, inner.span())),
@@ -1682,6 +1690,7 @@ kind = "joint-elliptic"
     fn errors_name_the_file_and_key() {
         let cases = [
             ("duration_s = 2.0\nbogus = 1\n[reference]\nkind = \"joint-elliptic\"\n", "bogus", "unknown field `bogus`"),
+            ("''.a = 0\n", "''", "unknown field"),
             ("duration_s = \"long\"\n[reference]\nkind = \"joint-elliptic\"\n", "duration_s", "invalid type"),
             ("duration_s = -1.0\n[reference]\nkind = \"joint-elliptic\"\n", "duration_s", "accepted > 0"),
             ("duration_s = 1.0\ndt_s = 0\n[reference]\nkind = \"joint-elliptic\"\n", "dt_s", "accepted > 0"),
