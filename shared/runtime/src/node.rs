@@ -289,7 +289,7 @@ pub fn run<N: ReactiveNode>(
         // Woken by a peer or the supervisor, or (timed-poll) finding the input by polling.
         let woke = match poll {
             Some(p) => wait_polled(&ports, &mut n, p, &mut polled_ns),
-            None => ports.listener.blocking_wait(|_| {}).map(|_| ()),
+            None => wait_event(&ports, &n),
         };
         if let Err(e) = woke {
             failed_waits += 1;
@@ -320,6 +320,27 @@ pub fn run<N: ReactiveNode>(
         }
         if reply.stop {
             return Ok(0);
+        }
+    }
+}
+
+/// How often a process waiting on its event looks at its subscribers anyway, so a lost
+/// wake-up costs at most this long instead of the run.
+pub const LOST_WAKEUP_CHECK: Duration = Duration::from_millis(20);
+
+/// The event wait (`event`): until a notification comes, or an input is there without one. A
+/// notification can be lost: with the listener blocked in its socket and notifier and listener
+/// on two cores at once, a lock-step plant was seen blocked with its tick waiting and every
+/// further notification (the supervisor's re-wakes) not reaching it. Looking every
+/// [`LOST_WAKEUP_CHECK`] finds such an input; a wake-up that did come is handled as before.
+fn wait_event<N: ReactiveNode>(
+    ports: &Ports<N>,
+    n: &N,
+) -> Result<(), iceoryx2::port::listener::ListenerWaitError> {
+    loop {
+        if ports.listener.timed_wait(|_| {}, LOST_WAKEUP_CHECK)? > 0 || n.input_ready(&ports.inputs)
+        {
+            return Ok(());
         }
     }
 }
@@ -366,9 +387,10 @@ fn wait_polled<N: ReactiveNode>(
         *polled_ns += monotonic_ns() - from;
         n.poll_expired();
     }
-    // Nothing due, or the poll ran out: the event wait, as in the event modes.
+    // Nothing due, or the poll ran out: the event wait, as in the event modes (only an input
+    // ends it here).
     loop {
-        ports.listener.blocking_wait(|_| {})?;
+        ports.listener.timed_wait(|_| {}, LOST_WAKEUP_CHECK)?;
         if n.input_ready(&ports.inputs) {
             return Ok(());
         }

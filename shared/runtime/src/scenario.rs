@@ -586,7 +586,7 @@ fn d_poll_window() -> u64 {
 pub enum Handoff {
     /// Block on the process's iceoryx2 wake-up event (iceoryx2's default trigger, a Unix
     /// datagram socket). The default: `timed-poll` measures better, but takes both cores of a
-    /// 2-vCPU machine, and a lock-step run beside it gets stuck (README, "Hand-off modes").
+    /// 2-vCPU machine, leaving none for a lock-step run beside it (README, "Hand-off modes").
     #[default]
     Event,
     /// Time-triggered: sleep on the absolute-time timer until shortly before the input is due
