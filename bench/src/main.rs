@@ -363,6 +363,24 @@ fn performance_table(
     s
 }
 
+/// Every IPC transport in both placements, back to back.
+fn every_ipc_path(iterations: usize, warmup: usize, rt: bool) -> puma_bench::ipc::IpcOptions {
+    use puma_bench::ipc::{Placement, Transport};
+    puma_bench::ipc::IpcOptions {
+        iterations,
+        warmup,
+        rt,
+        transports: vec![
+            Transport::Iceoryx2BusyPoll,
+            Transport::Iceoryx2Event,
+            Transport::UnixSocket,
+            Transport::Pipe,
+        ],
+        placements: vec![Placement::SameCore, Placement::CrossCore],
+        period_us: None,
+    }
+}
+
 /// The hand-off modes `all` measures.
 const ALL_HANDOFFS: [puma_runtime::scenario::Handoff; 2] = puma_runtime::scenario::Handoff::ALL;
 
@@ -544,7 +562,7 @@ fn run(cli: &Cli) -> Result<()> {
             cadence_us,
             cadence_iterations,
         } => {
-            use puma_bench::ipc::{self, IpcOptions, Placement, Transport};
+            use puma_bench::ipc::{self, IpcOptions};
             #[derive(Serialize)]
             struct I {
                 payload_bytes: usize,
@@ -552,19 +570,7 @@ fn run(cli: &Cli) -> Result<()> {
                 entries: Vec<ipc::IpcEntry>,
                 rt_granted: Vec<ipc::RtReport>,
             }
-            let opts = IpcOptions {
-                iterations: *iterations,
-                warmup: *warmup,
-                rt: cli.rt == Rt::On,
-                transports: vec![
-                    Transport::Iceoryx2BusyPoll,
-                    Transport::Iceoryx2Event,
-                    Transport::UnixSocket,
-                    Transport::Pipe,
-                ],
-                placements: vec![Placement::SameCore, Placement::CrossCore],
-                period_us: None,
-            };
+            let opts = every_ipc_path(*iterations, *warmup, cli.rt == Rt::On);
             let pb = progress_bar(4.0);
             if let Some(pb) = &pb {
                 pb.set_length(8);
@@ -606,7 +612,7 @@ fn run(cli: &Cli) -> Result<()> {
             seconds,
             iterations,
         } => {
-            use puma_bench::ipc::{self, IpcOptions, Placement, Transport};
+            use puma_bench::ipc::{self, IpcOptions};
             #[derive(Serialize)]
             struct All {
                 dynamics: std::collections::BTreeMap<&'static str, f64>,
@@ -650,19 +656,7 @@ fn run(cli: &Cli) -> Result<()> {
                 },
                 &|f| set(0.1 + 0.02 * f),
             )?;
-            let ipc_opts = IpcOptions {
-                iterations: *iterations,
-                warmup: iterations / 10,
-                rt: cli.rt == Rt::On,
-                transports: vec![
-                    Transport::Iceoryx2BusyPoll,
-                    Transport::Iceoryx2Event,
-                    Transport::UnixSocket,
-                    Transport::Pipe,
-                ],
-                placements: vec![Placement::SameCore, Placement::CrossCore],
-                period_us: None,
-            };
+            let ipc_opts = every_ipc_path(*iterations, iterations / 10, cli.rt == Rt::On);
             let mut entries = ipc::run(&ipc_opts, &mut |d, t| {
                 set(0.12 + 0.1 * d as f64 / t.max(1) as f64)
             })?;

@@ -591,11 +591,7 @@ pub fn summary_text(columns: &[String], rows: &[Row], tracking_rms_rad: f64) -> 
                         n += 1;
                         t += u64::from(tracks(r, tracking_rms_rad));
                     }
-                    let share = if n == 0 {
-                        "-".to_string()
-                    } else {
-                        format!("{:.0}% of {n}", 100.0 * t as f64 / n as f64)
-                    };
+                    let share = tracked_share(t, n);
                     let _ = write!(s, " {share:>12}");
                 }
                 s.push('\n');
@@ -640,11 +636,7 @@ pub fn summary_text(columns: &[String], rows: &[Row], tracking_rms_rad: f64) -> 
                         t += u64::from(tracks(r, tracking_rms_rad));
                     }
                 }
-                let share = if n == 0 {
-                    "-".to_string()
-                } else {
-                    format!("{:.0}% of {n}", 100.0 * t as f64 / n as f64)
-                };
+                let share = tracked_share(t, n);
                 let _ = write!(s, " {share:>12}");
             }
             s.push('\n');
@@ -752,6 +744,15 @@ fn file_stem(key: &str) -> String {
             }
         })
         .collect()
+}
+
+/// `t` tracked of `n` runs, as the summary prints it (`-` for none).
+fn tracked_share(t: u64, n: u64) -> String {
+    if n == 0 {
+        "-".to_string()
+    } else {
+        format!("{:.0}% of {n}", 100.0 * t as f64 / n as f64)
+    }
 }
 
 #[cfg(test)]
