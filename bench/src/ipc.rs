@@ -1,7 +1,8 @@
-//! Two-process IPC latency: iceoryx2 (busy-poll and event wake-up, the project's design) against
-//! a Unix stream socket and a pair of pipes, all with the payload size of the state sample
-//! (`size_of::<State>()`, 320 bytes; iceoryx2 carries [`State`] itself, sockets and pipes raw
-//! bytes), measured in the same run so the baselines share the machine's state.
+//! Two-process IPC latency: iceoryx2 (busy-poll, event wake-up with either trigger, and the
+//! stack's time-triggered timed-poll) against a Unix stream socket and a pair of pipes, all with
+//! the payload size of the state sample (`size_of::<State>()`, named in the table; iceoryx2
+//! carries [`State`] itself, sockets and pipes raw bytes), measured in the same run so the
+//! baselines share the machine's state.
 //!
 //! # Protocol
 //! The benchmark process (the *initiator*) re-executes itself as the *echo* process
@@ -10,7 +11,32 @@
 //! it into the payload and sends it back at once; the initiator stamps `t2` on receipt.
 //! One way = `t1 - t0` (both processes read the same CLOCK_MONOTONIC), round trip = `t2 - t0`.
 //! Both go into hdrhistograms (ns) and are reported in microseconds; the first `warmup`
-//! messages are discarded.
+//! messages are discarded. Back to back, the next message goes out as soon as the reply is in;
+//! at the loop's cadence ([`IpcOptions::period_us`]) the initiator first sleeps (absolute time)
+//! to `t0 + period`, so both receivers have gone idle when the next message comes.
+//!
+//! # Transports
+//! - `iceoryx2-busy-poll`: publish-subscribe; the receivers spin on `Subscriber::receive`.
+//! - `iceoryx2-event`: publish-subscribe plus an event service per direction (iceoryx2's
+//!   default trigger, a Unix datagram socket): `Listener::blocking_wait`, then drain.
+//! - `iceoryx2-event-semaphore`: the same, every service of the entry of the project's
+//!   [`IpcSemaphore`] service type, whose events wake through a POSIX semaphore in shared memory
+//!   (`SemaphoreShmCountingBitSet`) instead of the socket. Its resources carry a prefix of their
+//!   own ([`SEM_PREFIX`]), so the two service types never meet (nor clean up each other's dead
+//!   nodes).
+//! - `iceoryx2-timed-poll`: the stack's `timed-poll` hand-off (`puma_runtime::node`), on the
+//!   default (socket) trigger. A receiver that knows when its next message is due sleeps
+//!   (`sleep_until_ns`) to `due - lead`, polls `Subscriber::has_samples` for at most `window`,
+//!   then falls back to the event wait; lead and window are the stack's defaults
+//!   (`realtime.poll_lead_us` / `poll_window_us`, 50 / 150 µs). The echo learns the due time
+//!   from the messages: at the cadence the next message is due one period (passed on its command
+//!   line) after the last one's send stamp, which is the instant the initiator sleeps to; before
+//!   the first stamped message it only waits for the event. The reply is due at once, so the
+//!   initiator polls its window right after sending. Back to back every message is due at once:
+//!   the hand-off degenerates to a busy-poll of at most `window`, then the event wait (measured
+//!   anyway; at the cadence is where it means something). As in the stack, a receiver drops
+//!   stale notifications (`try_wait`) only before it sleeps.
+//! - `unix-socket`, `pipe`: blocking reads and writes of whole messages.
 //!
 //! # Placements
 //! `same-core`: both processes on core 1. `cross-core`: the initiator on core 0, the echo on
@@ -19,36 +45,46 @@
 //!
 //! # Real-time knobs and spinning
 //! With [`IpcOptions::rt`] both processes run SCHED_FIFO 80 and hold `/dev/cpu_dma_latency` at 0
-//! (PM QoS), except for `iceoryx2-busy-poll`: its receivers spin, and a SCHED_FIFO spinner
-//! starves every other task of its core (up to RT throttling), so both busy-poll processes stay
-//! SCHED_OTHER (pinning and PM QoS still apply). Every spin is bounded: the echo gives up after
-//! an idle timeout and the initiator after a stall timeout (or when the echo dies). Same-core
-//! busy-poll calls `sched_yield` on every empty poll: two spinners on one core can only make
-//! progress by yielding, so that figure measures a context switch, not a cache-line hand-off.
-//! The initiator's thread gets its scheduling policy, affinity and PM QoS back after each entry.
+//! (PM QoS), except where a receiver spins without bound: a SCHED_FIFO spinner starves every
+//! other task of its core (up to RT throttling), so `iceoryx2-busy-poll`, and
+//! `iceoryx2-timed-poll` back to back (its window is then the whole wait), stay SCHED_OTHER
+//! (pinning and PM QoS still apply). `iceoryx2-timed-poll` at the cadence runs SCHED_FIFO as the
+//! stack does: each spin is bounded by the window, at most 150 µs of a period. Every spin is
+//! bounded: the echo gives up after an idle timeout and the initiator after a stall timeout
+//! (or when the echo dies). Same-core polling (busy-poll, timed-poll) calls `sched_yield` on
+//! every empty poll: two pollers on one core can only make progress by yielding (at SCHED_FIFO
+//! the yield hands the core to the other process of the same priority), so that figure
+//! measures a context switch, not a cache-line hand-off. The initiator's thread gets its
+//! scheduling policy, affinity and PM QoS back after each entry.
 //!
 //! # Isolation and cleanup
 //! iceoryx2 resources come from the runtime's [`Topology`] with the prefix `pumabench_` (never
-//! the project's `puma_`), the namespace `pumabench/ipc` and a fresh run id per entry (pid and
-//! time). Ports, services and nodes are dropped at the end of each entry; dead nodes of
-//! killed earlier benchmark runs are cleaned up at start by the runtime's dead-node scan.
-//! Socket and pipe ends are inherited across `exec` (close-on-exec cleared in the child only)
-//! and their numbers passed on the command line ([`EchoArgs`], parsed by clap). The echo gets
+//! the project's `puma_`; `pumabenchsem_` for the semaphore service type), the namespace
+//! `pumabench/ipc` and a fresh run id per entry (pid and time). Ports, services and nodes are
+//! dropped at the end of each entry; dead nodes of killed earlier benchmark runs are cleaned up
+//! at start by a dead-node scan of each prefix, typed on its service type. Socket and pipe ends
+//! are inherited across `exec` (close-on-exec cleared in the child only) and their numbers
+//! passed on the command line ([`EchoArgs`], parsed by clap). The echo gets
 //! `PR_SET_PDEATHSIG = SIGKILL`; the runtime's [`Watchdog`], in the initiator, aborts the entry
 //! when the echo exits early, kills it if the run stalls, and wakes the initiator.
 
 use clap::Parser;
+use iceoryx2::config::Config;
 use iceoryx2::node::Node;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
 use puma_runtime::child::{parent_pid, Expiry, Watchdog};
-use puma_runtime::clock::monotonic_ns;
+use puma_runtime::clock::{monotonic_ns, sleep_until_ns};
 use puma_runtime::messages::State;
 use puma_runtime::rt::{self, PmQosGuard, RtGranted, RtRequest};
+use puma_runtime::semaphore_service::IpcSemaphore;
 use puma_runtime::stats::LatencyHistogram;
 use puma_runtime::topology::{
-    config_with_prefix, quiet_iceoryx_logs, retry, scan_dead_nodes_with, Access, EventService,
-    EventSpec, Ipc, Pub, PubSub, PubSubSpec, Sub, Topology, TopologyError,
+    config_with_prefix, quiet_iceoryx_logs, retry, scan_dead_nodes_with, Access, EventSpec, Ipc,
+    PubSubSpec, Topology, TopologyError,
 };
 use std::fs::File;
 use std::io::{Read, Write};
@@ -69,6 +105,8 @@ const PAYLOAD_BYTES: usize = core::mem::size_of::<State>();
 const _: () = assert!(PAYLOAD_BYTES >= 28);
 /// iceoryx2 file-name prefix of the benchmark (distinct from the project's `puma_`).
 const PREFIX: &[u8] = b"pumabench_";
+/// iceoryx2 file-name prefix of the benchmark's [`IpcSemaphore`] services.
+const SEM_PREFIX: &[u8] = b"pumabenchsem_";
 /// Service namespace: `pumabench/ipc/<entry id>/<service>`.
 const NAMESPACE: &str = "pumabench/ipc";
 /// The services of an entry.
@@ -127,16 +165,36 @@ pub enum Transport {
     /// iceoryx2 publish-subscribe plus an event service; the receiver blocks in
     /// `Listener::blocking_wait`, then drains the subscriber (the project's design).
     Iceoryx2Event,
+    /// [`Transport::Iceoryx2Event`] on the [`IpcSemaphore`] service type: the event's trigger is
+    /// a POSIX semaphore in shared memory instead of a Unix datagram socket.
+    Iceoryx2EventSemaphore,
+    /// The stack's `timed-poll` hand-off: sleep to `due - lead`, poll `has_samples` for at most
+    /// `window`, then the event wait (see the module documentation for the due times).
+    Iceoryx2TimedPoll,
     /// A Unix domain stream socket pair, blocking reads.
     UnixSocket,
     /// Two pipes, one per direction, blocking reads.
     Pipe,
 }
 
+/// How an iceoryx2 receiver learns that its message is there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Wait {
+    /// Spin on the subscriber.
+    Spin,
+    /// Block on the listener, then drain.
+    Event,
+    /// Sleep to the due time less the lead, poll for at most the window, then [`Wait::Event`].
+    TimedPoll,
+}
+
 impl Transport {
-    const ALL: [Transport; 4] = [
+    /// Every transport, in the order of the report.
+    pub const ALL: [Transport; 6] = [
         Transport::Iceoryx2BusyPoll,
         Transport::Iceoryx2Event,
+        Transport::Iceoryx2EventSemaphore,
+        Transport::Iceoryx2TimedPoll,
         Transport::UnixSocket,
         Transport::Pipe,
     ];
@@ -145,6 +203,8 @@ impl Transport {
         match self {
             Transport::Iceoryx2BusyPoll => "iceoryx2-busy-poll",
             Transport::Iceoryx2Event => "iceoryx2-event",
+            Transport::Iceoryx2EventSemaphore => "iceoryx2-event-semaphore",
+            Transport::Iceoryx2TimedPoll => "iceoryx2-timed-poll",
             Transport::UnixSocket => "unix-socket",
             Transport::Pipe => "pipe",
         }
@@ -162,8 +222,34 @@ impl Transport {
         })
     }
 
+    /// How the receivers wait (`None`: not iceoryx2).
+    fn wait(self) -> Option<Wait> {
+        match self {
+            Transport::Iceoryx2BusyPoll => Some(Wait::Spin),
+            Transport::Iceoryx2Event | Transport::Iceoryx2EventSemaphore => Some(Wait::Event),
+            Transport::Iceoryx2TimedPoll => Some(Wait::TimedPoll),
+            Transport::UnixSocket | Transport::Pipe => None,
+        }
+    }
+
     fn is_iceoryx2(self) -> bool {
-        matches!(self, Transport::Iceoryx2BusyPoll | Transport::Iceoryx2Event)
+        self.wait().is_some()
+    }
+
+    /// The receivers poll (busy-poll, timed-poll): same-core they yield on every empty poll.
+    fn polls(self) -> bool {
+        matches!(self.wait(), Some(Wait::Spin | Wait::TimedPoll))
+    }
+
+    /// The receivers spin for as long as they wait, so they stay SCHED_OTHER even with `rt`:
+    /// busy-poll, and timed-poll back to back (`period_us` `None`), where every message is due
+    /// at once and the poll window covers the whole wait.
+    fn spins_unbounded(self, period_us: Option<u64>) -> bool {
+        match self.wait() {
+            Some(Wait::Spin) => true,
+            Some(Wait::TimedPoll) => period_us.is_none(),
+            _ => false,
+        }
     }
 }
 
@@ -298,25 +384,49 @@ pub struct RtReport {
     /// Whether both processes were pinned as the placement asks (false: cores missing, both
     /// ran unpinned).
     pub pinned: bool,
-    /// Whether the spinning receivers yielded on every empty poll (busy-poll, same core).
+    /// Whether the polling receivers yielded on every empty poll (busy-poll and timed-poll,
+    /// same core).
     pub yielding: bool,
+    /// The entry's cadence ([`IpcEntry::period_us`]): timed-poll's knobs depend on it.
+    pub period_us: Option<u64>,
     /// The initiator's knobs; `None` where nothing was asked.
     pub initiator: RtGranted,
     /// The echo's knobs, as it reported them in its replies.
     pub echo: RtGranted,
 }
 
+impl RtReport {
+    fn same_entry(&self, transport: Transport, placement: Placement, period: Option<u64>) -> bool {
+        self.transport == transport && self.placement == placement && self.period_us == period
+    }
+}
+
 static LAST_REPORTS: Mutex<Vec<RtReport>> = Mutex::new(Vec::new());
 
-/// The real-time knobs granted in each entry of the last [`run`] (empty before the first).
+/// The real-time knobs granted in the latest entry of each transport x placement x cadence that
+/// [`run`] measured in this process, in the order first measured (empty before the first; a
+/// back-to-back [`run`] followed by one at the cadence yields the reports of both).
 pub fn last_rt_granted() -> Vec<RtReport> {
     LAST_REPORTS.lock().map(|v| v.clone()).unwrap_or_default()
+}
+
+/// Record `r`, replacing an earlier report of the same entry.
+fn record_report(r: RtReport) {
+    if let Ok(mut all) = LAST_REPORTS.lock() {
+        match all
+            .iter_mut()
+            .find(|o| o.same_entry(r.transport, r.placement, r.period_us))
+        {
+            Some(o) => *o = r,
+            None => all.push(r),
+        }
+    }
 }
 
 // ---------------------------------------------------------------------------------------------
 // Messages
 
-/// The part of a message the protocol uses; the rest of the 320 bytes is padding.
+/// The part of a message the protocol uses; the rest of the payload is padding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 struct Msg {
     seq: u64,
@@ -401,6 +511,21 @@ struct EchoArgs {
     /// A spinning echo gives up after this long without a message, ms.
     #[arg(long, default_value_t = ECHO_IDLE_TIMEOUT.as_millis() as u64)]
     idle_timeout_ms: u64,
+    /// The initiator's period, µs (none: back to back); timed-poll's due times.
+    #[arg(long)]
+    period_us: Option<u64>,
+    /// timed-poll: start polling this long before a message is due, µs.
+    #[arg(long, default_value_t = poll_defaults().0)]
+    poll_lead_us: u64,
+    /// timed-poll: poll at most this long, then the event wait, µs.
+    #[arg(long, default_value_t = poll_defaults().1)]
+    poll_window_us: u64,
+}
+
+/// The stack's timed-poll lead and window, µs (`realtime.poll_lead_us`, `poll_window_us`).
+fn poll_defaults() -> (u64, u64) {
+    let r = puma_runtime::scenario::RealtimeSpec::default();
+    (r.poll_lead_us, r.poll_window_us)
 }
 
 fn parse_fds(v: &str) -> Result<(RawFd, RawFd), String> {
@@ -418,6 +543,10 @@ impl EchoArgs {
             self.transport.name().into(),
             "--idle-timeout-ms".into(),
             self.idle_timeout_ms.to_string(),
+            "--poll-lead-us".into(),
+            self.poll_lead_us.to_string(),
+            "--poll-window-us".into(),
+            self.poll_window_us.to_string(),
         ];
         for (flag, v) in [
             ("--core", self.core.map(|c| c.to_string())),
@@ -425,6 +554,7 @@ impl EchoArgs {
             ("--run-id", self.run_id.clone()),
             ("--fds", self.fds.map(|(r, w)| format!("{r},{w}"))),
             ("--parent-pid", self.parent_pid.map(|p| p.to_string())),
+            ("--period-us", self.period_us.map(|p| p.to_string())),
         ] {
             if let Some(v) = v {
                 a.extend([flag.to_string(), v]);
@@ -454,32 +584,230 @@ impl EchoArgs {
 // ---------------------------------------------------------------------------------------------
 // iceoryx2 plumbing: the runtime's topology with the benchmark's prefix and namespace
 
-/// The services of entry `id`: `pumabench/ipc/<id>/{ping,pong,ping-wake,pong-wake}`.
-fn topology(id: &str) -> Result<Topology, IpcError> {
+/// A publish-subscribe service of [`State`] of service type `S`.
+type PubSubOf<S> = publish_subscribe::PortFactory<S, State, ()>;
+/// An event service of service type `S`.
+type EventOf<S> = event::PortFactory<S>;
+/// `ping-wake` and `pong-wake`.
+type EventPair<S> = (EventOf<S>, EventOf<S>);
+
+/// An iceoryx2 service type the benchmark measures, with the file-name prefix of its resources
+/// and how its nodes and services are made: [`Ipc`] (the project's, events on a Unix datagram
+/// socket) through the runtime's [`Topology`], as the stack's own services;
+/// [`IpcSemaphore`] (events on a POSIX semaphore) with the same properties by the same builder
+/// calls, typed on it (the runtime's topology is typed on [`Ipc`]).
+trait BenchService: iceoryx2::service::Service + 'static {
+    /// The file-name prefix of every resource of this service type.
+    const PREFIX: &'static [u8];
+
+    /// Node `"<who>/<run id>"`.
+    fn node(topo: &Topology, who: &str) -> Result<Node<Self>, TopologyError>;
+
+    /// `create` in the initiator, `open` in the echo and the watchdog.
+    fn pubsub(
+        topo: &Topology,
+        node: &Node<Self>,
+        name: &str,
+        access: Access,
+    ) -> Result<PubSubOf<Self>, TopologyError>;
+
+    /// An event service with [`EVENTS`].
+    fn event(
+        topo: &Topology,
+        node: &Node<Self>,
+        name: &str,
+        access: Access,
+    ) -> Result<EventOf<Self>, TopologyError>;
+
+    /// iceoryx2's dead-node scan over the prefix of `cfg`, removing the stale resources.
+    fn scan_dead_nodes(cfg: &Config);
+}
+
+impl BenchService for Ipc {
+    const PREFIX: &'static [u8] = PREFIX;
+
+    fn node(topo: &Topology, who: &str) -> Result<Node<Self>, TopologyError> {
+        topo.named_node(who)
+    }
+
+    fn pubsub(
+        topo: &Topology,
+        node: &Node<Self>,
+        name: &str,
+        access: Access,
+    ) -> Result<PubSubOf<Self>, TopologyError> {
+        topo.pubsub_service(node, name, &PUBSUB, access)
+    }
+
+    fn event(
+        topo: &Topology,
+        node: &Node<Self>,
+        name: &str,
+        access: Access,
+    ) -> Result<EventOf<Self>, TopologyError> {
+        topo.event_service(node, name, &EVENTS, access)
+    }
+
+    fn scan_dead_nodes(cfg: &Config) {
+        scan_dead_nodes_with(cfg);
+    }
+}
+
+impl BenchService for IpcSemaphore {
+    const PREFIX: &'static [u8] = SEM_PREFIX;
+
+    fn node(topo: &Topology, who: &str) -> Result<Node<Self>, TopologyError> {
+        use iceoryx2::prelude::{NodeBuilder, NodeName, SemanticString, SignalHandlingMode};
+        let name = format!("{who}/{}", topo.run_id());
+        let node_name = NodeName::new(&name).map_err(|_| TopologyError::Name(name.clone()))?;
+        let cfg = topo.config()?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<IpcSemaphore>()
+            .map_err(TopologyError::iceoryx(format!("creating node {name}")))?;
+        restrict_global_segment(cfg.global.prefix.as_bytes());
+        Ok(node)
+    }
+
+    fn pubsub(
+        topo: &Topology,
+        node: &Node<Self>,
+        name: &str,
+        access: Access,
+    ) -> Result<PubSubOf<Self>, TopologyError> {
+        let name = service_name(topo, name)?;
+        let spec = &PUBSUB;
+        let b = node
+            .service_builder(&name)
+            .publish_subscribe::<State>()
+            .max_publishers(spec.max_publishers)
+            .max_subscribers(spec.max_subscribers)
+            .max_nodes(spec.max_nodes)
+            .history_size(spec.history_size)
+            .subscriber_max_buffer_size(spec.subscriber_max_buffer_size)
+            .subscriber_max_borrowed_samples(spec.subscriber_max_borrowed_samples)
+            .enable_safe_overflow(spec.safe_overflow);
+        let what = format!("{access:?} service {name}");
+        match access {
+            Access::Create => b.create().map_err(TopologyError::iceoryx(what)),
+            Access::Open => b.open().map_err(TopologyError::iceoryx(what)),
+            Access::OpenOrCreate => b.open_or_create().map_err(TopologyError::iceoryx(what)),
+        }
+    }
+
+    fn event(
+        topo: &Topology,
+        node: &Node<Self>,
+        name: &str,
+        access: Access,
+    ) -> Result<EventOf<Self>, TopologyError> {
+        let name = service_name(topo, name)?;
+        let spec = &EVENTS;
+        let mut b = node
+            .service_builder(&name)
+            .event()
+            .max_notifiers(spec.max_notifiers)
+            .max_listeners(spec.max_listeners)
+            .max_nodes(spec.max_nodes);
+        if let Some(v) = spec.event_id_max_value {
+            b = b.event_id_max_value(v);
+        }
+        let what = format!("{access:?} service {name}");
+        match access {
+            Access::Create => b.create().map_err(TopologyError::iceoryx(what)),
+            Access::Open => b.open().map_err(TopologyError::iceoryx(what)),
+            Access::OpenOrCreate => b.open_or_create().map_err(TopologyError::iceoryx(what)),
+        }
+    }
+
+    fn scan_dead_nodes(cfg: &Config) {
+        use iceoryx2::prelude::{CallbackProgression, NodeState};
+        let _ = Node::<IpcSemaphore>::list(cfg, |state| {
+            if let NodeState::Dead(view) = state {
+                let _ = view.try_remove_stale_resources();
+            }
+            CallbackProgression::Continue
+        });
+    }
+}
+
+/// `<namespace>/<run id>/<suffix>`, as the runtime's topology names its services.
+fn service_name(
+    topo: &Topology,
+    suffix: &str,
+) -> Result<iceoryx2::prelude::ServiceName, TopologyError> {
+    let s = format!("{NAMESPACE}/{}/{suffix}", topo.run_id());
+    iceoryx2::prelude::ServiceName::new(&s).map_err(|_| TopologyError::Name(s))
+}
+
+/// iceoryx2 makes a prefix's node counter (`/dev/shm/<prefix>..._node.<version>.global_mgmt`)
+/// writable by everyone; the benchmark's prefixes are one user's own, so it is made owner-only,
+/// as the runtime's topology does for the prefixes it creates nodes in.
+fn restrict_global_segment(prefix: &[u8]) {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    for entry in dir.flatten() {
+        let name = entry.file_name();
+        let name = name.as_encoded_bytes();
+        if !name.starts_with(prefix) || !name.ends_with(b".global_mgmt") {
+            continue;
+        }
+        let Ok(meta) = entry.metadata() else { continue };
+        if meta.uid() == puma_runtime::ipc_root::uid() && meta.mode() & 0o077 != 0 {
+            let _ = std::fs::set_permissions(entry.path(), std::fs::Permissions::from_mode(0o600));
+        }
+    }
+}
+
+/// The services of entry `id` of service type `S`:
+/// `pumabench/ipc/<id>/{ping,pong,ping-wake,pong-wake}` under `S`'s prefix.
+fn topology<S: BenchService>(id: &str) -> Result<Topology, IpcError> {
     Ok(Topology::builder()
-        .prefix(PREFIX)
+        .prefix(S::PREFIX)
         .namespace(NAMESPACE)
         .run_id(id)
         .create()?)
 }
 
-/// `create` in the initiator, `open` in the echo and the watchdog.
-fn pubsub(
-    topo: &Topology,
-    node: &Node<Ipc>,
-    name: &str,
-    access: Access,
-) -> Result<PubSub<State>, TopologyError> {
-    topo.pubsub_service(node, name, &PUBSUB, access)
+fn publisher<S: iceoryx2::service::Service>(
+    service: &PubSubOf<S>,
+) -> Result<Publisher<S, State, ()>, TopologyError> {
+    service
+        .publisher_builder()
+        .create()
+        .map_err(TopologyError::iceoryx("creating a publisher"))
 }
 
-fn event(
-    topo: &Topology,
-    node: &Node<Ipc>,
-    name: &str,
-    access: Access,
-) -> Result<EventService, TopologyError> {
-    topo.event_service(node, name, &EVENTS, access)
+fn subscriber<S: iceoryx2::service::Service>(
+    service: &PubSubOf<S>,
+) -> Result<Subscriber<S, State, ()>, TopologyError> {
+    service
+        .subscriber_builder()
+        .buffer_size(SUB_BUFFER)
+        .create()
+        .map_err(TopologyError::iceoryx("creating a subscriber"))
+}
+
+fn notifier<S: iceoryx2::service::Service>(
+    service: &EventOf<S>,
+) -> Result<Notifier<S>, TopologyError> {
+    service
+        .notifier_builder()
+        .create()
+        .map_err(TopologyError::iceoryx("creating a notifier"))
+}
+
+fn listener<S: iceoryx2::service::Service>(
+    service: &EventOf<S>,
+) -> Result<Listener<S>, TopologyError> {
+    service
+        .listener_builder()
+        .create()
+        .map_err(TopologyError::iceoryx("creating a listener"))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -522,16 +850,16 @@ impl Control {
 /// The watchdog's way to wake an initiator blocked in `Listener::blocking_wait`: the `pong-wake`
 /// service, opened by a node of its own before the entry starts; the notifier is made in the
 /// watchdog's thread when it fires (an `ipc::Service` port stays in its thread).
-struct Waker {
+struct Waker<S: BenchService> {
     // Drops before its node.
-    service: EventService,
-    _node: Node<Ipc>,
+    service: EventOf<S>,
+    _node: Node<S>,
 }
 
-impl Waker {
+impl<S: BenchService> Waker<S> {
     fn open(topo: &Topology) -> Result<Self, IpcError> {
-        let node = topo.named_node("pumabench-ipc-watchdog")?;
-        let service = event(topo, &node, PONG_WAKE, Access::Open)?;
+        let node = S::node(topo, "pumabench-ipc-watchdog")?;
+        let service = S::event(topo, &node, PONG_WAKE, Access::Open)?;
         Ok(Waker {
             service,
             _node: node,
@@ -539,11 +867,14 @@ impl Waker {
     }
 
     fn wake(&self) {
-        if let Ok(n) = Topology::notifier(&self.service) {
+        if let Ok(n) = notifier(&self.service) {
             let _ = n.notify();
         }
     }
 }
+
+/// What the watchdog calls to wake the initiator ([`Waker::wake`]).
+type WakeFn = Box<dyn Fn() + Send>;
 
 /// How the echo ended.
 struct EchoExit {
@@ -566,7 +897,7 @@ impl Echo {
         args: &EchoArgs,
         inherit: &[RawFd],
         ctl: &Arc<Control>,
-        waker: Option<Waker>,
+        waker: Option<WakeFn>,
     ) -> Result<Self, IpcError> {
         let mut echo = Echo {
             child: spawn_echo(args, inherit)?,
@@ -597,7 +928,7 @@ impl Echo {
                     };
                     ctl.set_abort(reason);
                     if let Some(w) = &waker {
-                        w.wake();
+                        w();
                     }
                 })
                 .spawn()
@@ -742,41 +1073,43 @@ trait Link {
 }
 
 /// Initiator ports; fields drop in order: ports, services, node.
-struct IoxLink {
-    tx: Pub<State>,
-    rx: Sub<State>,
-    /// (ping-wake notifier, pong-wake listener) for the event transport.
-    wake: Option<(Notifier<Ipc>, Listener<Ipc>)>,
-    _services: (
-        PubSub<State>,
-        PubSub<State>,
-        Option<(EventService, EventService)>,
-    ),
-    _node: Node<Ipc>,
+struct IoxLink<S: BenchService> {
+    tx: Publisher<S, State, ()>,
+    rx: Subscriber<S, State, ()>,
+    /// (ping-wake notifier, pong-wake listener) for the event and timed-poll transports.
+    wake: Option<(Notifier<S>, Listener<S>)>,
+    /// `ping`, `pong`; `ping-wake`, `pong-wake` with events.
+    _services: (PubSubOf<S>, PubSubOf<S>, Option<EventPair<S>>),
+    _node: Node<S>,
+    wait: Wait,
     yield_spin: bool,
+    /// timed-poll: the longest the initiator polls for a reply before the event wait, ns.
+    window_ns: u64,
     out: State,
 }
 
-impl IoxLink {
-    fn create(topo: &Topology, with_events: bool, yield_spin: bool) -> Result<Self, IpcError> {
-        let node = topo.named_node("pumabench-ipc-initiator")?;
-        let ping = pubsub(topo, &node, PING, Access::Create)?;
-        let pong = pubsub(topo, &node, PONG, Access::Create)?;
-        let events = if with_events {
+impl<S: BenchService> IoxLink<S> {
+    fn create(
+        topo: &Topology,
+        wait: Wait,
+        yield_spin: bool,
+        window_ns: u64,
+    ) -> Result<Self, IpcError> {
+        let node = S::node(topo, "pumabench-ipc-initiator")?;
+        let ping = S::pubsub(topo, &node, PING, Access::Create)?;
+        let pong = S::pubsub(topo, &node, PONG, Access::Create)?;
+        let events = if wait != Wait::Spin {
             Some((
-                event(topo, &node, PING_WAKE, Access::Create)?,
-                event(topo, &node, PONG_WAKE, Access::Create)?,
+                S::event(topo, &node, PING_WAKE, Access::Create)?,
+                S::event(topo, &node, PONG_WAKE, Access::Create)?,
             ))
         } else {
             None
         };
-        let tx = Topology::publisher(&ping)?;
-        let rx = Topology::subscriber(&pong, SUB_BUFFER)?;
+        let tx = publisher(&ping)?;
+        let rx = subscriber(&pong)?;
         let wake = match &events {
-            Some((ping_wake, pong_wake)) => Some((
-                Topology::notifier(ping_wake)?,
-                Topology::listener(pong_wake)?,
-            )),
+            Some((ping_wake, pong_wake)) => Some((notifier(ping_wake)?, listener(pong_wake)?)),
             None => None,
         };
         Ok(IoxLink {
@@ -785,7 +1118,9 @@ impl IoxLink {
             wake,
             _services: (ping, pong, events),
             _node: node,
+            wait,
             yield_spin,
+            window_ns,
             out: State::zeroed(0),
         })
     }
@@ -801,9 +1136,37 @@ impl IoxLink {
         }
         Ok(found)
     }
+
+    /// Receive until the reply to `seq` or the subscriber is empty.
+    #[inline]
+    fn take_reply(&self, seq: u64) -> Result<Option<Msg>, IpcError> {
+        while let Some(s) = self.rx.receive().map_err(ice("receive"))? {
+            let m = Msg::from_state(&s);
+            if m.seq == seq {
+                return Ok(Some(m));
+            }
+        }
+        Ok(None)
+    }
+
+    /// The event wait for the reply to `seq`: block on the listener, drain, until it is in.
+    #[inline]
+    fn event_wait(&self, listener: &Listener<S>, seq: u64, ctl: &Control) -> Result<Msg, IpcError> {
+        loop {
+            listener
+                .blocking_wait(|_| {})
+                .map_err(ice("listener blocking_wait"))?;
+            if let Some(m) = self.take_reply(seq)? {
+                return Ok(m);
+            }
+            if let Some(e) = ctl.aborted() {
+                return Err(e);
+            }
+        }
+    }
 }
 
-impl Link for IoxLink {
+impl<S: BenchService> Link for IoxLink<S> {
     fn hello(&mut self, ctl: &Control) -> Result<Msg, IpcError> {
         let start = Instant::now();
         for k in 0.. {
@@ -843,30 +1206,35 @@ impl Link for IoxLink {
 
     #[inline]
     fn recv(&mut self, seq: u64, ctl: &Control) -> Result<Msg, IpcError> {
-        match &self.wake {
-            Some((_, listener)) => loop {
-                listener
-                    .blocking_wait(|_| {})
-                    .map_err(ice("listener blocking_wait"))?;
-                while let Some(s) = self.rx.receive().map_err(ice("receive"))? {
-                    let m = Msg::from_state(&s);
-                    if m.seq == seq {
-                        return Ok(m);
+        match (&self.wake, self.wait) {
+            (Some((_, listener)), Wait::Event) => self.event_wait(listener, seq, ctl),
+            (Some((_, listener)), Wait::TimedPoll) => {
+                // The reply is due at once: poll for at most the window (no sleep, so no
+                // stale notification is dropped either, as in the stack), then the event wait.
+                let until = monotonic_ns() + self.window_ns;
+                loop {
+                    if self.rx.has_samples().map_err(ice("has_samples"))? {
+                        if let Some(m) = self.take_reply(seq)? {
+                            return Ok(m);
+                        }
+                    }
+                    if monotonic_ns() >= until {
+                        break;
+                    }
+                    if self.yield_spin {
+                        std::thread::yield_now();
+                    } else {
+                        core::hint::spin_loop();
                     }
                 }
-                if let Some(e) = ctl.aborted() {
-                    return Err(e);
-                }
-            },
-            None => {
+                self.event_wait(listener, seq, ctl)
+            }
+            _ => {
                 let start = monotonic_ns();
                 let mut spins: u32 = 0;
                 loop {
-                    while let Some(s) = self.rx.receive().map_err(ice("receive"))? {
-                        let m = Msg::from_state(&s);
-                        if m.seq == seq {
-                            return Ok(m);
-                        }
+                    if let Some(m) = self.take_reply(seq)? {
+                        return Ok(m);
                     }
                     if self.yield_spin {
                         std::thread::yield_now();
@@ -894,7 +1262,7 @@ impl Link for IoxLink {
     }
 }
 
-/// Socket or pipes: blocking reads and writes of whole 320-byte messages.
+/// Socket or pipes: blocking reads and writes of whole messages of `PAYLOAD_BYTES`.
 struct StreamLink {
     r: File,
     w: Option<File>,
@@ -1020,10 +1388,9 @@ fn run_one(
     let pinned = [init_core, echo_core]
         .iter()
         .all(|c| available.iter().any(|a| a.id == *c));
-    let busy = transport == Transport::Iceoryx2BusyPoll;
-    let yield_spin = busy && (placement == Placement::SameCore || !pinned);
-    let fifo = (opts.rt && !busy).then_some(FIFO_PRIORITY);
-    let topo = topology(&id)?;
+    let yield_spin = transport.polls() && (placement == Placement::SameCore || !pinned);
+    let fifo = (opts.rt && !transport.spins_unbounded(opts.period_us)).then_some(FIFO_PRIORITY);
+    let (poll_lead_us, poll_window_us) = poll_defaults();
     let mut echo_args = EchoArgs {
         transport,
         core: pinned.then_some(echo_core),
@@ -1034,6 +1401,9 @@ fn run_one(
         fds: None,
         parent_pid: Some(std::process::id()),
         idle_timeout_ms: ECHO_IDLE_TIMEOUT.as_millis() as u64,
+        period_us: opts.period_us,
+        poll_lead_us,
+        poll_window_us,
     };
 
     let ctl = Arc::new(Control::default());
@@ -1046,18 +1416,17 @@ fn run_one(
     };
     // Each arm keeps our ends and closes the child's once it has them.
     let (initiator, echo_bits, one_way, round_trip) = match transport {
-        Transport::Iceoryx2BusyPoll | Transport::Iceoryx2Event => {
-            let with_events = transport == Transport::Iceoryx2Event;
-            let link = IoxLink::create(&topo, with_events, yield_spin)?;
-            echo_args.run_id = Some(id.clone());
-            let waker = if with_events {
-                Some(Waker::open(&topo)?)
-            } else {
-                None
-            };
-            let echo = Echo::start(&echo_args, &[], &ctl, waker)?;
-            drive(link, echo, &ctl, opts, &initiator_req)?
+        Transport::Iceoryx2BusyPoll | Transport::Iceoryx2Event | Transport::Iceoryx2TimedPoll => {
+            drive_iceoryx2::<Ipc>(&id, yield_spin, &mut echo_args, &ctl, opts, &initiator_req)?
         }
+        Transport::Iceoryx2EventSemaphore => drive_iceoryx2::<IpcSemaphore>(
+            &id,
+            yield_spin,
+            &mut echo_args,
+            &ctl,
+            opts,
+            &initiator_req,
+        )?,
         Transport::UnixSocket => {
             let (ours, theirs) = UnixStream::pair().map_err(io_err("socketpair"))?;
             let fd = theirs.as_raw_fd();
@@ -1100,10 +1469,39 @@ fn run_one(
             placement,
             pinned,
             yielding: yield_spin,
+            period_us: opts.period_us,
             initiator,
             echo: RtGranted::from_bits(echo_bits),
         },
     ))
+}
+
+/// An iceoryx2 entry on service type `S`: the initiator's ports, the echo (with its watchdog's
+/// waker for the event and timed-poll transports), then [`drive`].
+fn drive_iceoryx2<S: BenchService>(
+    id: &str,
+    yield_spin: bool,
+    echo_args: &mut EchoArgs,
+    ctl: &Arc<Control>,
+    opts: &IpcOptions,
+    req: &RtRequest,
+) -> Result<(RtGranted, u32, LatencyHistogram, LatencyHistogram), IpcError> {
+    let wait = echo_args
+        .transport
+        .wait()
+        .ok_or_else(|| IpcError::Options("not an iceoryx2 transport".into()))?;
+    let topo = topology::<S>(id)?;
+    let window_ns = echo_args.poll_window_us * 1_000;
+    let link = IoxLink::<S>::create(&topo, wait, yield_spin, window_ns)?;
+    echo_args.run_id = Some(id.to_string());
+    let waker: Option<WakeFn> = if wait != Wait::Spin {
+        let w = Waker::<S>::open(&topo)?;
+        Some(Box::new(move || w.wake()))
+    } else {
+        None
+    };
+    let echo = Echo::start(echo_args, &[], ctl, waker)?;
+    drive(link, echo, ctl, opts, req)
 }
 
 /// The initiator's part of one entry once the echo runs: its RT knobs (the echo and the
@@ -1208,18 +1606,15 @@ pub fn run(
         return Err(IpcError::Options("too many iterations".into()));
     }
     quiet_iceoryx_logs();
-    scan_dead_nodes_with(&config_with_prefix(PREFIX)?);
+    Ipc::scan_dead_nodes(&config_with_prefix(Ipc::PREFIX)?);
+    IpcSemaphore::scan_dead_nodes(&config_with_prefix(IpcSemaphore::PREFIX)?);
     let total = opts.transports.len() * opts.placements.len();
     let mut entries = Vec::with_capacity(total);
-    let mut reports = Vec::with_capacity(total);
     for &t in &opts.transports {
         for &p in &opts.placements {
             let (entry, report) = run_one(t, p, opts)?;
             entries.push(entry);
-            reports.push(report);
-            if let Ok(mut last) = LAST_REPORTS.lock() {
-                *last = reports.clone();
-            }
+            record_report(report);
             on_progress(entries.len(), total);
         }
     }
@@ -1272,10 +1667,13 @@ fn run_echo(a: &EchoArgs) -> Result<(), IpcError> {
     };
     let idle = Duration::from_millis(a.idle_timeout_ms);
     match a.transport {
-        Transport::Iceoryx2BusyPoll | Transport::Iceoryx2Event => {
+        Transport::Iceoryx2BusyPoll | Transport::Iceoryx2Event | Transport::Iceoryx2TimedPoll => {
             quiet_iceoryx_logs();
-            let id = a.run_id.as_deref().expect("checked by from_argv");
-            echo_iceoryx2(a.transport, id, &req, a.yield_spin, idle)
+            echo_iceoryx2::<Ipc>(a, &req, idle)
+        }
+        Transport::Iceoryx2EventSemaphore => {
+            quiet_iceoryx_logs();
+            echo_iceoryx2::<IpcSemaphore>(a, &req, idle)
         }
         Transport::UnixSocket | Transport::Pipe => {
             let (rfd, wfd) = a.fds.expect("checked by from_argv");
@@ -1321,85 +1719,71 @@ fn echo_stream(mut r: File, mut w: File, req: &RtRequest) -> Result<(), IpcError
     }
 }
 
-fn echo_iceoryx2(
-    transport: Transport,
-    id: &str,
+/// What one drain of the echo's subscriber did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Drained {
+    /// Nothing was there.
+    Nothing,
+    /// Echoed every sample; the send stamp of the last one (0: a hello).
+    Echoed { last_sent_ns: u64 },
+    /// The stop message came.
+    Stop,
+}
+
+fn echo_iceoryx2<S: BenchService>(
+    a: &EchoArgs,
     req: &RtRequest,
-    yield_spin: bool,
     idle: Duration,
 ) -> Result<(), IpcError> {
-    let topo = topology(id)?;
-    let node = topo.named_node("pumabench-ipc-echo")?;
-    let ping = retry(CONNECT_TIMEOUT, || pubsub(&topo, &node, PING, Access::Open))?;
-    let pong = retry(CONNECT_TIMEOUT, || pubsub(&topo, &node, PONG, Access::Open))?;
-    let rx = Topology::subscriber(&ping, SUB_BUFFER)?;
-    let tx = Topology::publisher(&pong)?;
+    let id = a.run_id.as_deref().expect("checked by from_argv");
+    let wait = a.transport.wait().expect("an iceoryx2 transport");
+    let yield_spin = a.yield_spin;
+    let topo = topology::<S>(id)?;
+    let node = S::node(&topo, "pumabench-ipc-echo")?;
+    let ping = retry(CONNECT_TIMEOUT, || {
+        S::pubsub(&topo, &node, PING, Access::Open)
+    })?;
+    let pong = retry(CONNECT_TIMEOUT, || {
+        S::pubsub(&topo, &node, PONG, Access::Open)
+    })?;
+    let rx = subscriber(&ping)?;
+    let tx = publisher(&pong)?;
     let (granted, _pm_qos, _warnings) = rt::apply(req, "ipc echo");
     let bits = granted.to_bits();
     let mut out = State::zeroed(0);
-    // Echo every sample; Ok(true) on the stop message.
-    let mut echo_all = |after: &dyn Fn()| -> Result<Option<bool>, IpcError> {
-        let mut any = false;
+    // Echo every sample.
+    let mut echo_all = |after: &dyn Fn()| -> Result<Drained, IpcError> {
+        let mut echoed = Drained::Nothing;
         while let Some(s) = rx.receive().map_err(ice("receive"))? {
             let t1 = monotonic_ns();
             let mut m = Msg::from_state(&s);
             drop(s);
             if m.seq == STOP_SEQ {
-                return Ok(Some(true));
+                return Ok(Drained::Stop);
             }
             m.t_echo_ns = t1;
             m.rt_bits = bits;
             m.write_state(&mut out);
             tx.send_copy(out).map_err(ice("send"))?;
             after();
-            any = true;
+            echoed = Drained::Echoed {
+                last_sent_ns: m.t_sent_ns,
+            };
         }
-        Ok(any.then_some(false))
+        Ok(echoed)
     };
-    if transport == Transport::Iceoryx2Event {
-        let ping_wake = retry(CONNECT_TIMEOUT, || {
-            event(&topo, &node, PING_WAKE, Access::Open)
-        })?;
-        let pong_wake = retry(CONNECT_TIMEOUT, || {
-            event(&topo, &node, PONG_WAKE, Access::Open)
-        })?;
-        let listener = Topology::listener(&ping_wake)?;
-        let notifier = Topology::notifier(&pong_wake)?;
-        let notify_failed = std::cell::Cell::new(None);
-        loop {
-            // Blocks without bound: a dead initiator kills us (PDEATHSIG), a stalled one
-            // through its watchdog.
-            listener
-                .blocking_wait(|_| {})
-                .map_err(ice("listener blocking_wait"))?;
-            let r = echo_all(&|| {
-                if let Err(e) = notifier.notify() {
-                    notify_failed.set(Some(format!("{e:?}")));
-                }
-            })?;
-            if let Some(detail) = notify_failed.take() {
-                return Err(TopologyError::Iceoryx {
-                    what: "notify".into(),
-                    detail,
-                }
-                .into());
-            }
-            if r == Some(true) {
-                return Ok(());
-            }
-        }
-    } else {
+    if wait == Wait::Spin {
         let idle_ns = idle.as_nanos() as u64;
         let mut last = monotonic_ns();
         let mut spins: u32 = 0;
         loop {
             match echo_all(&|| {})? {
-                Some(true) => return Ok(()),
-                Some(false) => {
+                Drained::Stop => return Ok(()),
+                Drained::Echoed { .. } => {
                     spins = 0;
                     last = monotonic_ns();
                 }
-                None => {
+                Drained::Nothing => {
                     if yield_spin {
                         std::thread::yield_now();
                     }
@@ -1414,6 +1798,82 @@ fn echo_iceoryx2(
                     }
                 }
             }
+        }
+    }
+    let ping_wake = retry(CONNECT_TIMEOUT, || {
+        S::event(&topo, &node, PING_WAKE, Access::Open)
+    })?;
+    let pong_wake = retry(CONNECT_TIMEOUT, || {
+        S::event(&topo, &node, PONG_WAKE, Access::Open)
+    })?;
+    let listener = listener(&ping_wake)?;
+    let notifier = notifier(&pong_wake)?;
+    let notify_failed = std::cell::Cell::new(None);
+    let has = || rx.has_samples().map_err(ice("has_samples"));
+    let lead_ns = a.poll_lead_us * 1_000;
+    let window_ns = a.poll_window_us * 1_000;
+    let period_ns = a.period_us.map(|p| p * 1_000);
+    // timed-poll: the send stamp of the last measured message.
+    let mut last_sent = None;
+    loop {
+        // timed-poll: when the next message is due. At the cadence the initiator sleeps to one
+        // period after its last send stamp and sends then; back to back it sends at once.
+        // Unknown before the first stamped message: the event wait alone.
+        let due = match (wait, period_ns) {
+            (Wait::TimedPoll, Some(p)) => last_sent.map(|t: u64| t + p),
+            (Wait::TimedPoll, None) => Some(monotonic_ns()),
+            _ => None,
+        };
+        let mut ready = false;
+        if let Some(due) = due {
+            let start = due.saturating_sub(lead_ns);
+            if monotonic_ns() < start && !has()? {
+                // As in the stack: the notifications of messages taken by polling are stale;
+                // drop them before sleeping, off the path of any message.
+                let _ = listener.try_wait(|_| {});
+                sleep_until_ns(start);
+            }
+            let until = monotonic_ns() + window_ns;
+            loop {
+                if has()? {
+                    ready = true;
+                    break;
+                }
+                if monotonic_ns() >= until {
+                    break;
+                }
+                if yield_spin {
+                    std::thread::yield_now();
+                } else {
+                    core::hint::spin_loop();
+                }
+            }
+        }
+        while !ready {
+            // Blocks without bound: a dead initiator kills us (PDEATHSIG), a stalled one
+            // through its watchdog. timed-poll waits until a message is there (a stale
+            // notification must not start another poll window), as the stack does.
+            listener
+                .blocking_wait(|_| {})
+                .map_err(ice("listener blocking_wait"))?;
+            ready = wait != Wait::TimedPoll || has()?;
+        }
+        let r = echo_all(&|| {
+            if let Err(e) = notifier.notify() {
+                notify_failed.set(Some(format!("{e:?}")));
+            }
+        })?;
+        if let Some(detail) = notify_failed.take() {
+            return Err(TopologyError::Iceoryx {
+                what: "notify".into(),
+                detail,
+            }
+            .into());
+        }
+        match r {
+            Drained::Stop => return Ok(()),
+            Drained::Echoed { last_sent_ns } if last_sent_ns != 0 => last_sent = Some(last_sent_ns),
+            _ => {}
         }
     }
 }
@@ -1458,6 +1918,14 @@ fn knobs(g: &RtGranted) -> String {
     }
 }
 
+/// "back-to-back" or "1 per N us".
+fn cadence_label(period_us: Option<u64>) -> String {
+    match period_us {
+        None => "back-to-back".to_string(),
+        Some(p) => format!("1 per {p} us"),
+    }
+}
+
 /// A readable table of the entries (µs), with notes on the method and, for entries of the last
 /// [`run`], the real-time knobs each process was granted.
 pub fn table(entries: &[IpcEntry]) -> String {
@@ -1469,18 +1937,15 @@ pub fn table(entries: &[IpcEntry]) -> String {
     );
     let _ = writeln!(
         s,
-        "{:<19} {:<11} {:<14} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
+        "{:<24} {:<11} {:<14} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
         "transport", "placement", "cadence", "path", "p50", "p90", "p99", "p99.9", "max", "count"
     );
     for e in entries {
-        let cadence = match e.period_us {
-            None => "back-to-back".to_string(),
-            Some(p) => format!("1 per {p} us"),
-        };
+        let cadence = cadence_label(e.period_us);
         for (path, p) in [("one-way", &e.one_way_us), ("round-trip", &e.round_trip_us)] {
             let _ = writeln!(
                 s,
-                "{:<19} {:<11} {:<14} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
+                "{:<24} {:<11} {:<14} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
                 e.transport,
                 e.placement,
                 cadence,
@@ -1513,19 +1978,29 @@ pub fn table(entries: &[IpcEntry]) -> String {
     );
     let _ = writeln!(
         s,
-        "- iceoryx2-event: Listener::blocking_wait, then drain the subscriber (event service with iceoryx2's defaults, event_id_max_value 255); unix-socket / pipe: blocking read of whole messages"
+        "- iceoryx2-event: Listener::blocking_wait, then drain the subscriber (event service with iceoryx2's defaults, event_id_max_value 255; trigger: a Unix datagram socket); unix-socket / pipe: blocking read of whole messages"
+    );
+    let _ = writeln!(
+        s,
+        "- iceoryx2-event-semaphore: iceoryx2-event with every service of the project's IpcSemaphore service type (trigger: a POSIX semaphore in shared memory, iceoryx2_cal SemaphoreShmCountingBitSet)"
+    );
+    let (lead, window) = poll_defaults();
+    let _ = writeln!(
+        s,
+        "- iceoryx2-timed-poll: the stack's timed-poll (socket trigger): sleep to due - {lead} us, poll has_samples for at most {window} us, then the event wait; the echo's message is due one period after the last send stamp, the reply at once. Back to back every message is due at once, so it is a busy-poll of at most {window} us, then the event, and stays SCHED_OTHER like busy-poll; at the cadence it runs with the rt knobs (each spin is bounded by the window); same-core it yields on every empty poll"
     );
     let reports = last_rt_granted();
     let mut knob_lines = Vec::new();
     for e in entries {
         if let Some(r) = reports
             .iter()
-            .find(|r| r.transport == e.transport && r.placement == e.placement)
+            .find(|r| r.same_entry(e.transport, e.placement, e.period_us))
         {
             let mut line = format!(
-                "  {:<19} {:<11} initiator: {}; echo: {}",
+                "  {:<24} {:<11} {:<14} initiator: {}; echo: {}",
                 r.transport,
                 r.placement,
+                cadence_label(r.period_us),
                 knobs(&r.initiator),
                 knobs(&r.echo)
             );
@@ -1539,7 +2014,7 @@ pub fn table(entries: &[IpcEntry]) -> String {
         }
     }
     if !knob_lines.is_empty() {
-        let _ = writeln!(s, "- knobs granted (last run):");
+        let _ = writeln!(s, "- knobs granted (the latest run of each entry):");
         for l in knob_lines {
             let _ = writeln!(s, "{l}");
         }
@@ -1594,6 +2069,9 @@ mod tests {
             fds: None,
             parent_pid: Some(77),
             idle_timeout_ms: 1234,
+            period_us: Some(1000),
+            poll_lead_us: 40,
+            poll_window_us: 160,
         };
         let args = a.to_args();
         assert_eq!(args[0], ECHO_ARG);
@@ -1609,6 +2087,9 @@ mod tests {
             fds: Some((5, 8)),
             parent_pid: None,
             idle_timeout_ms: 10,
+            period_us: None,
+            poll_lead_us: 50,
+            poll_window_us: 150,
         };
         assert_eq!(EchoArgs::from_argv(&b.to_args()).unwrap(), b);
         // The idle timeout has its default.
@@ -1622,6 +2103,26 @@ mod tests {
         .unwrap();
         assert_eq!(c.idle_timeout_ms, ECHO_IDLE_TIMEOUT.as_millis() as u64);
         assert_eq!(c.fds, Some((3, 3)));
+        // No period: back to back; lead and window are the stack's defaults.
+        assert_eq!(c.period_us, None);
+        assert_eq!((c.poll_lead_us, c.poll_window_us), poll_defaults());
+        assert_eq!(poll_defaults(), (50, 150));
+        // The new transports parse and need a run id like every iceoryx2 transport.
+        for t in ["iceoryx2-event-semaphore", "iceoryx2-timed-poll"] {
+            let d = EchoArgs::from_argv(&s(&[
+                ECHO_ARG,
+                "--transport",
+                t,
+                "--run-id",
+                "1-a",
+                "--period-us",
+                "500",
+            ]))
+            .unwrap();
+            assert_eq!(d.transport.name(), t);
+            assert_eq!(d.period_us, Some(500));
+            assert!(EchoArgs::from_argv(&s(&[ECHO_ARG, "--transport", t])).is_err());
+        }
     }
 
     fn s(v: &[&str]) -> Vec<String> {
@@ -1652,11 +2153,25 @@ mod tests {
 
     #[test]
     fn the_bench_topology_has_its_own_prefix() {
-        let t = topology("9-1-ab").unwrap();
+        let t = topology::<Ipc>("9-1-ab").unwrap();
         assert_eq!(t.run_id(), "9-1-ab");
         assert_eq!(
             t.config().unwrap().global.prefix,
             config_with_prefix(b"pumabench_").unwrap().global.prefix
+        );
+        // The semaphore service type lives under a prefix of its own.
+        let u = topology::<IpcSemaphore>("9-1-ab").unwrap();
+        assert_eq!(
+            u.config().unwrap().global.prefix,
+            config_with_prefix(b"pumabenchsem_").unwrap().global.prefix
+        );
+        assert_ne!(
+            u.config().unwrap().global.prefix,
+            t.config().unwrap().global.prefix
+        );
+        assert_eq!(
+            service_name(&u, PING).unwrap().as_str(),
+            "pumabench/ipc/9-1-ab/ping"
         );
     }
 
@@ -1664,9 +2179,49 @@ mod tests {
     fn names_serialize_kebab_case() {
         for t in Transport::ALL {
             assert_eq!(Transport::from_name(&t.to_string()), Some(t));
+            // The JSON name is the table's.
+            assert_eq!(
+                serde_json::to_value(t).unwrap(),
+                serde_json::Value::String(t.name().into())
+            );
         }
+        let names: Vec<_> = Transport::ALL.iter().map(|t| t.name()).collect();
+        assert_eq!(
+            names,
+            [
+                "iceoryx2-busy-poll",
+                "iceoryx2-event",
+                "iceoryx2-event-semaphore",
+                "iceoryx2-timed-poll",
+                "unix-socket",
+                "pipe"
+            ]
+        );
+        assert!(Transport::parse("iceoryx2-timed-poll").is_ok());
+        let e = Transport::parse("iceoryx2-semaphore").unwrap_err();
+        assert!(e.contains("iceoryx2-event-semaphore"), "{e}");
         assert_eq!(Placement::SameCore.to_string(), "same-core");
         assert_eq!(Placement::CrossCore.cores(), (0, 1));
+    }
+
+    #[test]
+    fn waits_and_knobs_follow_the_transport() {
+        use Transport::*;
+        assert_eq!(Iceoryx2BusyPoll.wait(), Some(Wait::Spin));
+        assert_eq!(Iceoryx2Event.wait(), Some(Wait::Event));
+        assert_eq!(Iceoryx2EventSemaphore.wait(), Some(Wait::Event));
+        assert_eq!(Iceoryx2TimedPoll.wait(), Some(Wait::TimedPoll));
+        assert_eq!(UnixSocket.wait(), None);
+        assert!(Transport::ALL[..4].iter().all(|t| t.is_iceoryx2()));
+        assert!(!Pipe.is_iceoryx2());
+        // Who polls (and yields same-core), and who must stay SCHED_OTHER.
+        let polls: Vec<_> = Transport::ALL.into_iter().filter(|t| t.polls()).collect();
+        assert_eq!(polls, [Iceoryx2BusyPoll, Iceoryx2TimedPoll]);
+        assert!(Iceoryx2BusyPoll.spins_unbounded(None));
+        assert!(Iceoryx2BusyPoll.spins_unbounded(Some(1000)));
+        assert!(Iceoryx2TimedPoll.spins_unbounded(None));
+        assert!(!Iceoryx2TimedPoll.spins_unbounded(Some(1000)));
+        assert!(!Iceoryx2EventSemaphore.spins_unbounded(None));
     }
 
     #[test]
@@ -1685,5 +2240,48 @@ mod tests {
         let t = table(&[e]);
         assert_eq!(t.matches("unix-socket").count(), 3, "{t}"); // 2 rows + the notes line
         assert!(t.contains("1.50"));
+    }
+
+    #[test]
+    fn knobs_are_reported_per_cadence() {
+        // The only test that records reports (the table test's entry is another transport).
+        let report = |period_us, fifo| RtReport {
+            transport: Transport::Iceoryx2TimedPoll,
+            placement: Placement::SameCore,
+            pinned: true,
+            yielding: true,
+            period_us,
+            initiator: RtGranted {
+                sched_fifo: fifo,
+                ..RtGranted::default()
+            },
+            echo: RtGranted::default(),
+        };
+        record_report(report(None, None));
+        record_report(report(Some(1000), Some(true)));
+        record_report(report(Some(1000), Some(false)));
+        let mine: Vec<_> = last_rt_granted()
+            .into_iter()
+            .filter(|r| r.transport == Transport::Iceoryx2TimedPoll)
+            .collect();
+        assert_eq!(mine.len(), 2, "{mine:?}");
+        assert_eq!(mine[0].period_us, None);
+        assert_eq!(mine[1].initiator.sched_fifo, Some(false));
+        let entry = |period_us| IpcEntry {
+            transport: Transport::Iceoryx2TimedPoll,
+            placement: Placement::SameCore,
+            one_way_us: Percentiles::default(),
+            round_trip_us: Percentiles::default(),
+            period_us,
+        };
+        let t = table(&[entry(None), entry(Some(1000))]);
+        let lines: Vec<_> = t
+            .lines()
+            .filter(|l| l.contains("initiator:") && l.contains("iceoryx2-timed-poll"))
+            .collect();
+        assert_eq!(lines.len(), 2, "{t}");
+        assert!(lines[0].contains("back-to-back") && lines[0].contains("initiator: none"));
+        assert!(lines[1].contains("1 per 1000 us") && lines[1].contains("fifo:refused"));
+        assert!(lines.iter().all(|l| l.contains("(yielding spin)")));
     }
 }

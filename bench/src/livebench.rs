@@ -152,6 +152,7 @@ fn one(
         progress: None,
         keep_record: false,
         snapshot: None,
+        external: None,
     };
     let mcap = dir.join(format!("{condition}-{round}.mcap"));
     let mut metadata = BTreeMap::new();

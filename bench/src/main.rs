@@ -55,7 +55,7 @@ enum Cmd {
         /// bare timer run at this period, the plant's step follows.
         #[arg(long)]
         rate_hz: Option<f64>,
-        /// Hand-off mode: event or timed-poll (default: the scenario's
+        /// Hand-off mode: event, event-semaphore or timed-poll (default: the scenario's
         /// realtime.handoff).
         #[arg(long, value_parser = puma_runtime::child::parse_handoff)]
         handoff: Option<puma_runtime::scenario::Handoff>,
@@ -72,7 +72,8 @@ enum Cmd {
     /// Per-call time of the model's functions (median over batches).
     Dynamics,
     /// One-way and round-trip latency between two processes: iceoryx2 busy-poll, iceoryx2 with
-    /// event wake-ups, a Unix domain socket and a pipe, same-core and cross-core.
+    /// event wake-ups (socket or POSIX-semaphore trigger), the stack's timed-poll, a Unix domain
+    /// socket and a pipe, same-core and cross-core.
     Ipc {
         /// Round trips per transport and placement.
         #[arg(long, default_value_t = 20_000)]
@@ -129,6 +130,24 @@ enum Cmd {
         /// Scenario (file or built-in name).
         #[arg(long, default_value = "joint-uncertain")]
         scenario: String,
+    },
+    /// What a controller costs on the realtime tick: the built-in ANSMC and PD (Rust) and the
+    /// same PD in Python (`--controller-cmd`, the `puma_rt` package), alternated over rounds
+    /// in one invocation: compute, the controller's step, loop latency, misses.
+    Controllers {
+        /// Length of each run, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Rounds (each runs the three controllers).
+        #[arg(long, default_value_t = 2)]
+        rounds: usize,
+        /// Scenario (file or built-in name).
+        #[arg(long, default_value = "joint-uncertain")]
+        scenario: String,
+        /// The Python controller (run from the repository root; `python/` is put on
+        /// PYTHONPATH, so the package need not be installed).
+        #[arg(long, default_value = "python3 python/examples/pd.py")]
+        python_cmd: String,
     },
     /// Everything above in one invocation (dynamics, sim, record, ipc, loop with its timer), as
     /// one table: the README's Performance table.
@@ -370,19 +389,14 @@ fn every_ipc_path(iterations: usize, warmup: usize, rt: bool) -> puma_bench::ipc
         iterations,
         warmup,
         rt,
-        transports: vec![
-            Transport::Iceoryx2BusyPoll,
-            Transport::Iceoryx2Event,
-            Transport::UnixSocket,
-            Transport::Pipe,
-        ],
+        transports: Transport::ALL.to_vec(),
         placements: vec![Placement::SameCore, Placement::CrossCore],
         period_us: None,
     }
 }
 
 /// The hand-off modes `all` measures.
-const ALL_HANDOFFS: [puma_runtime::scenario::Handoff; 2] = puma_runtime::scenario::Handoff::ALL;
+const ALL_HANDOFFS: [puma_runtime::scenario::Handoff; 3] = puma_runtime::scenario::Handoff::ALL;
 
 fn run(cli: &Cli) -> Result<()> {
     let machine = puma_runtime::system::machine();
@@ -734,6 +748,43 @@ fn run(cli: &Cli) -> Result<()> {
             let r = puma_bench::livebench::run(&opts, &|f| eprint!("\r{:3.0} %", f * 100.0))?;
             eprintln!();
             emit(cli.json, "live", cli.rt, r, puma_bench::livebench::table)
+        }
+        Cmd::Controllers {
+            seconds,
+            rounds,
+            scenario,
+            python_cmd,
+        } => {
+            // The package from the repository when it is not installed.
+            let python = std::path::Path::new("python");
+            if python.join("puma_rt").is_dir() {
+                let abs = std::fs::canonicalize(python)?;
+                let path = match std::env::var_os("PYTHONPATH") {
+                    Some(p) if !p.is_empty() => {
+                        format!("{}:{}", abs.display(), p.to_string_lossy())
+                    }
+                    _ => abs.display().to_string(),
+                };
+                // Before any thread of the benchmark exists.
+                std::env::set_var("PYTHONPATH", path);
+            }
+            let opts = puma_bench::controllersbench::ControllersOptions {
+                scenario: scenario.clone(),
+                seconds: *seconds,
+                rounds: *rounds,
+                rt: Some(cli.rt == Rt::On),
+                python_cmd: python_cmd.clone(),
+            };
+            let r =
+                puma_bench::controllersbench::run(&opts, &|f| eprint!("\r{:3.0} %", f * 100.0))?;
+            eprintln!();
+            emit(
+                cli.json,
+                "controllers",
+                cli.rt,
+                r,
+                puma_bench::controllersbench::table,
+            )
         }
         Cmd::Plant(_) | Cmd::Controller(_) => bail!("internal subcommand"),
     }

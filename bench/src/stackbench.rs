@@ -130,6 +130,7 @@ fn config(
         progress: None,
         keep_record: false,
         snapshot: None,
+        external: None,
     })
 }
 
@@ -260,6 +261,7 @@ fn measure_floor(
     let (transport, placement) = match cfg.rt.handoff {
         Handoff::TimedPoll => (Transport::Iceoryx2BusyPoll, Placement::CrossCore),
         Handoff::Event => (Transport::Iceoryx2Event, Placement::SameCore),
+        Handoff::EventSemaphore => (Transport::Iceoryx2EventSemaphore, Placement::SameCore),
     };
     let period_us = ((scenario.dt_s * 1e6).round() as u64).max(1);
     let entries = ipc::run(

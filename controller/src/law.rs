@@ -1,6 +1,7 @@
 //! The one small interface both control laws implement: state + reference in, voltage out.
 
 use crate::ansmc::Ansmc;
+use crate::pd::Pd;
 use crate::smc::Smc;
 use puma_model::integrator::JointState;
 use puma_model::trajectory::ReferenceSample;
@@ -51,6 +52,8 @@ pub enum Controller {
     Ansmc(Ansmc),
     /// Classical sliding-mode control.
     Smc(Smc),
+    /// The PD law (the built-in twin of the Python example).
+    Pd(Pd),
 }
 
 impl ControlLaw for Controller {
@@ -64,6 +67,7 @@ impl ControlLaw for Controller {
         match self {
             Controller::Ansmc(c) => c.compute(seq, state, reference),
             Controller::Smc(c) => c.compute(seq, state, reference),
+            Controller::Pd(c) => c.compute(seq, state, reference),
         }
     }
 
@@ -71,6 +75,7 @@ impl ControlLaw for Controller {
         match self {
             Controller::Ansmc(c) => c.reset(),
             Controller::Smc(c) => c.reset(),
+            Controller::Pd(c) => c.reset(),
         }
     }
 
@@ -78,6 +83,7 @@ impl ControlLaw for Controller {
         match self {
             Controller::Ansmc(c) => c.kind(),
             Controller::Smc(c) => c.kind(),
+            Controller::Pd(c) => c.kind(),
         }
     }
 }

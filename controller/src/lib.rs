@@ -5,11 +5,13 @@
 //! ([`law::ControlLaw`]: state + reference in, voltage out), and the per-tick message handling
 //! ([`node`]) that the in-process runner and the `puma-controller` process share. Both laws use
 //! only the nominal model (`M_hat`, `h_hat`, `K`), never the plant's. [`stability`] holds the
-//! ANSMC's learning-rate limit, which every scenario run with it must pass.
+//! ANSMC's learning-rate limit, which every scenario run with it must pass. [`pd`] is a plain PD
+//! law, the built-in twin of the Python example controller (`python/examples/pd.py`).
 
 pub mod ansmc;
 pub mod law;
 pub mod node;
+pub mod pd;
 pub mod process;
 pub mod smc;
 pub mod stability;

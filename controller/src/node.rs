@@ -3,6 +3,7 @@
 
 use crate::ansmc::Ansmc;
 use crate::law::{ControlLaw, Controller};
+use crate::pd::Pd;
 use crate::smc::Smc;
 use puma_model::disturbance::unit_uniform;
 use puma_model::integrator::JointState;
@@ -154,6 +155,7 @@ impl ControllerNode {
                 Controller::Ansmc(Ansmc::new(model, &scenario.controller.ansmc, scenario.dt_s))
             }
             ControllerChoice::Smc => Controller::Smc(Smc::new(model, &scenario.controller.smc)),
+            ControllerChoice::Pd => Controller::Pd(Pd::new(&scenario.controller.pd)),
         };
         Self::new(law)
     }

@@ -16,7 +16,7 @@ use std::time::Duration;
 
 /// `--controller` named no control law.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("--controller: {0:?} is not a control law; accepted: ansmc, smc")]
+#[error("--controller: {name:?} is not a control law; accepted: {names}", name = .0, names = ControllerChoice::NAMES)]
 pub struct UnknownController(pub String);
 
 impl From<UnknownController> for OpenError {
@@ -29,9 +29,9 @@ impl From<UnknownController> for OpenError {
 pub fn parse_choice(name: Option<&str>) -> Result<Option<ControllerChoice>, UnknownController> {
     match name {
         None => Ok(None),
-        Some("ansmc") => Ok(Some(ControllerChoice::Ansmc)),
-        Some("smc") => Ok(Some(ControllerChoice::Smc)),
-        Some(other) => Err(UnknownController(other.to_string())),
+        Some(n) => ControllerChoice::from_name(n)
+            .map(Some)
+            .ok_or_else(|| UnknownController(n.to_string())),
     }
 }
 

@@ -36,6 +36,7 @@ fn controller_state_handling_does_not_allocate() {
     let runs = [
         (paper.clone(), ControllerChoice::Ansmc),
         (paper.clone(), ControllerChoice::Smc),
+        (paper.clone(), ControllerChoice::Pd),
         (variant("model"), ControllerChoice::Ansmc),
         (variant("smooth"), ControllerChoice::Ansmc),
         (variant("desired"), ControllerChoice::Ansmc),

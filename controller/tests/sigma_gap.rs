@@ -47,7 +47,7 @@ fn tick_at(sc: &Scenario, model: &Puma560, reference: &Reference, k: u64, at: u6
 fn ansmc(node: &ControllerNode) -> &Ansmc {
     match node.law() {
         Controller::Ansmc(a) => a,
-        Controller::Smc(_) => panic!("not the ANSMC"),
+        Controller::Smc(_) | Controller::Pd(_) => panic!("not the ANSMC"),
     }
 }
 

@@ -216,18 +216,20 @@ impl Campaign {
         if raw.controllers.is_empty() {
             return Err(err(
                 "controllers",
-                "empty; accepted: a list of ansmc, smc".into(),
+                format!("empty; accepted: a list of {}", ControllerChoice::NAMES),
             ));
         }
         let mut controllers = Vec::new();
         for (i, c) in raw.controllers.iter().enumerate() {
-            controllers.push(match c.as_str() {
-                "ansmc" => ControllerChoice::Ansmc,
-                "smc" => ControllerChoice::Smc,
-                other => {
+            controllers.push(match ControllerChoice::from_name(c) {
+                Some(choice) => choice,
+                None => {
                     return Err(err(
                         &format!("controllers[{i}]"),
-                        format!("{other:?} is not a control law; accepted: ansmc, smc"),
+                        format!(
+                            "{c:?} is not a control law; accepted: {}",
+                            ControllerChoice::NAMES
+                        ),
                     ))
                 }
             });

@@ -14,6 +14,7 @@ use puma_runtime::topology::Role;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// The hidden subcommand that runs `role` inside the supervisor's executable.
@@ -31,6 +32,69 @@ pub struct ChildProcess {
     role: Role,
     child: Child,
     status: Option<ExitStatus>,
+    /// An external command's text (`--controller-cmd`), `None` for the project's own binaries.
+    command: Option<String>,
+    /// What an external command wrote last on stderr (passed through to the supervisor's).
+    stderr_tail: Option<StderrTail>,
+}
+
+/// The last non-empty line a child wrote on stderr, kept by a thread that copies its stderr
+/// to the supervisor's (so a Python traceback reaches the terminal and its last line the stop
+/// reason).
+#[derive(Debug, Clone)]
+struct StderrTail {
+    last: Arc<Mutex<String>>,
+    done: Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl StderrTail {
+    fn start(pipe: std::process::ChildStderr) -> Self {
+        let tail = StderrTail {
+            last: Arc::new(Mutex::new(String::new())),
+            done: Arc::new(std::sync::atomic::AtomicBool::new(false)),
+        };
+        let t = tail.clone();
+        // An ordinary thread, born before the supervisor takes its real-time knobs.
+        let spawned = std::thread::Builder::new()
+            .name("child-stderr".into())
+            .spawn(move || {
+                use std::io::{BufRead, Write};
+                let mut reader = std::io::BufReader::new(pipe);
+                let mut line = Vec::new();
+                loop {
+                    line.clear();
+                    match reader.read_until(b'\n', &mut line) {
+                        Ok(0) | Err(_) => break,
+                        Ok(_) => {
+                            let _ = std::io::stderr().write_all(&line);
+                            let text = String::from_utf8_lossy(&line);
+                            let text = text.trim();
+                            if !text.is_empty() {
+                                if let Ok(mut l) = t.last.lock() {
+                                    l.clear();
+                                    l.push_str(text);
+                                }
+                            }
+                        }
+                    }
+                }
+                t.done.store(true, std::sync::atomic::Ordering::Release);
+            });
+        if spawned.is_err() {
+            tail.done.store(true, std::sync::atomic::Ordering::Release);
+        }
+        tail
+    }
+
+    /// The last line, once the child's stderr is closed (waits up to `wait` for that).
+    fn last_line(&self, wait: Duration) -> Option<String> {
+        let start = Instant::now();
+        while !self.done.load(std::sync::atomic::Ordering::Acquire) && start.elapsed() < wait {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let l = self.last.lock().ok()?;
+        (!l.is_empty()).then(|| l.clone())
+    }
 }
 
 /// How a child ended, in words (`exited with status 1`, `killed by signal 9`).
@@ -51,10 +115,36 @@ impl ChildProcess {
             .args(args.to_args())
             .stdin(Stdio::null())
             .stdout(Stdio::null())
-            .stderr(Stdio::inherit())
-            // Its own process group: a Ctrl-C at the terminal reaches the supervisor only, which
-            // then stops the children in order.
-            .process_group(0);
+            .stderr(Stdio::inherit());
+        Self::start(role, cmd, None)
+    }
+
+    /// Start the external command `command` (`--controller-cmd`, run by `/bin/sh -c 'exec
+    /// COMMAND'`, so its pid is the command's own) as `role`, with `env` (the run it joins:
+    /// [`puma_runtime::child::external_env`]). Its stdout goes to the supervisor's stderr (the
+    /// supervisor's stdout is the run's report) and its stderr through a thread that keeps the
+    /// last line.
+    pub fn spawn_external(
+        role: Role,
+        command: &str,
+        env: &[(String, String)],
+    ) -> std::io::Result<Self> {
+        let mut cmd = Command::new("/bin/sh");
+        cmd.arg("-c")
+            .arg(format!("exec {command}"))
+            .envs(env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
+            .stdin(Stdio::null())
+            .stdout(Stdio::from(
+                std::os::fd::AsFd::as_fd(&std::io::stderr()).try_clone_to_owned()?,
+            ))
+            .stderr(Stdio::piped());
+        Self::start(role, cmd, Some(command.to_string()))
+    }
+
+    fn start(role: Role, mut cmd: Command, command: Option<String>) -> std::io::Result<Self> {
+        // Its own process group: a Ctrl-C at the terminal reaches the supervisor only, which
+        // then stops the children in order.
+        cmd.process_group(0);
         let parent = std::process::id() as libc::pid_t;
         // SAFETY: only async-signal-safe calls (prctl, getppid) between fork and exec.
         unsafe {
@@ -77,11 +167,33 @@ impl ChildProcess {
                 Ok(())
             });
         }
+        let mut child = cmd.spawn()?;
+        let stderr_tail = child.stderr.take().map(StderrTail::start);
         Ok(ChildProcess {
             role,
-            child: cmd.spawn()?,
+            child,
             status: None,
+            command,
+            stderr_tail,
         })
+    }
+
+    /// How messages name it: `puma-controller`, or the external command in backquotes.
+    pub fn label(&self) -> String {
+        match &self.command {
+            Some(c) => format!("`{c}`"),
+            None => self.role.name().to_string(),
+        }
+    }
+
+    /// For an external command that ended, the last line it wrote on stderr (e.g. a Python
+    /// traceback's `RuntimeError: ...`) as `"; its last line on stderr: ..."`; else empty.
+    pub fn stderr_note(&self) -> String {
+        self.stderr_tail
+            .as_ref()
+            .and_then(|t| t.last_line(Duration::from_millis(500)))
+            .map(|line| format!("; its last line on stderr: {line}"))
+            .unwrap_or_default()
     }
 
     /// Which process this is.
@@ -147,6 +259,24 @@ impl Drop for ChildProcess {
 /// The executable the children are started from: the supervisor's own.
 pub fn child_executable() -> std::io::Result<PathBuf> {
     std::env::current_exe()
+}
+
+/// The command a user types to start the external command `command` by hand for this run:
+/// the environment it needs, then the command.
+pub fn manual_external_command(command: &str, env: &[(String, String)]) -> String {
+    let mut parts: Vec<String> = env
+        .iter()
+        .filter(|(k, _)| k != "PUMA_PARENT_PID")
+        .map(|(k, v)| {
+            if v.contains(' ') {
+                format!("{k}='{v}'")
+            } else {
+                format!("{k}={v}")
+            }
+        })
+        .collect();
+    parts.push(command.to_string());
+    parts.join(" ")
 }
 
 /// The command a user types to start `role` by hand for this run.

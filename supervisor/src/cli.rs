@@ -139,7 +139,7 @@ pub struct RtArgs {
     #[arg(long)]
     pub wake_lead_us: Option<u64>,
     /// How plant and controller wait for their inputs in a realtime run (default: the
-    /// scenario's realtime.handoff): event or timed-poll.
+    /// scenario's realtime.handoff): event, event-semaphore or timed-poll.
     #[arg(long, value_parser = puma_runtime::child::parse_handoff, value_name = "MODE")]
     pub handoff: Option<puma_runtime::scenario::Handoff>,
 }
@@ -167,6 +167,9 @@ pub enum ControllerArg {
     Ansmc,
     /// Classical sliding-mode control (eq. 30).
     Smc,
+    /// A PD law on the joint errors, `[controller.pd] kp, kd` (the built-in twin of
+    /// `python/examples/pd.py`).
+    Pd,
 }
 
 impl From<ControllerArg> for ControllerChoice {
@@ -174,6 +177,7 @@ impl From<ControllerArg> for ControllerChoice {
         match c {
             ControllerArg::Ansmc => ControllerChoice::Ansmc,
             ControllerArg::Smc => ControllerChoice::Smc,
+            ControllerArg::Pd => ControllerChoice::Pd,
         }
     }
 }
@@ -235,6 +239,14 @@ pub struct RunArgs {
     /// Control law (default: the scenario's `controller.kind`).
     #[arg(long, value_enum)]
     pub controller: Option<ControllerArg>,
+    /// Run this command as the controller process instead of a built-in law, e.g.
+    /// "python3 python/examples/pd.py" (a controller written with the Python package
+    /// `puma_rt`; it finds the run through PUMA_* environment variables). Run by
+    /// `/bin/sh -c 'exec COMMAND'`, so the process is the command's own: one command (wrap a
+    /// compound one in `sh -c '...'`). realtime and lockstep only; the summary and the
+    /// recording say `controller: external` and the command.
+    #[arg(long, value_name = "COMMAND")]
+    pub controller_cmd: Option<String>,
     /// Serve every topic of the recording live over the Foxglove WebSocket protocol on ADDR
     /// (default 127.0.0.1:8765; port 0: any free port); in Foxglove: Open connection ->
     /// Foxglove WebSocket -> ws://ADDR.

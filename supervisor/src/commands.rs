@@ -12,6 +12,8 @@ use crate::stack::{self, ProcessMode, StackConfig, StopFlag};
 use crate::tally::RunTally;
 use crate::{inprocess, plots, scenarios};
 use anyhow::{Context, Result};
+use puma_runtime::faults::FaultSpec;
+use puma_runtime::messages::ControllerKind;
 use puma_runtime::rt::RtPlan;
 use puma_runtime::scenario::{ControllerChoice, Scenario};
 use puma_runtime::topology::Role;
@@ -71,6 +73,10 @@ pub struct SummaryFile {
     /// without `--live`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub live: Option<crate::live::LiveSummary>,
+    /// `--controller-cmd`: the command that ran as the controller (`controller` is then
+    /// `external`; absent otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controller_command: Option<String>,
 }
 
 /// The counters of a run still going.
@@ -125,6 +131,7 @@ fn running_file(
             voltages_lost: snap.voltages_lost,
         }),
         live: None,
+        controller_command: None,
     }
 }
 
@@ -340,7 +347,7 @@ pub fn execute(
     dir: &Path,
     stop: &StopFlag,
 ) -> Result<RunOutput> {
-    execute_with(prepared, controller, common, dir, stop, None)
+    execute_with(prepared, controller, common, dir, stop, None, None)
 }
 
 /// [`execute`], serving the recording live on `live` (`--live`; listening already, so a
@@ -352,8 +359,13 @@ pub fn execute_with(
     dir: &Path,
     stop: &StopFlag,
     mut live: Option<crate::live::LiveServer>,
+    external: Option<&str>,
 ) -> Result<RunOutput> {
     let scenario = &prepared.scenario;
+    let kind = match external {
+        Some(_) => ControllerKind::External,
+        None => controller.kind(),
+    };
     let schedule = &prepared.schedule;
     let mut warnings = prepared.warnings.clone();
     // The scenario's text goes into the run folder first: the children read this copy.
@@ -372,7 +384,7 @@ pub fn execute_with(
             puma_runtime::ipc_root::root_candidate().display()
         );
     }
-    let info = log_info(scenario, controller, common, &run_id);
+    let info = log_info(scenario, kind, external, common, &run_id);
     // The live server's threads start here: before any RT policy is raised (they inherit it),
     // off the control path, fed by the recorder.
     let mut tap = live.as_mut().map(|l| {
@@ -460,7 +472,7 @@ pub fn execute_with(
                     ProcessMode::Lockstep
                 },
                 controller,
-                rt: rt_plan(scenario, common),
+                rt: rt_plan(scenario, common, external.is_some()),
                 scenario_file: std::fs::canonicalize(&scenario_file)
                     .unwrap_or(scenario_file.clone()),
                 attach: common.attach.map(|a| match a {
@@ -484,6 +496,7 @@ pub fn execute_with(
                 progress: None,
                 keep_record: false,
                 snapshot: Some(snapshot.clone()),
+                external: external.map(str::to_string),
             };
             let mut cfg = cfg;
             let expected_s = match cfg.mode {
@@ -492,7 +505,7 @@ pub fn execute_with(
             };
             let progress = Progress::start(expected_s, scenario.ticks());
             cfg.progress = progress.as_ref().map(|p| p.tick.clone());
-            let meta = RunMeta::of(scenario, controller.kind(), common.mode.name());
+            let meta = RunMeta::of(scenario, kind, common.mode.name());
             let running = RunningSummary::start(
                 summary_file.clone(),
                 meta,
@@ -638,6 +651,7 @@ pub fn execute_with(
         recording,
         running: None,
         live,
+        controller_command: external.map(str::to_string),
     };
     let json = serde_json::to_vec_pretty(&file)?;
     let summary_written = write_or_print(&summary_file, &json);
@@ -690,7 +704,8 @@ fn outcome_text(o: &Outcome) -> String {
 /// The `run` metadata of the recording.
 fn log_info(
     scenario: &Scenario,
-    controller: ControllerChoice,
+    controller: ControllerKind,
+    external: Option<&str>,
     common: &CommonArgs,
     run_id: &str,
 ) -> LogInfo {
@@ -703,7 +718,10 @@ fn log_info(
     put("scenario_file", scenario.path.display().to_string());
     put("scenario_toml", scenario.source.clone());
     put("effective_config", scenario.effective_toml());
-    put("controller", controller.kind().name().to_string());
+    put("controller", controller.name().to_string());
+    if let Some(c) = external {
+        put("controller_command", c.to_string());
+    }
     put("mode", common.mode.name().to_string());
     put("dt_s", format!("{}", scenario.dt_s));
     put("seed", scenario.seed.to_string());
@@ -734,7 +752,7 @@ fn log_info(
     put("cpuidle_driver", machine.cpuidle_driver.clone());
     put("started_utc", crate::output::utc_stamp());
     if common.mode != Mode::Inprocess {
-        let plan = rt_plan(scenario, common);
+        let plan = rt_plan(scenario, common, external.is_some());
         put("handoff", plan.handoff.name().to_string());
         put(
             "rt_requested",
@@ -749,15 +767,19 @@ fn log_info(
     LogInfo {
         metadata: m,
         dt_s: scenario.dt_s,
-        controller: controller.kind(),
+        controller,
         wall_offset_ns: mcap_log::wall_offset_ns(),
     }
 }
 
 /// The RT knobs of a process run: the scenario's in realtime; in lock-step (no deadline) no
 /// SCHED_FIFO and off the control core unless the command line asks ([`RtPlan::without_deadline`]).
-fn rt_plan(scenario: &Scenario, common: &CommonArgs) -> RtPlan {
-    let o = common.rt.overrides();
+/// With an external controller the hand-off is `event`, the one its iceoryx2 bindings speak.
+fn rt_plan(scenario: &Scenario, common: &CommonArgs, external: bool) -> RtPlan {
+    let mut o = common.rt.overrides();
+    if external {
+        o.handoff = Some(puma_runtime::scenario::Handoff::Event);
+    }
     if common.mode == Mode::Lockstep {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         RtPlan::without_deadline(scenario, &o, cores)
@@ -797,6 +819,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         .controller
         .map(ControllerChoice::from)
         .unwrap_or(scenario.controller.kind);
+    let external = external_controller(args, &prepared)?;
     // --live: checked and listening before anything is written (a port in use is bad input).
     let live = crate::live::options(args.live.as_deref(), args.live_rate_hz, args.common.mode)?
         .map(|o| crate::live::LiveServer::bind(&o))
@@ -804,12 +827,20 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     if let Some(l) = &live {
         eprintln!("{}", l.announce());
     }
-    let dir = run_dir(
-        args.common.out.as_deref(),
-        &scenario.name,
-        controller.kind().name(),
+    let kind = match external {
+        Some(_) => ControllerKind::External,
+        None => controller.kind(),
+    };
+    let dir = run_dir(args.common.out.as_deref(), &scenario.name, kind.name())?;
+    let out = execute_with(
+        &prepared,
+        controller,
+        &args.common,
+        &dir,
+        &stop,
+        live,
+        external.as_deref(),
     )?;
-    let out = execute_with(&prepared, controller, &args.common, &dir, &stop, live)?;
     print_run(&out, scenario.dt_s);
     if let Some(l) = &out.file.live {
         println!("{}", l.line());
@@ -824,6 +855,67 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         eprintln!("{line}");
     }
     Ok(out.exit_code())
+}
+
+/// `--controller-cmd`, checked: a command, in a process mode, with no fault the built-in
+/// controller would have to apply; says so when another hand-off was configured.
+fn external_controller(args: &RunArgs, prepared: &Prepared) -> Result<Option<String>> {
+    let Some(cmd) = &args.controller_cmd else {
+        return Ok(None);
+    };
+    let cmd = cmd.trim();
+    if cmd.is_empty() {
+        return Err(BadInput(
+            "--controller-cmd: empty; accepted: a shell command that starts a controller, \
+             e.g. \"python3 python/examples/pd.py\""
+                .into(),
+        )
+        .into());
+    }
+    if args.controller.is_some() {
+        return Err(BadInput(
+            "--controller and --controller-cmd: give one; --controller-cmd runs that command \
+             as the controller instead of a built-in law"
+                .into(),
+        )
+        .into());
+    }
+    if args.common.mode == Mode::Inprocess {
+        return Err(BadInput(
+            "--controller-cmd needs the controller to be a process; accepted with --mode \
+             realtime or --mode lockstep"
+                .into(),
+        )
+        .into());
+    }
+    if let Some(f) = prepared.schedule.faults.iter().find(|f| {
+        matches!(
+            f.spec,
+            FaultSpec::ControllerStall { .. }
+                | FaultSpec::VoltageDelay { .. }
+                | FaultSpec::VoltageDrop { .. }
+                | FaultSpec::VoltageCorrupt { .. }
+        )
+    }) {
+        return Err(BadInput(format!(
+            "{}: {} acts inside the built-in controller, which --controller-cmd replaces; \
+             accepted with an external controller: the plant's faults, disturbances and \
+             controller-kill",
+            f.origin,
+            f.spec.kind()
+        ))
+        .into());
+    }
+    let s = &prepared.scenario;
+    let configured = args.common.rt.handoff.unwrap_or(s.realtime.handoff);
+    if args.common.mode == Mode::Realtime && configured != puma_runtime::scenario::Handoff::Event {
+        eprintln!(
+            "note: an external controller speaks iceoryx2's default events (its bindings' ipc \
+             service): this run uses the hand-off event instead of {}",
+            configured.name()
+        );
+    }
+    Ok(Some(cmd.to_string()))
 }
 
 /// `compare.json`: both summaries and the ratios SMC / ANSMC; with an ANSMC variant, its
@@ -1989,7 +2081,7 @@ fn record_failures(
             connect_timeout: None,
             verbose: false,
         };
-        let info = log_info(&scenario, spec.controller, &common, "sweep");
+        let info = log_info(&scenario, spec.controller.kind(), None, &common, "sweep");
         let meta = RunMeta::of(&scenario, spec.controller.kind(), "inprocess");
         let path = d.join("run.mcap");
         let mut w = mcap_log::RecordWriter::create(&path, &info, &meta, &schedule.log)

@@ -392,12 +392,9 @@ struct VoltageIn {
     compute_us: f64,
 }
 
+/// The kind a recording names (recordings older than the names' list were ANSMC or SMC).
 fn controller_kind(name: &str) -> ControllerKind {
-    if name == "smc" {
-        ControllerKind::Smc
-    } else {
-        ControllerKind::Ansmc
-    }
+    ControllerKind::from_name(name).unwrap_or(ControllerKind::Ansmc)
 }
 
 impl VoltageIn {
@@ -847,10 +844,7 @@ pub fn load_run(path: &Path) -> Result<LoadedRun, ReadError> {
         detail: "bad dt_s in the `run` metadata".into(),
     })?;
     let dt_ns = (dt_s * 1e9).round() as u64;
-    let controller = match get("controller")?.as_str() {
-        "smc" => ControllerKind::Smc,
-        _ => ControllerKind::Ansmc,
-    };
+    let controller = controller_kind(&get("controller")?);
     let meta = RunMeta {
         scenario: get("scenario")?,
         controller,
@@ -913,11 +907,7 @@ pub fn load_run(path: &Path) -> Result<LoadedRun, ReadError> {
                         .enumerate()
                         .fold(0, |a, (i, s)| if *s { a | (1 << i) } else { a });
                 if c.voltage_received {
-                    let kind = if c.controller == "smc" {
-                        ControllerKind::Smc
-                    } else {
-                        ControllerKind::Ansmc
-                    };
+                    let kind = controller_kind(&c.controller);
                     let mut v = Voltage::zeroed(seq, kind);
                     v.v = c.v_cmd.map(|x| x.unwrap_or(f64::NAN));
                     v.sigma = c.sigma;

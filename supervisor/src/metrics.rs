@@ -126,7 +126,8 @@ impl RunSummary {
             s,
             "{} · {} · {} · {} ticks of {} ms ({:.3} s)",
             self.scenario,
-            self.controller.to_uppercase(),
+            puma_runtime::messages::ControllerKind::from_name(&self.controller)
+                .map_or_else(|| self.controller.to_uppercase(), |k| k.label().to_string()),
             self.mode,
             self.ticks,
             self.dt_s * 1e3,

@@ -1203,7 +1203,7 @@ fn diff_strip(
 
 /// Upper-case name of a control law, for titles and legends.
 fn controller_label(kind: ControllerKind) -> String {
-    kind.name().to_uppercase()
+    kind.label().to_string()
 }
 
 /// A run of a comparison with its legend label and style.

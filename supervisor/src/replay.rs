@@ -161,13 +161,19 @@ pub fn load(
     }
     let schedule = Schedule::build(&scenario, &injected);
     let recorded_controller = match get("controller")?.as_str() {
-        "smc" => ControllerChoice::Smc,
-        "ansmc" => ControllerChoice::Ansmc,
-        other => {
-            return Err(refuse(format!(
-                "its controller {other:?} is none this build knows; accepted: ansmc, smc"
-            )))
+        "external" => {
+            return Err(refuse(
+                "its controller ran outside puma-rt (--controller-cmd): there is no built-in \
+                 law to re-simulate it with"
+                    .to_string(),
+            ))
         }
+        other => ControllerChoice::from_name(other).ok_or_else(|| {
+            refuse(format!(
+                "its controller {other:?} is none this build knows; accepted: {}",
+                ControllerChoice::NAMES
+            ))
+        })?,
     };
     let recorded_build = meta
         .get("build_id")

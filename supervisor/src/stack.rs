@@ -17,26 +17,26 @@
 //! the next release, confirmed by iceoryx2's dead-node scan, and ends the run in a safe stop.
 
 use crate::accounting::{Accountant, Event};
-use crate::children::{child_executable, describe, manual_command, ChildProcess};
+use crate::children::{
+    child_executable, describe, manual_command, manual_external_command, ChildProcess,
+};
 use crate::faults::Schedule;
 use crate::mcap_log::{Level, LogRecord, LogSender};
 use crate::outcome::{Outcome, Pids, PlantAtStop, RtByProcess};
 use crate::record::RunMeta;
 use crate::tally::RunTally;
 use crate::tick::make_tick;
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
 use puma_runtime::child::ChildArgs;
 use puma_runtime::clock::{monotonic_ns, sleep_until_ns};
 use puma_runtime::faults::FaultSpec;
 use puma_runtime::messages::{
-    State, Tick, TickMode, STATE_FLAG_BRAKED, STATE_FLAG_FAULT, TICK_FLAG_LOCKSTEP,
+    ControllerKind, State, Tick, TickMode, STATE_FLAG_BRAKED, STATE_FLAG_FAULT, TICK_FLAG_LOCKSTEP,
 };
 use puma_runtime::rt::{self, RtGranted, RtPlan, RtRequest, ThreadSched};
 use puma_runtime::scenario::{ControllerChoice, Scenario};
 use puma_runtime::topology::{
-    drain, quiet_iceoryx_logs, scan_dead_nodes, Ipc, Pub, Role, Sub, Topology, TopologyError, Wake,
-    MAX_BUFFER,
+    drain, quiet_iceoryx_logs, scan_dead_nodes, Pub, Role, Sub, Topology, TopologyError, Trigger,
+    Wake, WakeListener, WakeNotifier, MAX_BUFFER,
 };
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -92,6 +92,21 @@ pub struct StackConfig {
     pub keep_record: bool,
     /// Where the loop leaves the run's numbers when asked (the summary written during a run).
     pub snapshot: Option<Arc<crate::tally::SnapshotSlot>>,
+    /// Run this command as the controller process instead of the built-in one
+    /// (`--controller-cmd`; e.g. a Python controller with the `puma_rt` package). It joins the
+    /// run through the environment of [`puma_runtime::child::external_env`]; `controller` is
+    /// then ignored.
+    pub external: Option<String>,
+}
+
+impl StackConfig {
+    /// The controller that runs: [`ControllerKind::External`] with an external command.
+    pub fn controller_kind(&self) -> ControllerKind {
+        match self.external {
+            Some(_) => ControllerKind::External,
+            None => self.controller.kind(),
+        }
+    }
 }
 
 /// The result of a process run.
@@ -178,9 +193,11 @@ struct Ports {
     ticks: Pub<Tick>,
     states: Sub<State>,
     voltages: Sub<puma_runtime::messages::Voltage>,
-    wake_plant: Notifier<Ipc>,
-    wake_controller: Notifier<Ipc>,
-    listener: Listener<Ipc>,
+    wake_plant: WakeNotifier,
+    wake_controller: WakeNotifier,
+    listener: WakeListener,
+    /// What the wake-up events are made on (after the ports: they drop first).
+    _trigger: Trigger,
 }
 
 impl Ports {
@@ -289,16 +306,23 @@ fn run_here(
     let disturbance_pub = Topology::publisher(&disturbance_svc)?;
     let plant_fault_pub = Topology::publisher(&plant_fault_svc)?;
     let controller_fault_pub = Topology::publisher(&controller_fault_svc)?;
-    let plant_wake = topo.wake(&node, Wake::Plant)?;
-    let controller_wake = topo.wake(&node, Wake::Controller)?;
-    let supervisor_wake = topo.wake(&node, Wake::Supervisor)?;
+    // Lock-step has no clock: nothing is due, the event wait. An external controller waits on
+    // the events of iceoryx2's default `ipc` service (what its bindings speak), so the run
+    // does too (the command line says so before it starts).
+    let handoff = if cfg.mode == ProcessMode::Lockstep || cfg.external.is_some() {
+        puma_runtime::scenario::Handoff::Event
+    } else {
+        cfg.rt.handoff
+    };
+    let trigger = topo.trigger(Role::Supervisor, handoff)?;
     let ports = Ports {
         ticks: Topology::publisher(&tick_svc)?,
         states: Topology::subscriber(&state_svc, MAX_BUFFER)?,
         voltages: Topology::subscriber(&voltage_svc, MAX_BUFFER)?,
-        wake_plant: plant_wake.notifier_builder().create().map_err(ipc)?,
-        wake_controller: controller_wake.notifier_builder().create().map_err(ipc)?,
-        listener: supervisor_wake.listener_builder().create().map_err(ipc)?,
+        wake_plant: topo.wake_notifier(&node, &trigger, Wake::Plant)?,
+        wake_controller: topo.wake_notifier(&node, &trigger, Wake::Controller)?,
+        listener: topo.wake_listener(&node, &trigger, Wake::Supervisor)?,
+        _trigger: trigger,
     };
 
     // Children first (they must not inherit the supervisor's RT policy), then its own knobs.
@@ -309,16 +333,12 @@ fn run_here(
             source,
         })?,
     };
-    // Lock-step has no clock: nothing is due, the event wait.
-    let handoff = if cfg.mode == ProcessMode::Lockstep {
-        puma_runtime::scenario::Handoff::Event
-    } else {
-        cfg.rt.handoff
-    };
+    let external = |role: Role| cfg.external.as_deref().filter(|_| role == Role::Controller);
     let child_args = |role: Role, req: &RtRequest| ChildArgs {
         run_id: run_id.clone(),
         scenario: cfg.scenario_file.clone(),
-        controller: (role == Role::Controller).then(|| cfg.controller.kind().name().to_string()),
+        controller: (role == Role::Controller && cfg.external.is_none())
+            .then(|| cfg.controller.kind().name().to_string()),
         fifo_priority: req.fifo_priority,
         core: req.core,
         mlockall: req.mlockall,
@@ -350,15 +370,26 @@ fn run_here(
         (Role::Controller, &cfg.rt.controller),
     ] {
         let args = child_args(role, req);
+        let env = match external(role) {
+            Some(_) => puma_runtime::child::external_env(&args, role)?,
+            None => Vec::new(),
+        };
         if cfg.attach == Some(role) {
+            let command = match external(role) {
+                Some(c) => manual_external_command(c, &env),
+                None => manual_command(role, &args),
+            };
             eprintln!(
-                "waiting for {} to be started by hand (run id {run_id}):\n  {}",
+                "waiting for {} to be started by hand (run id {run_id}):\n  {command}",
                 role.name(),
-                manual_command(role, &args)
             );
             continue;
         }
-        let child = ChildProcess::spawn(role, &exe, &args).map_err(|source| StackError::Spawn {
+        let child = match external(role) {
+            Some(c) => ChildProcess::spawn_external(role, c, &env),
+            None => ChildProcess::spawn(role, &exe, &args),
+        }
+        .map_err(|source| StackError::Spawn {
             role: role.name(),
             source,
         })?;
@@ -387,7 +418,7 @@ fn run_here(
         ProcessMode::Realtime => puma_runtime::clock::dt_ns(scenario.dt_s),
         ProcessMode::Lockstep => 0,
     };
-    let meta = RunMeta::of(scenario, cfg.controller.kind(), cfg.mode.name());
+    let meta = RunMeta::of(scenario, cfg.controller_kind(), cfg.mode.name());
     let mut tally = RunTally::new(meta, model, schedule);
     if cfg.keep_record {
         tally = tally.keeping_record(ticks_scheduled as usize);
@@ -445,10 +476,11 @@ fn run_here(
         for c in children.iter_mut() {
             if let Some(s) = c.poll() {
                 return Err(StackError::Startup(format!(
-                    "{} (pid {}) {} before it connected",
-                    c.role().name(),
+                    "{} (pid {}) {} before it connected{}",
+                    c.label(),
                     c.pid(),
-                    describe(&s)
+                    describe(&s),
+                    c.stderr_note()
                 )));
             }
         }
@@ -456,11 +488,15 @@ fn run_here(
             return Err(StackError::Startup(format!("interrupted by signal {sig}")));
         }
         if start.elapsed() > connect_timeout {
+            let controller = match &cfg.external {
+                Some(c) => format!("the controller `{c}`"),
+                None => "the controller".to_string(),
+            };
             let missing = match (acc.has_state(0), acc.has_voltage(0, 0), acked(&latest)) {
-                (false, _, _) => "the plant never answered the hello tick",
-                (true, false, _) => "the controller never answered the first state",
-                (true, true, false) => "the plant never acknowledged the fault schedule",
-                _ => "the controller never acknowledged the fault schedule",
+                (false, _, _) => "the plant never answered the hello tick".to_string(),
+                (true, false, _) => format!("{controller} never answered the first state"),
+                (true, true, false) => "the plant never acknowledged the fault schedule".into(),
+                _ => format!("{controller} never acknowledged the fault schedule"),
             };
             return Err(StackError::Startup(format!(
                 "{missing} within {:.1} s",
@@ -497,7 +533,10 @@ fn run_here(
         text: format!(
             "run start: {} with {} ({}), run id {run_id}, supervisor pid {}, plant pid {}, controller pid {}",
             scenario.name,
-            cfg.controller.kind().name(),
+            match &cfg.external {
+                Some(c) => format!("the external controller `{c}`"),
+                None => cfg.controller.kind().name().to_string(),
+            },
             cfg.mode.name(),
             pids.supervisor,
             pids.plant,
@@ -744,15 +783,16 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
                 return Some((
                     c.role(),
                     format!(
-                        "{what} {} (pid {}) {}{by_us}{}",
-                        c.role().name(),
+                        "{what} {} (pid {}) {}{by_us}{}{}",
+                        c.label(),
                         c.pid(),
                         describe(&status),
                         if confirmed {
                             "; iceoryx2 reports its node dead"
                         } else {
                             ""
-                        }
+                        },
+                        c.stderr_note()
                     ),
                 ));
             }
@@ -996,11 +1036,7 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
             }
             let mut silent = 0u32;
             loop {
-                let woke = self
-                    .ports
-                    .listener
-                    .timed_wait(|_| {}, watchdog)
-                    .map_err(ipc)?;
+                let woke = self.ports.listener.timed_wait(watchdog).map_err(ipc)?;
                 self.ports
                     .drain(&mut self.acc, &mut self.latest, self.log)?;
                 if self.acc.has_answer(k) && self.acc.has_state(k) {
@@ -1138,10 +1174,11 @@ impl<F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, F> {
                 tick: final_seq,
                 level: Level::Info,
                 text: format!(
-                    "{} (pid {}) {}",
-                    c.role().name(),
+                    "{} (pid {}) {}{}",
+                    c.label(),
                     c.pid(),
-                    describe(&status)
+                    describe(&status),
+                    c.stderr_note()
                 ),
                 flush: false,
             });

@@ -50,7 +50,50 @@ fn a_timed_poll_run_says_so_polls_and_replays_identically() {
 }
 
 #[test]
-fn a_default_run_waits_on_events_says_so_and_does_not_poll() {
+fn an_event_semaphore_run_says_so_accounts_every_tick_and_replays_identically() {
+    let _g = serial();
+    let dir = tmp("handoff", "event-semaphore");
+    let (code, stdout, stderr) = supervisor(&[
+        "run",
+        "joint-uncertain",
+        "--handoff",
+        "event-semaphore",
+        "--duration",
+        "2",
+        "--no-plots",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    // A host stall may end a realtime run in a safe stop (exit 1); the accounting holds anyway.
+    assert!(code == 0 || code == 1, "{stdout}\n{stderr}");
+    let s = summary(&dir);
+    let t = &s["timing"];
+    assert_eq!(t["handoff"], "event-semaphore", "{t}");
+    // Waits on a semaphore, polls nothing.
+    assert_eq!(t["poll_us_per_tick"]["plant"].as_f64(), Some(0.0), "{t}");
+    let released = t["ticks_released"].as_u64().unwrap();
+    assert!(released > 0, "{t}");
+    assert_eq!(
+        t["voltages_received"].as_u64().unwrap() + t["deadline_misses"].as_u64().unwrap(),
+        released,
+        "{t}"
+    );
+    let mcap = dir.join("run.mcap");
+    let meta = run_metadata(&mcap);
+    assert_eq!(
+        meta.get("handoff").map(String::as_str),
+        Some("event-semaphore")
+    );
+    if code == 0 {
+        assert_eq!(s["status"], "completed", "{s}");
+        let (rc, so, se) = supervisor(&["replay", mcap.to_str().unwrap(), "--no-plots"]);
+        assert_eq!(rc, 0, "replay of an event-semaphore recording: {so}\n{se}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_default_run_waits_on_semaphore_events_says_so_and_does_not_poll() {
     let _g = serial();
     let dir = tmp("handoff", "event");
     // The default.
@@ -65,7 +108,7 @@ fn a_default_run_waits_on_events_says_so_and_does_not_poll() {
     ]);
     assert!(code == 0 || code == 1, "{stdout}\n{stderr}");
     let t = &summary(&dir)["timing"];
-    assert_eq!(t["handoff"], "event", "{t}");
+    assert_eq!(t["handoff"], "event-semaphore", "{t}");
     assert_eq!(t["poll_us_per_tick"]["plant"].as_f64(), Some(0.0), "{t}");
     assert_eq!(
         t["poll_us_per_tick"]["controller"].as_f64(),

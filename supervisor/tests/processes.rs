@@ -50,6 +50,7 @@ fn config(s: &Scenario, mode: ProcessMode, controller: ControllerChoice) -> Stac
         progress: None,
         keep_record: true,
         snapshot: None,
+        external: None,
     }
 }
 

@@ -50,7 +50,7 @@ pub struct ChildArgs {
     /// How long to keep trying to open the run's services, ms.
     #[arg(long, default_value_t = 10_000)]
     pub connect_timeout_ms: u64,
-    /// How the process waits for its input (event, timed-poll); the
+    /// How the process waits for its input (event, event-semaphore, timed-poll); the
     /// supervisor passes its run's. `timed-poll` takes its lead and window from the scenario.
     #[arg(long, value_parser = parse_handoff, default_value = "event")]
     pub handoff: Handoff,
@@ -111,6 +111,45 @@ impl ChildArgs {
         }
         a
     }
+}
+
+/// The environment of an external process that joins the run as `role` (`--controller-cmd`,
+/// e.g. a controller written in Python with the `puma_rt` package): what [`ChildArgs`] says,
+/// plus where the run's iceoryx2 resources are, so that a process that shares none of this
+/// code needs nothing else. The names are a contract with `python/puma_rt`.
+pub fn external_env(
+    args: &ChildArgs,
+    role: crate::topology::Role,
+) -> Result<Vec<(String, String)>, crate::topology::TopologyError> {
+    let topo = crate::topology::Topology::new(&args.run_id);
+    let root = crate::ipc_root::user_root()?;
+    let mut env = vec![
+        ("PUMA_RUN_ID", args.run_id.clone()),
+        ("PUMA_SCENARIO", args.scenario.display().to_string()),
+        ("PUMA_IPC_ROOT", root.display().to_string()),
+        ("PUMA_IPC_PREFIX", crate::topology::user_prefix_text()?),
+        ("PUMA_SERVICE_PREFIX", topo.service_prefix()),
+        ("PUMA_NODE_NAME", topo.node_name(role)),
+        (
+            "PUMA_CONNECT_TIMEOUT_MS",
+            args.connect_timeout_ms.to_string(),
+        ),
+        ("PUMA_WATCHDOG_MS", args.watchdog_ms.to_string()),
+        ("PUMA_HANDOFF", args.handoff.name().to_string()),
+    ];
+    if let Some(p) = args.parent_pid {
+        env.push(("PUMA_PARENT_PID", p.to_string()));
+    }
+    if let Some(c) = args.core {
+        env.push(("PUMA_CORE", c.to_string()));
+    }
+    if let Some(p) = args.fifo_priority {
+        env.push(("PUMA_FIFO_PRIORITY", p.to_string()));
+    }
+    if args.mlockall {
+        env.push(("PUMA_MLOCKALL", "1".to_string()));
+    }
+    Ok(env.into_iter().map(|(k, v)| (k.to_string(), v)).collect())
 }
 
 /// Name the calling process/thread (what `ps` and `top` show).

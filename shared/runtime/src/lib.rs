@@ -22,6 +22,7 @@ pub mod messages;
 pub mod node;
 pub mod rt;
 pub mod scenario;
+pub mod semaphore_service;
 pub mod stats;
 pub mod system;
 pub mod topology;

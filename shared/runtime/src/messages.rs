@@ -210,6 +210,11 @@ pub enum ControllerKind {
     Ansmc = 0,
     /// Classical sliding-mode control (eq. 30).
     Smc = 1,
+    /// A proportional-derivative law on the joint errors (a reference for external
+    /// controllers: `python/examples/pd.py` is the same law in Python).
+    Pd = 2,
+    /// A controller process that is not this project's (`--controller-cmd`, e.g. Python).
+    External = 3,
 }
 
 impl ControllerKind {
@@ -218,6 +223,8 @@ impl ControllerKind {
         match v {
             0 => Some(ControllerKind::Ansmc),
             1 => Some(ControllerKind::Smc),
+            2 => Some(ControllerKind::Pd),
+            3 => Some(ControllerKind::External),
             _ => None,
         }
     }
@@ -227,7 +234,32 @@ impl ControllerKind {
         match self {
             ControllerKind::Ansmc => "ansmc",
             ControllerKind::Smc => "smc",
+            ControllerKind::Pd => "pd",
+            ControllerKind::External => "external",
         }
+    }
+
+    /// How titles, legends and tables name it: `ANSMC`, `SMC`, `PD`, `external`.
+    pub fn label(self) -> &'static str {
+        match self {
+            ControllerKind::Ansmc => "ANSMC",
+            ControllerKind::Smc => "SMC",
+            ControllerKind::Pd => "PD",
+            ControllerKind::External => "external",
+        }
+    }
+
+    /// Every kind, in wire order.
+    pub const ALL: [ControllerKind; 4] = [
+        ControllerKind::Ansmc,
+        ControllerKind::Smc,
+        ControllerKind::Pd,
+        ControllerKind::External,
+    ];
+
+    /// The kind named `name` ([`ControllerKind::name`]).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
     }
 }
 

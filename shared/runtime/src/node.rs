@@ -14,10 +14,11 @@ use crate::child::{parent_pid, set_process_name, ChildArgs, Watchdog};
 use crate::clock::{monotonic_ns, sleep_until_ns};
 use crate::rt::{self, RtGranted};
 use crate::scenario::{Handoff, Scenario, ScenarioError};
-use crate::topology::{quiet_iceoryx_logs, retry, Ipc, Pub, Role, Topology, TopologyError, Wake};
+use crate::topology::{
+    quiet_iceoryx_logs, retry, Ipc, Pub, Role, Topology, TopologyError, Trigger, Wake,
+    WakeListener, WakeNotifier,
+};
 use iceoryx2::node::Node;
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::ZeroCopySend;
 use std::time::Duration;
 
@@ -205,18 +206,20 @@ pub fn has_samples<T: core::fmt::Debug + ZeroCopySend + 'static>(
     sub.has_samples().unwrap_or(false)
 }
 
-/// The ports of a running node.
+/// The ports of a running node (fields drop in order: the ports before their trigger's node).
 struct Ports<N: ReactiveNode> {
     inputs: N::Inputs,
     output: Pub<N::Output>,
-    listener: Listener<Ipc>,
-    wake_peer: Notifier<Ipc>,
-    wake_supervisor: Notifier<Ipc>,
+    listener: WakeListener,
+    wake_peer: WakeNotifier,
+    wake_supervisor: WakeNotifier,
+    _trigger: Trigger,
 }
 
 fn open_ports<N: ReactiveNode>(
     topo: &Topology,
     node: &Node<Ipc>,
+    handoff: Handoff,
     timeout: Duration,
 ) -> Result<Ports<N>, TopologyError> {
     let inputs = N::open_inputs(topo, node, timeout)?;
@@ -226,24 +229,19 @@ fn open_ports<N: ReactiveNode>(
         Role::Controller => Wake::Controller,
         _ => Wake::Supervisor,
     };
-    let listener = retry(timeout, || topo.wake(node, own))?
-        .listener_builder()
-        .create()
-        .map_err(TopologyError::iceoryx("creating the wake-up listener"))?;
-    let notifier = |who: Wake| -> Result<Notifier<Ipc>, TopologyError> {
-        retry(timeout, || topo.wake(node, who))?
-            .notifier_builder()
-            .create()
-            .map_err(TopologyError::iceoryx("creating a wake-up notifier"))
-    };
-    let wake_peer = notifier(N::PEER)?;
-    let wake_supervisor = notifier(Wake::Supervisor)?;
+    let trigger = topo.trigger(N::ROLE, handoff)?;
+    let listener = retry(timeout, || topo.wake_listener(node, &trigger, own))?;
+    let wake_peer = retry(timeout, || topo.wake_notifier(node, &trigger, N::PEER))?;
+    let wake_supervisor = retry(timeout, || {
+        topo.wake_notifier(node, &trigger, Wake::Supervisor)
+    })?;
     Ok(Ports {
         inputs,
         output,
         listener,
         wake_peer,
         wake_supervisor,
+        _trigger: trigger,
     })
 }
 
@@ -270,7 +268,7 @@ pub fn run<N: ReactiveNode>(
     let topo = Topology::new(&args.run_id).joining();
     let timeout = Duration::from_millis(args.connect_timeout_ms);
     let node = topo.node(N::ROLE)?;
-    let ports = open_ports::<N>(&topo, &node, timeout)?;
+    let ports = open_ports::<N>(&topo, &node, args.handoff, timeout)?;
 
     let (mut granted, _pm_qos, mut warnings) = rt::apply(&args.rt(), who);
     if args.mlockall {
@@ -338,8 +336,7 @@ fn wait_event<N: ReactiveNode>(
     n: &N,
 ) -> Result<(), iceoryx2::port::listener::ListenerWaitError> {
     loop {
-        if ports.listener.timed_wait(|_| {}, LOST_WAKEUP_CHECK)? > 0 || n.input_ready(&ports.inputs)
-        {
+        if ports.listener.wait(LOST_WAKEUP_CHECK)? > 0 || n.input_ready(&ports.inputs) {
             return Ok(());
         }
     }
@@ -369,7 +366,7 @@ fn wait_polled<N: ReactiveNode>(
         if monotonic_ns() < start && !n.input_ready(&ports.inputs) {
             // The notifications of inputs already taken by polling are stale: drop them before
             // sleeping, off the path of any input (a full socket would refuse the peers').
-            let _ = ports.listener.try_wait(|_| {});
+            let _ = ports.listener.try_wait();
             sleep_until_ns(start);
         }
         let from = monotonic_ns();
@@ -390,7 +387,7 @@ fn wait_polled<N: ReactiveNode>(
     // Nothing due, or the poll ran out: the event wait, as in the event modes (only an input
     // ends it here).
     loop {
-        ports.listener.timed_wait(|_| {}, LOST_WAKEUP_CHECK)?;
+        ports.listener.wait(LOST_WAKEUP_CHECK)?;
         if n.input_ready(&ports.inputs) {
             return Ok(());
         }

@@ -460,6 +460,36 @@ impl Default for SmcGains {
     }
 }
 
+/// PD gains (`[controller.pd]`): `v = kp (q_d - q) + kd (qd_d - qd)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PdGains {
+    /// Proportional gain, V/rad.
+    #[serde(default = "pd_kp")]
+    pub kp: JointGains,
+    /// Derivative gain, V/(rad/s).
+    #[serde(default = "pd_kd")]
+    pub kd: JointGains,
+}
+
+fn pd_kp() -> JointGains {
+    JointGains([300.0, 300.0, 300.0, 100.0, 100.0, 100.0])
+}
+fn pd_kd() -> JointGains {
+    JointGains([15.0, 15.0, 15.0, 3.0, 3.0, 3.0])
+}
+
+impl Default for PdGains {
+    /// kp = [300, 300, 300, 100, 100, 100] V/rad, kd = [15, 15, 15, 3, 3, 3] V/(rad/s) (the same
+    /// as `puma_rt.pd_defaults` of the Python package).
+    fn default() -> Self {
+        PdGains {
+            kp: pd_kp(),
+            kd: pd_kd(),
+        }
+    }
+}
+
 /// The controller section.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
@@ -473,6 +503,9 @@ pub struct ControllerSpec {
     /// SMC gains.
     #[serde(default)]
     pub smc: SmcGains,
+    /// PD gains.
+    #[serde(default)]
+    pub pd: PdGains,
 }
 
 /// A control law, as named in files and on the command line.
@@ -484,15 +517,32 @@ pub enum ControllerChoice {
     Ansmc,
     /// Classical sliding-mode control.
     Smc,
+    /// A PD law on the joint errors (`[controller.pd]`).
+    Pd,
 }
 
 impl ControllerChoice {
+    /// Every built-in law.
+    pub const ALL: [ControllerChoice; 3] = [
+        ControllerChoice::Ansmc,
+        ControllerChoice::Smc,
+        ControllerChoice::Pd,
+    ];
+    /// The names accepted, for error messages.
+    pub const NAMES: &'static str = "ansmc, smc, pd";
+
     /// The wire kind.
     pub fn kind(self) -> ControllerKind {
         match self {
             ControllerChoice::Ansmc => ControllerKind::Ansmc,
             ControllerChoice::Smc => ControllerKind::Smc,
+            ControllerChoice::Pd => ControllerKind::Pd,
         }
+    }
+
+    /// The law named `name` (`ansmc`, `smc`, `pd`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| c.kind().name() == name)
     }
 }
 
@@ -585,26 +635,37 @@ fn d_poll_window() -> u64 {
 #[serde(rename_all = "kebab-case")]
 pub enum Handoff {
     /// Block on the process's iceoryx2 wake-up event (iceoryx2's default trigger, a Unix
-    /// datagram socket). The default: `timed-poll` measures better, but takes both cores of a
-    /// 2-vCPU machine, leaving none for a lock-step run beside it (README, "Hand-off modes").
-    #[default]
+    /// datagram socket): what lock-step runs and runs with an external controller use.
     Event,
     /// Time-triggered: sleep on the absolute-time timer until shortly before the input is due
     /// by the tick schedule, poll the subscriber for a bounded window, then fall back to the
     /// event wait.
     TimedPoll,
+    /// As `event`, with a POSIX semaphore in shared memory as the trigger of every wake-up
+    /// event of the run instead of a socket (`topology::IpcSemaphore`, a futex on Linux). The
+    /// default of realtime runs: the best mode that keeps all three processes on one core
+    /// (`timed-poll` measures better still, but takes both cores of a 2-vCPU machine, leaving
+    /// none for a lock-step run beside it; README, "Hand-off modes").
+    #[default]
+    EventSemaphore,
 }
 
 impl Handoff {
     /// Every mode, in the order the benchmark runs them.
-    pub const ALL: [Handoff; 2] = [Handoff::Event, Handoff::TimedPoll];
+    pub const ALL: [Handoff; 3] = [Handoff::Event, Handoff::EventSemaphore, Handoff::TimedPoll];
 
     /// The name in scenario files, on the command line and in the outputs.
     pub fn name(self) -> &'static str {
         match self {
             Handoff::Event => "event",
             Handoff::TimedPoll => "timed-poll",
+            Handoff::EventSemaphore => "event-semaphore",
         }
+    }
+
+    /// Whether the run's wake-up events use the semaphore trigger.
+    pub fn semaphore(self) -> bool {
+        self == Handoff::EventSemaphore
     }
 
     /// The mode of a name, if it is one.
@@ -613,7 +674,7 @@ impl Handoff {
     }
 
     /// The accepted names, for error messages.
-    pub const NAMES: &'static str = "event, timed-poll";
+    pub const NAMES: &'static str = "event, event-semaphore, timed-poll";
 
     /// The cores (supervisor, plant, controller) of this mode's default layout. Event wake-ups are cheapest within one core (a halted vCPU takes ~100 µs to wake), so
     /// the event modes keep all three processes on core 1 and leave core 0 to the recorder. A
@@ -622,7 +683,7 @@ impl Handoff {
     /// the supervisor has released the tick and gone back to sleep).
     pub fn default_cores(self) -> [usize; 3] {
         match self {
-            Handoff::Event => [1, 1, 1],
+            Handoff::Event | Handoff::EventSemaphore => [1, 1, 1],
             Handoff::TimedPoll => [1, 0, 1],
         }
     }
@@ -663,7 +724,7 @@ impl Default for RealtimeSpec {
             core_supervisor: 1,
             core_plant: 1,
             core_controller: 1,
-            handoff: Handoff::Event,
+            handoff: Handoff::EventSemaphore,
             poll_lead_us: d_poll_lead(),
             poll_window_us: d_poll_window(),
             mlockall: true,
@@ -1185,6 +1246,19 @@ impl Scenario {
                     key,
                     format!(
                         "joint {} = {} is out of range: accepted a finite number > 0",
+                        i + 1,
+                        g.0[i]
+                    ),
+                ));
+            }
+        }
+        let pd = &self.controller.pd;
+        for (key, g) in [("controller.pd.kp", pd.kp), ("controller.pd.kd", pd.kd)] {
+            if let Some(i) = g.0.iter().position(|x| !(x.is_finite() && *x >= 0.0)) {
+                return Err(self.error(
+                    key,
+                    format!(
+                        "joint {} = {} is out of range: accepted a finite number >= 0",
                         i + 1,
                         g.0[i]
                     ),
@@ -2226,8 +2300,9 @@ mod override_tests {
             Path::new("h.toml"),
         )
         .unwrap();
-        assert_eq!(s.realtime.handoff, Handoff::Event);
+        assert_eq!(s.realtime.handoff, Handoff::EventSemaphore);
         assert_eq!(s.realtime.cores(Handoff::Event), [1, 1, 1]);
+        assert_eq!(s.realtime.cores(Handoff::EventSemaphore), [1, 1, 1]);
         assert_eq!(s.realtime.cores(Handoff::TimedPoll), [1, 0, 1]);
         for h in Handoff::ALL {
             assert_eq!(Handoff::from_name(h.name()), Some(h));
@@ -2236,6 +2311,7 @@ mod override_tests {
         }
         let e = set(&s, &["realtime.handoff=\"poll\""]).unwrap_err();
         assert!(e.message.contains("timed-poll"), "{e}");
+        assert!(e.message.contains("event-semaphore"), "{e}");
         // The default layout passes; a poll window of a period, a shared plant and controller
         // core, or a poller above the supervisor on its core do not.
         let tp = set(&s, &["realtime.handoff=\"timed-poll\""]).unwrap();

@@ -28,8 +28,12 @@
 //! made by the same code as the services of the roles.
 
 use crate::messages::{ControllerFault, DisturbanceCommand, PlantFault, State, Tick, Voltage};
+use crate::scenario::Handoff;
+pub use crate::semaphore_service::IpcSemaphore;
 use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::notifier::NotifierNotifyError;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -170,6 +174,12 @@ fn user_prefix(prefix: &FileName) -> Result<FileName, TopologyError> {
     let mut p = prefix.as_bytes().to_vec();
     p.extend_from_slice(format!("{}_", crate::ipc_root::uid()).as_bytes());
     file_name(&p)
+}
+
+/// The file-name prefix of the project's iceoryx2 resources for this user, as text
+/// (`puma_0_` for root): what an external process (`puma_rt` in Python) sets as its prefix.
+pub fn user_prefix_text() -> Result<String, TopologyError> {
+    Ok(String::from_utf8_lossy(user_prefix(&file_name(PREFIX)?)?.as_bytes()).into_owned())
 }
 
 fn config_of(prefix: &FileName) -> Result<Config, TopologyError> {
@@ -471,6 +481,101 @@ pub enum Wake {
     Supervisor,
 }
 
+impl Wake {
+    /// The service name's suffix: `<run>/plant/wake`, ...
+    pub fn suffix(self) -> &'static str {
+        match self {
+            Wake::Plant => "plant/wake",
+            Wake::Controller => "controller/wake",
+            Wake::Supervisor => "supervisor/wake",
+        }
+    }
+}
+
+/// The file-name prefix of the wake-up events of a run in [`Handoff::EventSemaphore`] (and the
+/// uid): services of the semaphore service type must never meet the project's others.
+pub const SEMAPHORE_PREFIX: &[u8] = b"pumasem_";
+
+/// What a process's wake-up events are made on ([`Topology::trigger`]).
+pub enum Trigger {
+    /// iceoryx2's default trigger (a Unix datagram socket), on the process's own node.
+    Socket,
+    /// A POSIX semaphore in shared memory, on a node of [`IpcSemaphore`] (kept as long as the
+    /// process's ports).
+    Semaphore(Node<IpcSemaphore>),
+}
+
+/// The listener of a wake-up event, of either trigger.
+pub enum WakeListener {
+    /// Socket trigger.
+    Socket(Listener<Ipc>),
+    /// Semaphore trigger.
+    Semaphore(Listener<IpcSemaphore>),
+}
+
+impl WakeListener {
+    /// Wait up to `timeout` for a notification; how many came (0: the timeout). (Not for the
+    /// semaphore trigger at SCHED_FIFO: see [`WakeListener::wait`].)
+    #[inline]
+    pub fn timed_wait(&self, timeout: Duration) -> Result<usize, ListenerWaitError> {
+        let mut n = 0;
+        match self {
+            WakeListener::Socket(l) => l.timed_wait(|_| n += 1, timeout)?,
+            WakeListener::Semaphore(l) => l.timed_wait(|_| n += 1, timeout)?,
+        };
+        Ok(n)
+    }
+
+    /// Wait for a notification, with `timeout` where the trigger has a real timed wait (the
+    /// socket: its receive timeout); how many came. The semaphore trigger blocks in `sem_wait`
+    /// (a futex) without a timeout: its timed wait in iceoryx2 0.10 is an adaptive loop of
+    /// 10 000 `sched_yield`s and then sleeps, which at SCHED_FIFO keeps every lower-priority
+    /// process of its core from running (measured: a realtime run stopped at tick 22). A run
+    /// with that trigger is realtime only, and there every process is notified every tick, so
+    /// a lost notification costs one tick, not the run.
+    #[inline]
+    pub fn wait(&self, timeout: Duration) -> Result<usize, ListenerWaitError> {
+        match self {
+            WakeListener::Socket(_) => self.timed_wait(timeout),
+            WakeListener::Semaphore(l) => {
+                let mut n = 0;
+                l.blocking_wait(|_| n += 1)?;
+                Ok(n)
+            }
+        }
+    }
+
+    /// Take the notifications that are there, without waiting; how many.
+    #[inline]
+    pub fn try_wait(&self) -> Result<usize, ListenerWaitError> {
+        let mut n = 0;
+        match self {
+            WakeListener::Socket(l) => l.try_wait(|_| n += 1)?,
+            WakeListener::Semaphore(l) => l.try_wait(|_| n += 1)?,
+        };
+        Ok(n)
+    }
+}
+
+/// A notifier of a wake-up event, of either trigger.
+pub enum WakeNotifier {
+    /// Socket trigger.
+    Socket(Notifier<Ipc>),
+    /// Semaphore trigger.
+    Semaphore(Notifier<IpcSemaphore>),
+}
+
+impl WakeNotifier {
+    /// Wake the listener; how many listeners were notified.
+    #[inline]
+    pub fn notify(&self) -> Result<usize, NotifierNotifyError> {
+        match self {
+            WakeNotifier::Socket(n) => n.notify(),
+            WakeNotifier::Semaphore(n) => n.notify(),
+        }
+    }
+}
+
 impl Topology {
     /// The topology of run `run_id` (letters, digits, `-`), with the project's prefix and
     /// namespace.
@@ -526,6 +631,12 @@ impl Topology {
     /// The run id.
     pub fn run_id(&self) -> &str {
         &self.run_id
+    }
+
+    /// What every service name of this run starts with, `<namespace>/<run id>` (the services
+    /// are `<this>/tick`, `<this>/plant/wake`, ...).
+    pub fn service_prefix(&self) -> String {
+        format!("{}/{}", self.namespace, self.run_id)
     }
 
     /// The node name of `role` in this run.
@@ -603,13 +714,13 @@ impl Topology {
 
     /// The event service `<namespace>/<run>/<suffix>` with the properties `spec` (the wake-ups
     /// of the roles: [`EventSpec::WAKE`], [`Access::OpenOrCreate`]).
-    pub fn event_service(
+    pub fn event_service<S: iceoryx2::service::Service>(
         &self,
-        node: &Node<Ipc>,
+        node: &Node<S>,
         suffix: &str,
         spec: &EventSpec,
         access: Access,
-    ) -> Result<EventService, TopologyError> {
+    ) -> Result<event::PortFactory<S>, TopologyError> {
         let name = self.service_name(suffix)?;
         let mut b = node
             .service_builder(&name)
@@ -666,12 +777,79 @@ impl Topology {
 
     /// The wake-up event of `who`.
     pub fn wake(&self, node: &Node<Ipc>, who: Wake) -> Result<EventService, TopologyError> {
-        let suffix = match who {
-            Wake::Plant => "plant/wake",
-            Wake::Controller => "controller/wake",
-            Wake::Supervisor => "supervisor/wake",
-        };
-        self.event_service(node, suffix, &EventSpec::WAKE, self.role_access())
+        self.event_service(node, who.suffix(), &EventSpec::WAKE, self.role_access())
+    }
+
+    /// The wake-up events' trigger for `role` in hand-off `handoff`: iceoryx2's socket trigger
+    /// (on the process's node), or for [`Handoff::EventSemaphore`] a node of the semaphore
+    /// service type ([`IpcSemaphore`]) under its own prefix ([`SEMAPHORE_PREFIX`]; the same
+    /// node name), on which every wake-up event of the run is made.
+    pub fn trigger(&self, role: Role, handoff: Handoff) -> Result<Trigger, TopologyError> {
+        if !handoff.semaphore() {
+            return Ok(Trigger::Socket);
+        }
+        let name = self.node_name(role);
+        let node_name = NodeName::new(&name).map_err(|_| TopologyError::Name(name.clone()))?;
+        let cfg = config_with_prefix(SEMAPHORE_PREFIX)?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<IpcSemaphore>()
+            .map_err(ice(format!(
+                "creating node {name} of the semaphore trigger (iceoryx2 root {})",
+                cfg.global.root_path()
+            )))?;
+        restrict_global_segment(&cfg.global.prefix);
+        Ok(Trigger::Semaphore(node))
+    }
+
+    /// The listener of `who`'s wake-up event, with `trigger` (the socket trigger on `node`).
+    pub fn wake_listener(
+        &self,
+        node: &Node<Ipc>,
+        trigger: &Trigger,
+        who: Wake,
+    ) -> Result<WakeListener, TopologyError> {
+        let what = "creating the wake-up listener";
+        Ok(match trigger {
+            Trigger::Socket => WakeListener::Socket(
+                self.wake(node, who)?
+                    .listener_builder()
+                    .create()
+                    .map_err(ice(what))?,
+            ),
+            Trigger::Semaphore(n) => WakeListener::Semaphore(
+                self.event_service(n, who.suffix(), &EventSpec::WAKE, self.role_access())?
+                    .listener_builder()
+                    .create()
+                    .map_err(ice(what))?,
+            ),
+        })
+    }
+
+    /// A notifier of `who`'s wake-up event, with `trigger` (the socket trigger on `node`).
+    pub fn wake_notifier(
+        &self,
+        node: &Node<Ipc>,
+        trigger: &Trigger,
+        who: Wake,
+    ) -> Result<WakeNotifier, TopologyError> {
+        let what = "creating a wake-up notifier";
+        Ok(match trigger {
+            Trigger::Socket => WakeNotifier::Socket(
+                self.wake(node, who)?
+                    .notifier_builder()
+                    .create()
+                    .map_err(ice(what))?,
+            ),
+            Trigger::Semaphore(n) => WakeNotifier::Semaphore(
+                self.event_service(n, who.suffix(), &EventSpec::WAKE, self.role_access())?
+                    .notifier_builder()
+                    .create()
+                    .map_err(ice(what))?,
+            ),
+        })
     }
 
     /// A subscriber with `buffer` slots (RT readers: [`RT_BUFFER`]; the logger: [`MAX_BUFFER`]).
@@ -752,17 +930,27 @@ pub struct DeadNode {
 pub fn scan_dead_nodes() -> Vec<DeadNode> {
     // Without a usable root there is nothing of the user's to scan; creating the node reports
     // the root's problem.
-    config()
+    let mut dead = config()
         .map(|c| scan_dead_nodes_with(&c))
-        .unwrap_or_default()
+        .unwrap_or_default();
+    // The nodes of the semaphore trigger (`event-semaphore` runs), under their own prefix.
+    if let Ok(c) = config_with_prefix(SEMAPHORE_PREFIX) {
+        dead.extend(scan_dead_nodes_of::<IpcSemaphore>(&c));
+    }
+    dead
 }
 
 /// [`scan_dead_nodes`] over the prefix of `cfg` (e.g. [`Topology::config`] of a topology with
 /// a prefix of its own).
 pub fn scan_dead_nodes_with(cfg: &Config) -> Vec<DeadNode> {
+    scan_dead_nodes_of::<Ipc>(cfg)
+}
+
+/// [`scan_dead_nodes_with`] for the nodes of service type `S`.
+pub fn scan_dead_nodes_of<S: iceoryx2::service::Service>(cfg: &Config) -> Vec<DeadNode> {
     use iceoryx2::node::NodeView;
     let mut dead = Vec::new();
-    let _ = Node::<Ipc>::list(cfg, |state| {
+    let _ = Node::<S>::list(cfg, |state| {
         if let NodeState::Dead(view) = state {
             let name = view.details().as_ref().map(|d| d.name().to_string());
             let id = view.id().value();

@@ -1,0 +1,512 @@
+//! A controller written in Python (`python/`, the `puma_rt` package on iceoryx2's Python
+//! bindings) in the real stack: its message mirrors match the Rust types field by field, its
+//! PD equals the built-in `pd` bit for bit in lock-step, it runs on the realtime tick, and its
+//! failures (an exception, never joining) end the run with a message naming the command.
+//!
+//! The package is imported from the repository (`PYTHONPATH=python`); it needs Python >= 3.11
+//! with `iceoryx2==0.10.0` (`.ci/run` installs `./python`). Without them the Python tests are
+//! skipped with a note, unless `PUMA_REQUIRE_PYTHON_CONTROLLER` is set (CI sets it). No timing
+//! assertions.
+
+use puma_runtime::messages::{ControllerFault, State, Tick, Voltage};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+mod common;
+use common::{serial, summary, tmp, EXE};
+
+/// The package's folder in the repository.
+fn python_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../python")
+}
+
+/// A `python3` that can import `puma_rt` (from the repository) and `iceoryx2`. `false`: skip
+/// (printed); panics if `PUMA_REQUIRE_PYTHON_CONTROLLER` is set and it cannot.
+fn python_ready() -> bool {
+    let probe = Command::new("python3")
+        .args(["-c", "import iceoryx2, puma_rt"])
+        .env("PYTHONPATH", python_dir())
+        .output();
+    let why = match probe {
+        Ok(o) if o.status.success() => return true,
+        Ok(o) => String::from_utf8_lossy(&o.stderr).trim().to_string(),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        std::env::var_os("PUMA_REQUIRE_PYTHON_CONTROLLER").is_none(),
+        "PUMA_REQUIRE_PYTHON_CONTROLLER is set but python3 cannot import iceoryx2 and puma_rt \
+         ({why}): python3 -m pip install ./python"
+    );
+    eprintln!("skipped: python3 cannot import iceoryx2 and puma_rt ({why})");
+    false
+}
+
+/// Run the supervisor with the package on `PYTHONPATH`: exit status, stdout, stderr.
+fn supervisor_py(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(EXE)
+        .args(args)
+        .env("PYTHONPATH", python_dir())
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// `python3 <repo>/python/examples/<name>`.
+fn example(name: &str) -> String {
+    format!(
+        "python3 {}",
+        python_dir().join("examples").join(name).display()
+    )
+}
+
+/// (field name, offset) of a `#[repr(C)]` struct, in declaration order.
+macro_rules! fields {
+    ($t:ty, $($f:ident),+ $(,)?) => {
+        vec![$((stringify!($f), std::mem::offset_of!($t, $f))),+]
+    };
+}
+
+#[test]
+fn the_python_mirrors_match_the_rust_messages_field_by_field() {
+    if !python_ready() {
+        return;
+    }
+    let out = Command::new("python3")
+        .args(["-m", "puma_rt.layout"])
+        .env("PYTHONPATH", python_dir())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let layout: Value = serde_json::from_slice(&out.stdout).unwrap();
+    // (type name, size, alignment, fields)
+    type Layout = (&'static str, usize, usize, Vec<(&'static str, usize)>);
+    let rust: Vec<Layout> = vec![
+        (
+            "puma::Tick",
+            size_of::<Tick>(),
+            align_of::<Tick>(),
+            fields!(
+                Tick,
+                seq,
+                mode,
+                flags,
+                t_release_ns,
+                t_sent_ns,
+                sim_time_ns,
+                q_d,
+                qd_d,
+                qdd_d,
+                x_d
+            ),
+        ),
+        (
+            "puma::State",
+            size_of::<State>(),
+            align_of::<State>(),
+            fields!(
+                State,
+                seq,
+                applied_voltage_seq,
+                t_voltage_received_ns,
+                t_tick_received_ns,
+                t_sent_ns,
+                compute_ns,
+                late_voltage_seq,
+                t_late_voltage_received_ns,
+                rejected_voltages,
+                stale_voltages,
+                poll_ns,
+                flags,
+                saturated_mask,
+                rt_granted,
+                commands_applied,
+                q,
+                qd,
+                v_applied,
+                tau_motor,
+                disturbance
+            ),
+        ),
+        (
+            "puma::Voltage",
+            size_of::<Voltage>(),
+            align_of::<Voltage>(),
+            fields!(
+                Voltage,
+                seq,
+                t_state_received_ns,
+                t_sent_ns,
+                compute_ns,
+                poll_ns,
+                controller,
+                rt_granted,
+                faults_applied,
+                flags,
+                v,
+                sigma,
+                u_eq,
+                corrective,
+                weight_norm
+            ),
+        ),
+        (
+            "puma::ControllerFault",
+            size_of::<ControllerFault>(),
+            align_of::<ControllerFault>(),
+            fields!(
+                ControllerFault,
+                seq,
+                kind,
+                reserved,
+                start_tick,
+                end_tick,
+                value,
+                seed
+            ),
+        ),
+    ];
+    assert_eq!(
+        layout.as_object().unwrap().len(),
+        rust.len(),
+        "the types mirrored: {layout}"
+    );
+    for (name, size, align, fields) in rust {
+        let py = &layout[name];
+        assert_eq!(py["size"].as_u64(), Some(size as u64), "{name}: {py}");
+        assert_eq!(py["align"].as_u64(), Some(align as u64), "{name}: {py}");
+        let py_fields: Vec<(String, u64)> = py["fields"]
+            .as_object()
+            .unwrap()
+            .iter()
+            .map(|(k, v)| (k.clone(), v.as_u64().unwrap()))
+            .collect();
+        let mut py_sorted = py_fields.clone();
+        py_sorted.sort_by_key(|(_, o)| *o);
+        let want: Vec<(String, u64)> = fields
+            .iter()
+            .map(|(f, o)| (f.to_string(), *o as u64))
+            .collect();
+        assert_eq!(py_sorted, want, "{name}: the fields and their offsets");
+    }
+}
+
+#[test]
+fn the_python_package_unit_tests_pass() {
+    if !python_ready() {
+        return;
+    }
+    let _g = serial();
+    let out = Command::new("python3")
+        .args(["-m", "unittest", "discover", "-s"])
+        .arg(python_dir().join("tests"))
+        .env("PYTHONPATH", python_dir())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "python/tests: {text}");
+    assert!(text.contains("OK"), "{text}");
+}
+
+/// The tracking and control sections of a summary (what the PD twins must agree on).
+fn tracking_and_control(s: &Value) -> (Value, Value) {
+    (s["tracking"].clone(), s["control"].clone())
+}
+
+#[test]
+fn the_python_pd_equals_the_rust_pd_bit_for_bit_in_lockstep() {
+    if !python_ready() {
+        return;
+    }
+    let _g = serial();
+    let rust = tmp("python", "pd-rust");
+    let py = tmp("python", "pd-python");
+    let (code, so, se) = supervisor_py(&[
+        "run",
+        "joint-uncertain",
+        "--mode",
+        "lockstep",
+        "--controller",
+        "pd",
+        "--duration",
+        "3",
+        "--no-plots",
+        "--out",
+        rust.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{so}\n{se}");
+    let cmd = example("pd.py");
+    let (code, so, se) = supervisor_py(&[
+        "run",
+        "joint-uncertain",
+        "--mode",
+        "lockstep",
+        "--controller-cmd",
+        &cmd,
+        "--duration",
+        "3",
+        "--no-plots",
+        "--out",
+        py.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{so}\n{se}");
+    let (a, b) = (summary(&rust), summary(&py));
+    assert_eq!(a["controller"], "pd");
+    assert_eq!(b["controller"], "external");
+    assert_eq!(b["controller_command"], cmd.as_str());
+    assert_eq!(b["status"], "completed", "{b}");
+    assert_eq!(a["ticks"], b["ticks"]);
+    assert!(a["tracking"].is_object() && a["control"].is_object(), "{a}");
+    // serde_json writes the shortest text that reads back as the same f64: equal text, equal
+    // bits.
+    assert_eq!(tracking_and_control(&a), tracking_and_control(&b));
+    // Every voltage on time, as with the built-in law.
+    assert_eq!(b["timing"]["deadline_misses"], 0, "{}", b["timing"]);
+    for d in [rust, py] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+#[test]
+fn the_numpy_example_runs_the_same_law() {
+    if !python_ready() {
+        return;
+    }
+    let numpy = Command::new("python3")
+        .args(["-c", "import numpy"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !numpy {
+        assert!(
+            std::env::var_os("PUMA_REQUIRE_PYTHON_CONTROLLER").is_none(),
+            "PUMA_REQUIRE_PYTHON_CONTROLLER is set but NumPy is missing (tools/requirements.txt)"
+        );
+        eprintln!("skipped: no NumPy");
+        return;
+    }
+    let _g = serial();
+    let rust = tmp("python", "numpy-rust");
+    let py = tmp("python", "numpy-python");
+    for (dir, law) in [(&rust, None), (&py, Some(example("numpy_pd.py")))] {
+        let mut args = vec![
+            "run",
+            "joint-nominal",
+            "--mode",
+            "lockstep",
+            "--duration",
+            "1",
+        ];
+        match &law {
+            Some(cmd) => args.extend(["--controller-cmd", cmd.as_str()]),
+            None => args.extend(["--controller", "pd"]),
+        }
+        args.extend(["--no-plots", "--out", dir.to_str().unwrap()]);
+        let (code, so, se) = supervisor_py(&args);
+        assert_eq!(code, 0, "{so}\n{se}");
+    }
+    let (a, b) = (summary(&rust), summary(&py));
+    assert_eq!(b["status"], "completed", "{b}");
+    // Element-wise IEEE products and sums: the same numbers as the scalar law.
+    assert_eq!(tracking_and_control(&a), tracking_and_control(&b));
+    for d in [rust, py] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+#[test]
+fn the_python_pd_runs_on_the_realtime_tick_and_is_accounted_like_the_built_in_one() {
+    if !python_ready() {
+        return;
+    }
+    let _g = serial();
+    let dir = tmp("python", "realtime");
+    let cmd = example("pd.py");
+    let (code, so, se) = supervisor_py(&[
+        "run",
+        "joint-uncertain",
+        "--controller-cmd",
+        &cmd,
+        "--handoff",
+        "timed-poll",
+        "--duration",
+        "3",
+        "--no-plots",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    // A host stall (or a Python GC pause) may end a realtime run in a safe stop: exit 1.
+    assert!(code == 0 || code == 1, "{so}\n{se}");
+    assert!(
+        se.contains("this run uses the hand-off event instead of timed-poll"),
+        "the configured hand-off is replaced, and said: {se}"
+    );
+    let s = summary(&dir);
+    assert_eq!(s["controller"], "external");
+    assert_eq!(s["controller_command"], cmd.as_str());
+    let t = &s["timing"];
+    assert_eq!(t["handoff"], "event", "{t}");
+    let released = t["ticks_released"].as_u64().unwrap();
+    assert!(released > 0, "{t}");
+    assert_eq!(
+        t["voltages_received"].as_u64().unwrap() + t["deadline_misses"].as_u64().unwrap(),
+        released,
+        "every released tick is a voltage or a miss: {t}"
+    );
+    // The law's own time, measured by the Python side, and the loop, measured as always.
+    assert!(
+        t["controller_compute_us"]["count"].as_u64().unwrap() > 0,
+        "{t}"
+    );
+    assert!(t["loop_latency_us"]["count"].as_u64().unwrap() > 0, "{t}");
+    if code == 0 {
+        assert_eq!(s["status"], "completed", "{s}");
+        assert_eq!(
+            released + t["skipped_ticks"].as_u64().unwrap(),
+            t["ticks_scheduled"].as_u64().unwrap(),
+            "{t}"
+        );
+    }
+    // The recording says which controller ran.
+    let meta = run_metadata(&dir.join("run.mcap"));
+    assert_eq!(meta.get("controller").map(String::as_str), Some("external"));
+    assert_eq!(
+        meta.get("controller_command").map(String::as_str),
+        Some(cmd.as_str())
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_python_exception_ends_in_a_safe_stop_with_the_traceback_line() {
+    if !python_ready() {
+        return;
+    }
+    let _g = serial();
+    let dir = tmp("python", "raises");
+    let cmd = example("raises.py");
+    let (code, so, se) = supervisor_py(&[
+        "run",
+        "joint-uncertain",
+        "--mode",
+        "lockstep",
+        "--controller-cmd",
+        &cmd,
+        "--duration",
+        "3",
+        "--no-plots",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1, "{so}\n{se}");
+    let s = summary(&dir);
+    assert_eq!(s["status"], "safe-stop", "{s}");
+    let reason = s["stop_reason"].as_str().unwrap();
+    assert!(
+        reason.contains(&format!("`{cmd}`")),
+        "names the command: {reason}"
+    );
+    assert!(
+        reason.contains("RuntimeError: law diverged at tick 500"),
+        "the traceback's last line: {reason}"
+    );
+    // The traceback itself reached the terminal.
+    assert!(se.contains("Traceback (most recent call last)"), "{se}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_controller_command_that_never_joins_is_named_at_the_start_up_timeout() {
+    let _g = serial();
+    let dir = tmp("python", "never-joins");
+    let (code, so, se) = common::supervisor(&[
+        "run",
+        "joint-nominal",
+        "--mode",
+        "lockstep",
+        "--controller-cmd",
+        "sleep 30",
+        "--connect-timeout",
+        "1",
+        "--no-plots",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_ne!(code, 0, "{so}\n{se}");
+    assert!(
+        se.contains("the controller `sleep 30` never answered the first state within 1.0 s"),
+        "{se}"
+    );
+    // One that exits at once: its status and its last line on stderr.
+    let (code, so, se) = common::supervisor(&[
+        "run",
+        "joint-nominal",
+        "--mode",
+        "lockstep",
+        "--controller-cmd",
+        "sh -c 'echo no such law >&2; exit 7'",
+        "--no-plots",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_ne!(code, 0, "{so}\n{se}");
+    assert!(
+        se.contains(
+            "exited with status 7 before it connected; its last line on stderr: no such law"
+        ),
+        "{se}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_controller_commands_are_bad_input() {
+    let dir = tmp("python", "bad");
+    let out = dir.to_str().unwrap();
+    for (args, want) in [
+        (vec!["--controller-cmd", "  "], "--controller-cmd: empty"),
+        (
+            vec!["--controller-cmd", "x", "--controller", "pd"],
+            "give one",
+        ),
+        (
+            vec!["--controller-cmd", "x", "--mode", "inprocess"],
+            "--mode realtime or --mode lockstep",
+        ),
+        (
+            vec![
+                "--controller-cmd",
+                "x",
+                "--inject",
+                "voltage-drop:share=0.5,start=0.5,end=0.6",
+            ],
+            "acts inside the built-in controller",
+        ),
+    ] {
+        let mut a = vec!["run", "joint-nominal", "--no-plots", "--out", out];
+        a.extend(args.iter().copied());
+        let (code, so, se) = common::supervisor(&a);
+        assert_eq!(code, 2, "{a:?}: {so}\n{se}");
+        assert!(se.contains(want), "{a:?}: {se}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn run_metadata(path: &Path) -> std::collections::BTreeMap<String, String> {
+    let bytes = std::fs::read(path).unwrap();
+    for rec in mcap::read::LinearReader::new(&bytes).unwrap() {
+        if let mcap::records::Record::Metadata(m) = rec.unwrap() {
+            if m.name == "run" {
+                return m.metadata;
+            }
+        }
+    }
+    panic!("no run metadata in {}", path.display());
+}
