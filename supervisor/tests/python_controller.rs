@@ -423,6 +423,58 @@ fn a_python_exception_ends_in_a_safe_stop_with_the_traceback_line() {
 }
 
 #[test]
+fn nan_voltages_of_a_python_controller_are_rejected_by_the_plant_as_any_controller_s() {
+    if !python_ready() {
+        return;
+    }
+    let _g = serial();
+    let dir = tmp("python", "nan");
+    std::fs::create_dir_all(&dir).unwrap();
+    // The PD of the examples, with NaN commands on ticks 100 to 104.
+    let law = dir.join("nan_law.py");
+    std::fs::write(
+        &law,
+        "import math\n\
+         from puma_rt import Controller\n\
+         from puma_rt.pd_defaults import pd_gains\n\
+         class NanPD(Controller):\n\
+         \x20   def setup(self, scenario):\n\
+         \x20       self.kp, self.kd = pd_gains(scenario)\n\
+         \x20   def on_state(self, state, reference):\n\
+         \x20       if 100 <= state.seq < 105:\n\
+         \x20           return [math.nan] * 6\n\
+         \x20       return [self.kp[i] * (reference.q[i] - state.q[i])\n\
+         \x20               + self.kd[i] * (reference.qd[i] - state.qd[i]) for i in range(6)]\n\
+         NanPD().run()\n",
+    )
+    .unwrap();
+    let cmd = format!("python3 {}", law.display());
+    let out = dir.join("run");
+    let (code, so, se) = supervisor_py(&[
+        "run",
+        "joint-uncertain",
+        "--mode",
+        "lockstep",
+        "--controller-cmd",
+        &cmd,
+        "--duration",
+        "1",
+        "--no-plots",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{so}\n{se}");
+    let s = summary(&out);
+    assert_eq!(s["status"], "completed", "{s}");
+    // Held, counted, and the plant stays finite.
+    assert_eq!(s["voltages_rejected"], 5, "{s}");
+    for j in s["tracking"]["max_rad"].as_array().unwrap() {
+        assert!(j.as_f64().is_some_and(f64::is_finite), "{s}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn a_controller_command_that_never_joins_is_named_at_the_start_up_timeout() {
     let _g = serial();
     let dir = tmp("python", "never-joins");
