@@ -51,9 +51,11 @@ pub struct ControllerProcess {
     last_fault_seq: u64,
     /// The period, ns.
     period_ns: u64,
-    /// `timed-poll`: how long after its release a state comes, learnt (the smallest of the
-    /// previous block of [`OFFSET_BLOCK`] ticks; 0 until then), ns.
+    /// `timed-poll`: how long after its release a state comes: `realtime.poll_offset_us` if not
+    /// 0, else learnt (the smallest of the previous block of [`OFFSET_BLOCK`] ticks; 0 until then), ns.
     state_offset_ns: u64,
+    /// The offset is configured, not learnt.
+    offset_fixed: bool,
     /// The smallest offset of the current block, ns.
     block_min_ns: u64,
     /// States in the current block.
@@ -188,6 +190,9 @@ impl ReactiveNode for ControllerProcess {
 
 impl ControllerProcess {
     fn learn_offset(&mut self, offset_ns: u64) {
+        if self.offset_fixed {
+            return;
+        }
         self.block_min_ns = self.block_min_ns.min(offset_ns);
         self.block_len += 1;
         if self.block_len == OFFSET_BLOCK {
@@ -209,7 +214,8 @@ pub fn run(args: &ChildArgs) -> Result<i32, NodeError> {
             state: None,
             last_fault_seq: 0,
             period_ns: puma_runtime::clock::dt_ns(scenario.dt_s),
-            state_offset_ns: 0,
+            state_offset_ns: scenario.realtime.poll_offset_us * 1_000,
+            offset_fixed: scenario.realtime.poll_offset_us > 0,
             block_min_ns: u64::MAX,
             block_len: 0,
         })

@@ -588,6 +588,10 @@ pub struct RealtimeSpec {
     /// event wait, µs.
     #[serde(default = "d_poll_window")]
     pub poll_window_us: u64,
+    /// `timed-poll`: when the controller's state is due after the release, µs; 0 (the
+    /// default): learnt (the smallest arrival of the previous 256 ticks).
+    #[serde(default)]
+    pub poll_offset_us: u64,
     /// mlockall in every process.
     #[serde(default = "d_true")]
     pub mlockall: bool,
@@ -727,6 +731,7 @@ impl Default for RealtimeSpec {
             handoff: Handoff::EventSemaphore,
             poll_lead_us: d_poll_lead(),
             poll_window_us: d_poll_window(),
+            poll_offset_us: 0,
             mlockall: true,
             timer_slack: true,
             pm_qos: true,
@@ -1029,6 +1034,15 @@ impl Scenario {
                     ),
                 ));
             }
+        }
+        if r.poll_offset_us >= period_us {
+            return Err(self.error(
+                "realtime.poll_offset_us",
+                format!(
+                    "{} is out of range: accepted 0..{period_us} us (0: learnt; else less than one period, dt_s = {} s)",
+                    r.poll_offset_us, self.dt_s
+                ),
+            ));
         }
         // A poller takes its core while it polls: the process it waits for must not be the
         // one it keeps from running.
@@ -2326,6 +2340,11 @@ mod override_tests {
                 "realtime.poll_lead_us=0",
                 "realtime.poll_lead_us",
                 "accepted 1..1000",
+            ),
+            (
+                "realtime.poll_offset_us=1000",
+                "realtime.poll_offset_us",
+                "accepted 0..1000",
             ),
             (
                 "realtime.core_supervisor=0",
