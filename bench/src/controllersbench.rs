@@ -14,13 +14,13 @@
 //! inside the controller process), loop latency (release -> voltage at the plant), and the
 //! controller's hop (state received -> voltage published); misses and ticks summed.
 
+use crate::livebench::{median, temp_scenario};
 use puma_runtime::rt::{RtOverrides, RtPlan};
 use puma_runtime::scenario::{ControllerChoice, Handoff, Scenario};
 use puma_supervisor::accounting::{Percentiles, TimingSummary};
-use puma_supervisor::scenarios;
 use puma_supervisor::stack::{self, ProcessMode, StackConfig, StopFlag};
 use serde::Serialize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Duration;
 
 /// What to run.
@@ -103,29 +103,6 @@ pub struct ControllersReport {
 
 const NAMES: [&str; 3] = ["rust-ansmc", "rust-pd", "python-pd"];
 
-fn prepare(opts: &ControllersOptions) -> anyhow::Result<(Scenario, PathBuf, PathBuf)> {
-    let scenario =
-        scenarios::resolve(Some(&opts.scenario))?.with_duration(opts.seconds, "--seconds")?;
-    let dir = std::env::temp_dir().join(format!("puma-bench-controllers-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
-    let file = dir.join("scenario.toml");
-    std::fs::write(&file, &scenario.source)?;
-    Ok((scenario, file, dir))
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 fn one(
     scenario: &Scenario,
     file: &Path,
@@ -201,7 +178,7 @@ pub fn run(
     opts: &ControllersOptions,
     progress: &(dyn Fn(f64) + Sync),
 ) -> anyhow::Result<ControllersReport> {
-    let (scenario, file, dir) = prepare(opts)?;
+    let (scenario, file, dir) = temp_scenario(&opts.scenario, opts.seconds, "controllers")?;
     let stop = StopFlag::install()?;
     let mut runs = Vec::new();
     let total = (opts.rounds * NAMES.len()).max(1);

@@ -102,16 +102,26 @@ pub struct LiveBenchReport {
 }
 
 fn prepare(opts: &LiveBenchOptions) -> anyhow::Result<(Scenario, PathBuf, PathBuf)> {
-    let scenario =
-        scenarios::resolve(Some(&opts.scenario))?.with_duration(opts.seconds, "--seconds")?;
-    let dir = std::env::temp_dir().join(format!("puma-bench-live-{}", std::process::id()));
+    temp_scenario(&opts.scenario, opts.seconds, "live")
+}
+
+/// Scenario `name` (file or built-in) cut to `seconds`, written to a fresh temporary folder
+/// `puma-bench-<tag>-<pid>/scenario.toml` for the children: (scenario, file, folder).
+pub fn temp_scenario(
+    name: &str,
+    seconds: f64,
+    tag: &str,
+) -> anyhow::Result<(Scenario, PathBuf, PathBuf)> {
+    let scenario = scenarios::resolve(Some(name))?.with_duration(seconds, "--seconds")?;
+    let dir = std::env::temp_dir().join(format!("puma-bench-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let file = dir.join("scenario.toml");
     std::fs::write(&file, &scenario.source)?;
     Ok((scenario, file, dir))
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+/// The median (the mean of the middle two for an even count; 0 for none).
+pub fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
         return 0.0;
     }

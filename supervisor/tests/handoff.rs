@@ -2,10 +2,8 @@
 //! accounted and recorded like an event run, says which mode ran, and replays bit for bit;
 //! bad modes and layouts are bad input. No timing assertions.
 
-use std::path::Path;
-
 mod common;
-use common::{serial, summary, supervisor, tmp};
+use common::{run_metadata, serial, summary, supervisor, tmp};
 
 #[test]
 fn a_timed_poll_run_says_so_polls_and_replays_identically() {
@@ -173,17 +171,4 @@ fn bad_modes_and_layouts_are_bad_input() {
     assert!(stderr.contains("realtime.poll_window_us"), "{stderr}");
     assert!(!out.exists(), "no run folder for bad input");
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-/// The `run` metadata record of a recording.
-fn run_metadata(path: &Path) -> std::collections::BTreeMap<String, String> {
-    let bytes = std::fs::read(path).unwrap();
-    for rec in mcap::read::LinearReader::new(&bytes).unwrap() {
-        if let mcap::records::Record::Metadata(m) = rec.unwrap() {
-            if m.name == "run" {
-                return m.metadata;
-            }
-        }
-    }
-    panic!("no run metadata in {}", path.display());
 }

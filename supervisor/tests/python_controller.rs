@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 mod common;
-use common::{serial, summary, tmp, EXE};
+use common::{run_metadata, serial, summary, tmp, EXE};
 
 /// The package's folder in the repository.
 fn python_dir() -> PathBuf {
@@ -549,16 +549,4 @@ fn bad_controller_commands_are_bad_input() {
         assert!(se.contains(want), "{a:?}: {se}");
     }
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-fn run_metadata(path: &Path) -> std::collections::BTreeMap<String, String> {
-    let bytes = std::fs::read(path).unwrap();
-    for rec in mcap::read::LinearReader::new(&bytes).unwrap() {
-        if let mcap::records::Record::Metadata(m) = rec.unwrap() {
-            if m.name == "run" {
-                return m.metadata;
-            }
-        }
-    }
-    panic!("no run metadata in {}", path.display());
 }

@@ -38,3 +38,16 @@ pub fn supervisor(args: &[&str]) -> (i32, String, String) {
 pub fn summary(dir: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
+
+/// The `run` metadata of a recording.
+pub fn run_metadata(path: &Path) -> std::collections::BTreeMap<String, String> {
+    let bytes = std::fs::read(path).unwrap();
+    for rec in mcap::read::LinearReader::new(&bytes).unwrap() {
+        if let mcap::records::Record::Metadata(m) = rec.unwrap() {
+            if m.name == "run" {
+                return m.metadata;
+            }
+        }
+    }
+    panic!("no run metadata in {}", path.display());
+}
