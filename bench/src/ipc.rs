@@ -657,18 +657,7 @@ impl BenchService for IpcSemaphore {
     const PREFIX: &'static [u8] = SEM_PREFIX;
 
     fn node(topo: &Topology, who: &str) -> Result<Node<Self>, TopologyError> {
-        use iceoryx2::prelude::{NodeBuilder, NodeName, SemanticString, SignalHandlingMode};
-        let name = format!("{who}/{}", topo.run_id());
-        let node_name = NodeName::new(&name).map_err(|_| TopologyError::Name(name.clone()))?;
-        let cfg = topo.config()?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .config(&cfg)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<IpcSemaphore>()
-            .map_err(TopologyError::iceoryx(format!("creating node {name}")))?;
-        restrict_global_segment(cfg.global.prefix.as_bytes());
-        Ok(node)
+        topo.named_node_of(who)
     }
 
     fn pubsub(
@@ -677,24 +666,7 @@ impl BenchService for IpcSemaphore {
         name: &str,
         access: Access,
     ) -> Result<PubSubOf<Self>, TopologyError> {
-        let name = service_name(topo, name)?;
-        let spec = &PUBSUB;
-        let b = node
-            .service_builder(&name)
-            .publish_subscribe::<State>()
-            .max_publishers(spec.max_publishers)
-            .max_subscribers(spec.max_subscribers)
-            .max_nodes(spec.max_nodes)
-            .history_size(spec.history_size)
-            .subscriber_max_buffer_size(spec.subscriber_max_buffer_size)
-            .subscriber_max_borrowed_samples(spec.subscriber_max_borrowed_samples)
-            .enable_safe_overflow(spec.safe_overflow);
-        let what = format!("{access:?} service {name}");
-        match access {
-            Access::Create => b.create().map_err(TopologyError::iceoryx(what)),
-            Access::Open => b.open().map_err(TopologyError::iceoryx(what)),
-            Access::OpenOrCreate => b.open_or_create().map_err(TopologyError::iceoryx(what)),
-        }
+        topo.pubsub_service(node, name, &PUBSUB, access)
     }
 
     fn event(
@@ -703,63 +675,11 @@ impl BenchService for IpcSemaphore {
         name: &str,
         access: Access,
     ) -> Result<EventOf<Self>, TopologyError> {
-        let name = service_name(topo, name)?;
-        let spec = &EVENTS;
-        let mut b = node
-            .service_builder(&name)
-            .event()
-            .max_notifiers(spec.max_notifiers)
-            .max_listeners(spec.max_listeners)
-            .max_nodes(spec.max_nodes);
-        if let Some(v) = spec.event_id_max_value {
-            b = b.event_id_max_value(v);
-        }
-        let what = format!("{access:?} service {name}");
-        match access {
-            Access::Create => b.create().map_err(TopologyError::iceoryx(what)),
-            Access::Open => b.open().map_err(TopologyError::iceoryx(what)),
-            Access::OpenOrCreate => b.open_or_create().map_err(TopologyError::iceoryx(what)),
-        }
+        topo.event_service(node, name, &EVENTS, access)
     }
 
     fn scan_dead_nodes(cfg: &Config) {
-        use iceoryx2::prelude::{CallbackProgression, NodeState};
-        let _ = Node::<IpcSemaphore>::list(cfg, |state| {
-            if let NodeState::Dead(view) = state {
-                let _ = view.try_remove_stale_resources();
-            }
-            CallbackProgression::Continue
-        });
-    }
-}
-
-/// `<namespace>/<run id>/<suffix>`, as the runtime's topology names its services.
-fn service_name(
-    topo: &Topology,
-    suffix: &str,
-) -> Result<iceoryx2::prelude::ServiceName, TopologyError> {
-    let s = format!("{NAMESPACE}/{}/{suffix}", topo.run_id());
-    iceoryx2::prelude::ServiceName::new(&s).map_err(|_| TopologyError::Name(s))
-}
-
-/// iceoryx2 makes a prefix's node counter (`/dev/shm/<prefix>..._node.<version>.global_mgmt`)
-/// writable by everyone; the benchmark's prefixes are one user's own, so it is made owner-only,
-/// as the runtime's topology does for the prefixes it creates nodes in.
-fn restrict_global_segment(prefix: &[u8]) {
-    use std::os::unix::fs::{MetadataExt, PermissionsExt};
-    let Ok(dir) = std::fs::read_dir("/dev/shm") else {
-        return;
-    };
-    for entry in dir.flatten() {
-        let name = entry.file_name();
-        let name = name.as_encoded_bytes();
-        if !name.starts_with(prefix) || !name.ends_with(b".global_mgmt") {
-            continue;
-        }
-        let Ok(meta) = entry.metadata() else { continue };
-        if meta.uid() == puma_runtime::ipc_root::uid() && meta.mode() & 0o077 != 0 {
-            let _ = std::fs::set_permissions(entry.path(), std::fs::Permissions::from_mode(0o600));
-        }
+        puma_runtime::topology::scan_dead_nodes_of::<IpcSemaphore>(cfg);
     }
 }
 
@@ -2170,7 +2090,7 @@ mod tests {
             t.config().unwrap().global.prefix
         );
         assert_eq!(
-            service_name(&u, PING).unwrap().as_str(),
+            format!("{}/{PING}", u.service_prefix()),
             "pumabench/ipc/9-1-ab/ping"
         );
     }

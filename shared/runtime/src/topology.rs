@@ -654,22 +654,43 @@ impl Topology {
         self.create_node(format!("{who}/{}", self.run_id))
     }
 
-    fn create_node(&self, name: String) -> Result<Node<Ipc>, TopologyError> {
-        let node_name = NodeName::new(&name).map_err(|_| TopologyError::Name(name.clone()))?;
-        let cfg = self.config()?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .config(&cfg)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Ipc>()
-            .map_err(ice(format!(
-                "creating node {name} (iceoryx2 root {})",
-                cfg.global.root_path()
-            )))?;
-        restrict_global_segment(&cfg.global.prefix);
-        Ok(node)
+    /// [`Topology::named_node`] of service type `S` (e.g. [`IpcSemaphore`], in a topology with
+    /// a prefix of its own: the two types' nodes and services must never meet).
+    pub fn named_node_of<S: iceoryx2::service::Service>(
+        &self,
+        who: &str,
+    ) -> Result<Node<S>, TopologyError> {
+        self.create_node(format!("{who}/{}", self.run_id))
     }
 
+    fn create_node<S: iceoryx2::service::Service>(
+        &self,
+        name: String,
+    ) -> Result<Node<S>, TopologyError> {
+        create_node_in(name, &self.config()?)
+    }
+}
+
+/// Create node `name` of service type `S` in `cfg` (signal handling is the binary's own).
+fn create_node_in<S: iceoryx2::service::Service>(
+    name: String,
+    cfg: &Config,
+) -> Result<Node<S>, TopologyError> {
+    let node_name = NodeName::new(&name).map_err(|_| TopologyError::Name(name.clone()))?;
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .config(cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<S>()
+        .map_err(ice(format!(
+            "creating node {name} (iceoryx2 root {})",
+            cfg.global.root_path()
+        )))?;
+    restrict_global_segment(&cfg.global.prefix);
+    Ok(node)
+}
+
+impl Topology {
     fn service_name(&self, suffix: &str) -> Result<ServiceName, TopologyError> {
         let s = format!("{}/{}/{suffix}", self.namespace, self.run_id);
         ServiceName::new(&s).map_err(|_| TopologyError::Name(s))
@@ -686,13 +707,16 @@ impl Topology {
 
     /// The publish-subscribe service `<namespace>/<run>/<suffix>` of payload `T` with the
     /// properties `spec` (the role services: [`PubSubSpec::role`], [`Access::OpenOrCreate`]).
-    pub fn pubsub_service<T: core::fmt::Debug + ZeroCopySend + 'static>(
+    pub fn pubsub_service<
+        T: core::fmt::Debug + ZeroCopySend + 'static,
+        S: iceoryx2::service::Service,
+    >(
         &self,
-        node: &Node<Ipc>,
+        node: &Node<S>,
         suffix: &str,
         spec: &PubSubSpec,
         access: Access,
-    ) -> Result<PubSub<T>, TopologyError> {
+    ) -> Result<publish_subscribe::PortFactory<S, T, ()>, TopologyError> {
         let name = self.service_name(suffix)?;
         let b = node
             .service_builder(&name)
@@ -788,20 +812,11 @@ impl Topology {
         if !handoff.semaphore() {
             return Ok(Trigger::Socket);
         }
-        let name = self.node_name(role);
-        let node_name = NodeName::new(&name).map_err(|_| TopologyError::Name(name.clone()))?;
         let cfg = config_with_prefix(SEMAPHORE_PREFIX)?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .config(&cfg)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<IpcSemaphore>()
-            .map_err(ice(format!(
-                "creating node {name} of the semaphore trigger (iceoryx2 root {})",
-                cfg.global.root_path()
-            )))?;
-        restrict_global_segment(&cfg.global.prefix);
-        Ok(Trigger::Semaphore(node))
+        Ok(Trigger::Semaphore(create_node_in(
+            self.node_name(role),
+            &cfg,
+        )?))
     }
 
     /// The listener of `who`'s wake-up event, with `trigger` (the socket trigger on `node`).
@@ -1093,27 +1108,27 @@ mod tests {
             event_id_max_value: None,
         };
         assert!(t
-            .pubsub_service::<u64>(&node, "data", &spec, Access::Open)
+            .pubsub_service::<u64, Ipc>(&node, "data", &spec, Access::Open)
             .is_err());
         let created = t
-            .pubsub_service::<u64>(&node, "data", &spec, Access::Create)
+            .pubsub_service::<u64, Ipc>(&node, "data", &spec, Access::Create)
             .unwrap();
         let wake = t
             .event_service(&node, "wake", &events, Access::Create)
             .unwrap();
         assert!(t
-            .pubsub_service::<u64>(&node, "data", &spec, Access::Create)
+            .pubsub_service::<u64, Ipc>(&node, "data", &spec, Access::Create)
             .is_err());
         let other = t.named_node("pumatest-opener").unwrap();
         let opened = t
-            .pubsub_service::<u64>(&other, "data", &spec, Access::Open)
+            .pubsub_service::<u64, Ipc>(&other, "data", &spec, Access::Open)
             .unwrap();
         let too_many = PubSubSpec {
             max_publishers: 2,
             ..spec
         };
         assert!(t
-            .pubsub_service::<u64>(&other, "data", &too_many, Access::Open)
+            .pubsub_service::<u64, Ipc>(&other, "data", &too_many, Access::Open)
             .is_err());
         let woken = t
             .event_service(&other, "wake", &events, Access::Open)
