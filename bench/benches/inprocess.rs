@@ -4,8 +4,8 @@
 //! `cargo bench -p puma-bench --bench inprocess`
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use puma_runtime::scenario::{ControllerChoice, Scenario};
-use puma_supervisor::inprocess;
+use puma_scenario::{ControllerChoice, Scenario};
+use puma_stack::inprocess;
 use std::path::Path;
 
 fn scenario(name: &str) -> Scenario {

@@ -16,9 +16,9 @@
 
 use crate::livebench::{median, temp_scenario};
 use puma_runtime::rt::{RtOverrides, RtPlan};
-use puma_runtime::scenario::{ControllerChoice, Handoff, Scenario};
-use puma_supervisor::accounting::{Percentiles, TimingSummary};
-use puma_supervisor::stack::{self, ProcessMode, StackConfig, StopFlag};
+use puma_scenario::{ControllerChoice, Handoff, Scenario};
+use puma_stack::accounting::{Percentiles, TimingSummary};
+use puma_stack::processes::{self as stack, ProcessMode, StackConfig, StopFlag};
 use serde::Serialize;
 use std::path::Path;
 use std::time::Duration;
@@ -131,11 +131,9 @@ fn one(
         } else {
             scenario.realtime.wake_lead_us
         },
-        child_exe: Some(std::env::current_exe()?),
+        bin_dir: None,
         run_id: None,
         progress: None,
-        keep_record: false,
-        snapshot: None,
         external,
     };
     // On its own thread, so the supervisor's RT knobs do not stay on the caller's.
@@ -145,8 +143,13 @@ fn one(
                 scenario,
                 &cfg,
                 stop,
-                &puma_supervisor::mcap_log::LogSender::disabled(),
-                &puma_supervisor::faults::Schedule::build(scenario, &[]),
+                &puma_recording::mcap_log::LogSender::disabled(),
+                &puma_record::schedule::Schedule::build(scenario, &[]),
+                crate::run_tally(
+                    scenario,
+                    &cfg,
+                    &puma_record::schedule::Schedule::build(scenario, &[]),
+                ),
             )
         })
         .join()
@@ -167,7 +170,7 @@ fn one(
         deadline_misses: t.deadline_misses,
         ticks: run.ticks_scheduled,
         outcome: match &run.outcome {
-            puma_supervisor::outcome::Outcome::Completed => "completed".into(),
+            puma_record::outcome::Outcome::Completed => "completed".into(),
             o => format!("{o:?}"),
         },
     })

@@ -76,12 +76,12 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
+use puma_messages::State;
+use puma_record::stats::LatencyHistogram;
 use puma_runtime::child::{parent_pid, Expiry, Watchdog};
 use puma_runtime::clock::{monotonic_ns, sleep_until_ns};
-use puma_runtime::messages::State;
 use puma_runtime::rt::{self, PmQosGuard, RtGranted, RtRequest};
 use puma_runtime::semaphore_service::IpcSemaphore;
-use puma_runtime::stats::LatencyHistogram;
 use puma_runtime::topology::{
     config_with_prefix, quiet_iceoryx_logs, retry, scan_dead_nodes_with, Access, EventSpec, Ipc,
     PubSubSpec, Topology, TopologyError,
@@ -293,7 +293,7 @@ impl std::fmt::Display for Placement {
 }
 
 /// Latency percentiles in microseconds (the same type every report of the project uses).
-pub use puma_runtime::stats::Percentiles;
+pub use puma_record::stats::Percentiles;
 
 /// The result of one transport in one placement.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -524,7 +524,7 @@ struct EchoArgs {
 
 /// The stack's timed-poll lead and window, µs (`realtime.poll_lead_us`, `poll_window_us`).
 fn poll_defaults() -> (u64, u64) {
-    let r = puma_runtime::scenario::RealtimeSpec::default();
+    let r = puma_scenario::RealtimeSpec::default();
     (r.poll_lead_us, r.poll_window_us)
 }
 

@@ -14,3 +14,17 @@ pub mod record;
 pub mod stackbench;
 pub mod sweepbench;
 pub mod timer;
+
+/// The tick sink a process run of `scenario` feeds in `puma-supervisor run` (the on-line tally,
+/// with every deadline decision counted into the faults' reports), so a benchmark's loop does
+/// the work a run's does.
+pub fn run_tally(
+    scenario: &puma_scenario::Scenario,
+    cfg: &puma_stack::processes::StackConfig,
+    schedule: &puma_record::schedule::Schedule,
+) -> puma_analysis::tally::RunTally {
+    let meta = puma_record::record::RunMeta::of(scenario, cfg.controller_kind(), cfg.mode.name());
+    let mut t = puma_analysis::tally::RunTally::new(meta, scenario.nominal_model(), schedule);
+    t.faults.count_misses();
+    t
+}

@@ -7,21 +7,20 @@
 //!
 //! - `no-live`: no `--live` (nothing of the server exists);
 //! - `live-idle`: `--live` serving, no client connected;
-//! - `live-client`: `--live` with a client of the protocol (`puma_supervisor::live::client`)
+//! - `live-client`: `--live` with a client of the protocol (`puma_recording::live::client`)
 //!   subscribed to every topic, every tick (the heaviest stream a viewer can ask for).
 //!
 //! Per condition: the median over the rounds of each run's loop-latency p50, p99, p99.9 and max
 //! (release -> voltage at the plant, as `summary.json` reports it), deadline misses, and for the
 //! client the messages it received and the server's counts (sent, dropped).
 
+use puma_recording::live::{self, LiveServer, LiveSummary};
+use puma_recording::mcap_log::{LogInfo, Logger};
 use puma_runtime::rt::{RtOverrides, RtPlan};
-use puma_runtime::scenario::{ControllerChoice, Scenario};
-use puma_supervisor::accounting::{Percentiles, TimingSummary};
-use puma_supervisor::cli::Mode;
-use puma_supervisor::live::{self, LiveServer, LiveSummary};
-use puma_supervisor::mcap_log::{LogInfo, Logger};
-use puma_supervisor::scenarios;
-use puma_supervisor::stack::{self, ProcessMode, StackConfig, StopFlag};
+use puma_scenario::{ControllerChoice, Scenario};
+use puma_stack::accounting::{Percentiles, TimingSummary};
+use puma_stack::processes::{self as stack, ProcessMode, StackConfig, StopFlag};
+use puma_stack::scenarios;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -157,11 +156,9 @@ fn one(
         } else {
             scenario.realtime.wake_lead_us
         },
-        child_exe: Some(std::env::current_exe()?),
+        bin_dir: None,
         run_id: None,
         progress: None,
-        keep_record: false,
-        snapshot: None,
         external: None,
     };
     let mcap = dir.join(format!("{condition}-{round}.mcap"));
@@ -173,12 +170,12 @@ fn one(
         metadata: metadata.clone(),
         dt_s: scenario.dt_s,
         controller: ControllerChoice::Ansmc.kind(),
-        wall_offset_ns: puma_supervisor::mcap_log::wall_offset_ns(),
+        wall_offset_ns: puma_recording::mcap_log::wall_offset_ns(),
     };
     let mut server = if condition == "no-live" {
         None
     } else {
-        let o = live::options(Some("127.0.0.1:0"), None, Mode::Realtime)
+        let o = live::options(Some("127.0.0.1:0"), None, "realtime")
             .map_err(|e| anyhow::anyhow!(e.0))?
             .expect("--live given");
         Some(LiveServer::bind(&o).map_err(|e| anyhow::anyhow!(e.0))?)
@@ -200,12 +197,21 @@ fn one(
     // The writer thread first: it must not inherit the supervisor's RT policy.
     let logger = Logger::spawn_live(&mcap, info, false, tap)?;
     let log = logger.sender();
-    let schedule = puma_supervisor::faults::Schedule::build(scenario, &[]);
+    let schedule = puma_record::schedule::Schedule::build(scenario, &[]);
     // On its own thread, so the supervisor's RT knobs do not stay on the caller's.
     let run = std::thread::scope(|s| {
-        s.spawn(|| stack::run(scenario, &cfg, stop, &log, &schedule))
-            .join()
-            .expect("the stack thread")
+        s.spawn(|| {
+            stack::run(
+                scenario,
+                &cfg,
+                stop,
+                &log,
+                &schedule,
+                crate::run_tally(scenario, &cfg, &schedule),
+            )
+        })
+        .join()
+        .expect("the stack thread")
     })?;
     drop(log);
     logger.finish()?;

@@ -1,12 +1,11 @@
 //! `puma-bench`: latency, jitter and throughput of the stack next to baselines measured in the
 //! same run. Each subcommand prints a table, or with `--json` one JSON object.
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 use clap::{Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use puma_bench::stackbench::{self, StackOptions};
 use puma_bench::{dynamics, record, timer};
-use puma_runtime::child::ChildArgs;
 use puma_runtime::rt::RtRequest;
 use serde::Serialize;
 use std::io::IsTerminal;
@@ -58,7 +57,7 @@ enum Cmd {
         /// Hand-off mode: event, event-semaphore or timed-poll (default: the scenario's
         /// realtime.handoff).
         #[arg(long, value_parser = puma_runtime::child::parse_handoff)]
-        handoff: Option<puma_runtime::scenario::Handoff>,
+        handoff: Option<puma_scenario::Handoff>,
     },
     /// In-process and lock-step throughput on a scenario.
     Sim {
@@ -159,12 +158,6 @@ enum Cmd {
         #[arg(long, default_value_t = 20_000)]
         iterations: usize,
     },
-    /// (internal) The plant process of `loop` and `sim`.
-    #[command(name = "__plant", hide = true)]
-    Plant(ChildArgs),
-    /// (internal) The controller process of `loop` and `sim`.
-    #[command(name = "__controller", hide = true)]
-    Controller(ChildArgs),
 }
 
 /// The JSON envelope: the command, what it ran on, and its results.
@@ -200,7 +193,7 @@ fn emit<T: Serialize>(
         let env = Envelope {
             command,
             machine: puma_runtime::system::machine(),
-            git: puma_runtime::GIT_REVISION,
+            git: puma_messages::GIT_REVISION,
             rt: if rt == Rt::On { "on" } else { "off" },
             result,
         };
@@ -222,7 +215,7 @@ fn timer_rt(rt: Rt) -> RtRequest {
     }
 }
 
-fn pct_row(name: &str, p: &puma_supervisor::accounting::Percentiles) -> String {
+fn pct_row(name: &str, p: &puma_stack::accounting::Percentiles) -> String {
     format!(
         "{name:<28}{:>9.1}{:>9.1}{:>9.1}{:>9.1}{:>10.1}{:>9}\n",
         p.p50, p.p90, p.p99, p.p999, p.max, p.count
@@ -257,7 +250,7 @@ fn performance_table(
         machine.cores,
         machine.kernel,
         machine.cpuidle_driver,
-        puma_runtime::GIT_REVISION
+        puma_messages::GIT_REVISION
     );
     let _ = writeln!(
         s,
@@ -267,7 +260,7 @@ fn performance_table(
     let t = &lp.timer.wake_latency_us;
     let row = |s: &mut String,
                name: &str,
-               p: &puma_supervisor::accounting::Percentiles,
+               p: &puma_stack::accounting::Percentiles,
                base: &str,
                ratio: &str| {
         let _ = writeln!(
@@ -396,7 +389,7 @@ fn every_ipc_path(iterations: usize, warmup: usize, rt: bool) -> puma_bench::ipc
 }
 
 /// The hand-off modes `all` measures.
-const ALL_HANDOFFS: [puma_runtime::scenario::Handoff; 3] = puma_runtime::scenario::Handoff::ALL;
+const ALL_HANDOFFS: [puma_scenario::Handoff; 3] = puma_scenario::Handoff::ALL;
 
 fn run(cli: &Cli) -> Result<()> {
     let machine = puma_runtime::system::machine();
@@ -614,7 +607,7 @@ fn run(cli: &Cli) -> Result<()> {
                 "ipc",
                 cli.rt,
                 I {
-                    payload_bytes: std::mem::size_of::<puma_runtime::messages::State>(),
+                    payload_bytes: std::mem::size_of::<puma_messages::State>(),
                     iterations: *iterations,
                     entries,
                     rt_granted: ipc::last_rt_granted(),
@@ -685,7 +678,7 @@ fn run(cli: &Cli) -> Result<()> {
             )?);
             // Every rate in every hand-off mode; `loop` is the scenario's own (1 kHz, its mode).
             let mut loops = Vec::new();
-            let plan: Vec<(f64, puma_runtime::scenario::Handoff)> = [1000.0, 2000.0, 4000.0]
+            let plan: Vec<(f64, puma_scenario::Handoff)> = [1000.0, 2000.0, 4000.0]
                 .into_iter()
                 .flat_map(|hz| ALL_HANDOFFS.map(|h| (hz, h)))
                 .collect();
@@ -701,7 +694,7 @@ fn run(cli: &Cli) -> Result<()> {
                 )?;
                 loops.push(r);
             }
-            let default = puma_supervisor::scenarios::resolve(Some(&opts.scenario))?
+            let default = puma_stack::scenarios::resolve(Some(&opts.scenario))?
                 .realtime
                 .handoff;
             let lp = loops
@@ -786,7 +779,6 @@ fn run(cli: &Cli) -> Result<()> {
                 puma_bench::controllersbench::table,
             )
         }
-        Cmd::Plant(_) | Cmd::Controller(_) => bail!("internal subcommand"),
     }
 }
 
@@ -796,27 +788,6 @@ fn main() -> ExitCode {
         return ExitCode::from(code.clamp(0, 255) as u8);
     }
     let cli = Cli::parse();
-    match &cli.command {
-        Cmd::Plant(a) => {
-            return match puma_plant::process::run(a) {
-                Ok(c) => ExitCode::from(c.clamp(0, 255) as u8),
-                Err(e) => {
-                    eprintln!("puma-plant: error: {e}");
-                    ExitCode::from(1)
-                }
-            }
-        }
-        Cmd::Controller(a) => {
-            return match puma_controller::process::run(a) {
-                Ok(c) => ExitCode::from(c.clamp(0, 255) as u8),
-                Err(e) => {
-                    eprintln!("puma-controller: error: {e}");
-                    ExitCode::from(1)
-                }
-            }
-        }
-        _ => {}
-    }
     if cfg!(debug_assertions) {
         eprintln!(
             "puma-bench: refusing to run from a debug build: its timings would measure the debug \

@@ -10,13 +10,14 @@
 //! file, waiting for queue space whenever the queue is full (nothing is dropped). The wall time
 //! runs from the first send to [`Logger::finish`] returning (the file finished and closed).
 
+use puma_messages::NO_SEQ;
+use puma_record::log::LogRecord;
+use puma_record::record::RunRecord;
+use puma_recording::mcap_log::{self, LogInfo, Logger, QUEUE_CAPACITY};
 use puma_runtime::clock::monotonic_ns;
-use puma_runtime::messages::NO_SEQ;
 use puma_runtime::rt::ThreadSched;
-use puma_runtime::scenario::{ControllerChoice, Scenario};
-use puma_supervisor::mcap_log::{self, LogInfo, LogRecord, Logger, QUEUE_CAPACITY};
-use puma_supervisor::record::RunRecord;
-use puma_supervisor::{inprocess, scenarios};
+use puma_scenario::{ControllerChoice, Scenario};
+use puma_stack::{inprocess, scenarios};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -85,7 +86,7 @@ impl Jitter {
 /// (`t0`: the release of tick 0, CLOCK_MONOTONIC ns). `prev_voltage_received`: when the plant
 /// received voltage `k - 1` (updated to voltage `k`).
 fn records_of(
-    r: &puma_supervisor::record::TickRecord,
+    r: &puma_record::record::TickRecord,
     t0: u64,
     period_ns: u64,
     lead_ns: u64,
@@ -138,7 +139,7 @@ fn log_info(scenario: &Scenario, lockstep: bool) -> LogInfo {
         if lockstep { "lockstep" } else { "realtime" }.to_string(),
     );
     m.insert("dt_s".to_string(), format!("{}", scenario.dt_s));
-    m.insert("git".to_string(), puma_runtime::GIT_REVISION.to_string());
+    m.insert("git".to_string(), puma_messages::GIT_REVISION.to_string());
     m.insert("origin".to_string(), "puma-bench record".to_string());
     LogInfo {
         metadata: m,
@@ -298,7 +299,7 @@ pub fn table(r: &RecordReport) -> String {
 mod tests {
     use super::*;
 
-    fn small(lockstep: bool) -> (RecordReport, puma_supervisor::mcap_read::FileInfo, Vec<u8>) {
+    fn small(lockstep: bool) -> (RecordReport, puma_recording::mcap_read::FileInfo, Vec<u8>) {
         let scenario = scenarios::resolve(Some("joint-uncertain"))
             .unwrap()
             .with_duration(0.3, "test")
@@ -312,7 +313,7 @@ mod tests {
         std::fs::create_dir_all(&dir.0).unwrap();
         let path = dir.0.join("run.mcap");
         let r = measure(&scenario, &record, &path, lockstep, &|_| {}).unwrap();
-        let info = puma_supervisor::mcap_read::info(&path).unwrap();
+        let info = puma_recording::mcap_read::info(&path).unwrap();
         let bytes = std::fs::read(&path).unwrap();
         (r, info, bytes)
     }
@@ -338,7 +339,7 @@ mod tests {
         }
         assert_eq!(count(mcap_log::TIMING_TOPIC), r.ticks);
         // The real-time writer writes the clock fields of the timing rows.
-        let (msgs, err) = puma_supervisor::mcap_read::stream_messages(&bytes);
+        let (msgs, err) = puma_recording::mcap_read::stream_messages(&bytes);
         assert!(err.is_none());
         let rows: Vec<mcap_log::TimingRow> = msgs
             .iter()

@@ -2,12 +2,12 @@
 //! and the throughput of the in-process runner and the lock-step stack (`sim`).
 
 use crate::timer::{self, TimerOptions, TimerReport};
+use puma_record::outcome::Outcome;
 use puma_runtime::rt::{RtOverrides, RtPlan};
-use puma_runtime::scenario::{ControllerChoice, Handoff, Scenario};
-use puma_supervisor::accounting::{Percentiles, PollSummary, TimingSummary};
-use puma_supervisor::outcome::Outcome;
-use puma_supervisor::stack::{self, ProcessMode, StackConfig, StopFlag};
-use puma_supervisor::{inprocess, scenarios};
+use puma_scenario::{ControllerChoice, Handoff, Scenario};
+use puma_stack::accounting::{Percentiles, PollSummary, TimingSummary};
+use puma_stack::processes::{self as stack, ProcessMode, StackConfig, StopFlag};
+use puma_stack::{inprocess, scenarios};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -43,7 +43,7 @@ pub struct StackReport {
     pub release_error_us: Percentiles,
     /// The loop hop by hop: release -> plant, plant step, state -> controller, controller step,
     /// voltage -> plant.
-    pub hops_us: puma_supervisor::accounting::HopsSummary,
+    pub hops_us: puma_stack::accounting::HopsSummary,
     /// Release -> state published.
     pub state_latency_us: Percentiles,
     /// Release -> voltage received at the plant.
@@ -125,11 +125,9 @@ fn config(
         connect_timeout: Duration::from_secs(20),
         verbose: false,
         wake_lead_us: lead,
-        child_exe: Some(std::env::current_exe()?),
+        bin_dir: None,
         run_id: None,
         progress: None,
-        keep_record: false,
-        snapshot: None,
         external: None,
     })
 }
@@ -178,8 +176,13 @@ pub fn run_loop(
                     &scenario,
                     &cfg,
                     &stop,
-                    &puma_supervisor::mcap_log::LogSender::disabled(),
-                    &puma_supervisor::faults::Schedule::build(&scenario, &[]),
+                    &puma_recording::mcap_log::LogSender::disabled(),
+                    &puma_record::schedule::Schedule::build(&scenario, &[]),
+                    crate::run_tally(
+                        &scenario,
+                        &cfg,
+                        &puma_record::schedule::Schedule::build(&scenario, &[]),
+                    ),
                 )
             })
             .join()
@@ -310,7 +313,7 @@ pub struct SimReport {
     /// Details.
     pub runs: std::collections::BTreeMap<&'static str, Throughput>,
     /// The RT knobs the lock-step processes got.
-    pub rt: puma_supervisor::accounting::RtSummary,
+    pub rt: puma_stack::accounting::RtSummary,
 }
 
 /// In-process and lock-step throughput on a scenario (median of `repeats` in-process runs).
@@ -340,8 +343,13 @@ pub fn run_sim(
                 &scenario,
                 &cfg,
                 &StopFlag::default(),
-                &puma_supervisor::mcap_log::LogSender::disabled(),
-                &puma_supervisor::faults::Schedule::build(&scenario, &[]),
+                &puma_recording::mcap_log::LogSender::disabled(),
+                &puma_record::schedule::Schedule::build(&scenario, &[]),
+                crate::run_tally(
+                    &scenario,
+                    &cfg,
+                    &puma_record::schedule::Schedule::build(&scenario, &[]),
+                ),
             )
         })
         .join()
@@ -363,6 +371,6 @@ pub fn run_sim(
         ticks,
         ticks_per_s: runs.iter().map(|(k, v)| (*k, v.ticks_per_s)).collect(),
         runs,
-        rt: puma_supervisor::accounting::RtSummary::of(&run.rt),
+        rt: puma_stack::accounting::RtSummary::of(&run.rt),
     })
 }

@@ -2,7 +2,7 @@
 //! measured in the same invocation over the same rows (alternating, median of the repeats), and
 //! the ratio: how well `puma-supervisor sweep` uses the machine.
 
-use puma_supervisor::campaign::Campaign;
+use puma_campaign::campaign::Campaign;
 use serde::Serialize;
 use std::path::Path;
 
@@ -41,7 +41,7 @@ pub fn run(campaign: &Path, runs: u64, repeats: usize) -> Result<SweepReport, St
     let (mut one, mut all) = (Vec::new(), Vec::new());
     for _ in 0..repeats.max(1) {
         for (j, out) in [(1, &mut one), (jobs, &mut all)] {
-            let s = puma_supervisor::sweep::sweep_rows(&c, &rows, j, &|_, _| {})?;
+            let s = puma_campaign::sweep::sweep_rows(&c, &rows, j, &|_, _| {})?;
             out.push(n as f64 / s.wall_s.max(1e-9));
         }
     }

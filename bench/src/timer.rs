@@ -4,7 +4,7 @@
 
 use puma_runtime::clock::{monotonic_ns, sleep_until_ns};
 use puma_runtime::rt::{self, RtGranted, RtRequest};
-use puma_supervisor::accounting::{LatencyHistogram, Percentiles};
+use puma_stack::accounting::{LatencyHistogram, Percentiles};
 use serde::Serialize;
 
 /// What to run.

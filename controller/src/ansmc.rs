@@ -21,14 +21,14 @@
 
 use crate::law::{sliding_surface, ControlLaw, ControlOutput};
 use nalgebra::{Cholesky, SMatrix, SVector};
+use puma_messages::ControllerKind;
 use puma_model::dynamics::{gravity_torque, mass_matrix};
 use puma_model::integrator::JointState;
 use puma_model::model::Actuators;
 use puma_model::trajectory::ReferenceSample;
 use puma_model::{Puma560, Vec6, N_JOINTS};
-use puma_runtime::messages::ControllerKind;
-use puma_runtime::scenario::AnsmcGains;
-pub use puma_runtime::scenario::{FrictionFeedforward, GravityFeedforward};
+use puma_scenario::AnsmcGains;
+pub use puma_scenario::{FrictionFeedforward, GravityFeedforward};
 
 /// Number of ADALINE inputs: `e_t = [e1, ed1, ..., e6, ed6]`.
 pub const N_INPUTS: usize = 2 * N_JOINTS;

@@ -3,10 +3,10 @@
 use crate::ansmc::Ansmc;
 use crate::pd::Pd;
 use crate::smc::Smc;
+use puma_messages::ControllerKind;
 use puma_model::integrator::JointState;
 use puma_model::trajectory::ReferenceSample;
 use puma_model::Vec6;
-use puma_runtime::messages::ControllerKind;
 
 /// What a control law computed on one tick, with its internals for logging.
 #[derive(Debug, Clone, Copy, PartialEq)]

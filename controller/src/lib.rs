@@ -12,6 +12,7 @@ pub mod ansmc;
 pub mod law;
 pub mod node;
 pub mod pd;
+#[cfg(feature = "process")]
 pub mod process;
 pub mod smc;
 pub mod stability;

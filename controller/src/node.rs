@@ -5,14 +5,14 @@ use crate::ansmc::Ansmc;
 use crate::law::{ControlLaw, Controller};
 use crate::pd::Pd;
 use crate::smc::Smc;
-use puma_model::disturbance::unit_uniform;
-use puma_model::integrator::JointState;
-use puma_model::Vec6;
-use puma_runtime::messages::{
+use puma_messages::{
     ControllerFault, ControllerFaultKind, ControllerKind, State, Tick, TickMode, Voltage,
     VOLTAGE_FLAG_WITHHELD,
 };
-use puma_runtime::scenario::{ControllerChoice, Scenario};
+use puma_model::disturbance::unit_uniform;
+use puma_model::integrator::JointState;
+use puma_model::Vec6;
+use puma_scenario::{ControllerChoice, Scenario};
 
 /// What the controller did with a (tick, state) pair.
 #[derive(Debug, Clone, Copy, PartialEq)]

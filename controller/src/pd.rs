@@ -5,11 +5,11 @@
 //! data on the same ticks. It reports no sliding surface or parts (zeros), as the Python one.
 
 use crate::law::{ControlLaw, ControlOutput};
+use puma_messages::ControllerKind;
 use puma_model::integrator::JointState;
 use puma_model::trajectory::ReferenceSample;
 use puma_model::Vec6;
-use puma_runtime::messages::ControllerKind;
-use puma_runtime::scenario::PdGains;
+use puma_scenario::PdGains;
 
 /// The PD law.
 #[derive(Debug, Clone, PartialEq)]

@@ -3,15 +3,15 @@
 //! answers state `k` with voltage `k` (nothing for an older state).
 
 use crate::node::{ControllerNode, Decision};
+use puma_messages::{ControllerFault, State, Tick, TickMode, Voltage, TICK_FLAG_LOCKSTEP};
 use puma_runtime::child::ChildArgs;
-use puma_runtime::messages::{ControllerFault, State, Tick, TickMode, Voltage, TICK_FLAG_LOCKSTEP};
 use puma_runtime::node::{
     self, has_samples, Due, IpcNode, NodeError, OpenError, ReactiveNode, Reply,
 };
-use puma_runtime::scenario::ControllerChoice;
 use puma_runtime::topology::{
     drain, retry, Pub, Role, Sub, Topology, TopologyError, Wake, MAX_BUFFER, RT_BUFFER,
 };
+use puma_scenario::ControllerChoice;
 use std::time::Duration;
 
 /// `--controller` named no control law.

@@ -4,12 +4,12 @@
 //! (docs/paper.md: the printed minus sign goes with `e = q - q_d`).
 
 use crate::law::{sliding_surface, ControlLaw, ControlOutput};
+use puma_messages::ControllerKind;
 use puma_model::dynamics::dynamics_terms;
 use puma_model::integrator::JointState;
 use puma_model::trajectory::ReferenceSample;
 use puma_model::{Puma560, Vec6};
-use puma_runtime::messages::ControllerKind;
-use puma_runtime::scenario::SmcGains;
+use puma_scenario::SmcGains;
 
 /// The classical SMC.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,12 +1,12 @@
 //! The ADALINE learning-rate stability limit of the ANSMC, owned by the crate that owns the law
-//! it protects. A scenario file is valid as a file without it (`puma_runtime::scenario`); a run
+//! it protects. A scenario file is valid as a file without it (`puma_scenario`); a run
 //! of the ANSMC also needs [`check`] (the supervisor calls it on every scenario it runs).
 //!
 //! `docs/paper.md` ("learning rate") derives both limits.
 
 use puma_model::dynamics::mass_matrix;
 use puma_model::{Puma560, N_JOINTS};
-use puma_runtime::scenario::{Scenario, ScenarioError};
+use puma_scenario::{Scenario, ScenarioError};
 
 /// The learning-rate limit per joint.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,9 +1,9 @@
 //! The controller's per-tick path allocates nothing after start-up, for both laws.
 
 use puma_controller::{ControllerNode, Decision};
-use puma_runtime::alloc_counter::{count_allocations, CountingAllocator};
-use puma_runtime::messages::{State, Tick, TickMode};
-use puma_runtime::scenario::{parse_set, ControllerChoice, Scenario};
+use puma_messages::{State, Tick, TickMode};
+use puma_record::alloc_counter::{count_allocations, CountingAllocator};
+use puma_scenario::{parse_set, ControllerChoice, Scenario};
 use std::path::Path;
 
 #[global_allocator]

@@ -13,14 +13,14 @@ use nalgebra::Cholesky;
 use puma_controller::ansmc::{error_vector, Ansmc, Weights};
 use puma_controller::law::sliding_surface;
 use puma_controller::{ControlLaw, ControlOutput, Controller, ControllerNode, Decision};
+use puma_messages::{State, Tick, TickMode, Voltage};
 use puma_model::dynamics::mass_matrix;
 use puma_model::integrator::JointState;
 use puma_model::trajectory::{Reference, ReferenceSample};
 use puma_model::{Puma560, Vec6};
 use puma_plant::Plant;
 use puma_runtime::clock::sim_time_ns;
-use puma_runtime::messages::{State, Tick, TickMode, Voltage};
-use puma_runtime::scenario::{ControllerChoice, Scenario};
+use puma_scenario::{ControllerChoice, Scenario};
 use std::path::Path;
 
 /// Ticks the plant runs on with the held voltage while the controller sees nothing.

@@ -5,6 +5,7 @@
 //! in-process runner and the `puma-plant` process ([`process`]) share.
 
 pub mod plant;
+#[cfg(feature = "process")]
 pub mod process;
 
 pub use plant::{Plant, PlantError, VoltageVerdict};

@@ -8,14 +8,14 @@
 //! rejected (the last voltage is held), an out-of-range one saturates, a stale or out-of-order
 //! one is ignored. No NaN or inf reaches the state.
 
-use puma_model::disturbance::{DisturbanceEntry, DisturbanceError, DisturbanceSet};
-use puma_model::integrator::{Disturbance, JointState, PlantDynamics};
-use puma_model::{Vec6, N_JOINTS};
-use puma_runtime::messages::{
+use puma_messages::{
     DisturbanceCommand, DisturbanceOp, PlantFault, PlantFaultKind, State, Tick, TickMode, Voltage,
     NO_SEQ, STATE_FLAG_BRAKED, STATE_FLAG_FAULT, STATE_FLAG_VOLTAGE_HELD, VOLTAGE_FLAG_WITHHELD,
 };
-use puma_runtime::scenario::{DisturbanceChoice, Scenario};
+use puma_model::disturbance::{DisturbanceEntry, DisturbanceError, DisturbanceSet};
+use puma_model::integrator::{Disturbance, JointState, PlantDynamics};
+use puma_model::{Vec6, N_JOINTS};
+use puma_scenario::{DisturbanceChoice, Scenario};
 
 /// What the plant made of a received voltage sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -429,6 +429,7 @@ impl Plant {
             rejected_voltages: self.rejected,
             stale_voltages: self.stale,
             poll_ns: 0,
+            build_id: puma_messages::build_id(),
             flags,
             saturated_mask,
             rt_granted: self.rt_granted,

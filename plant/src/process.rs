@@ -5,10 +5,8 @@
 //! `plant-stall` fault makes the process (never the physics) sleep before it answers its tick.
 
 use crate::plant::Plant;
+use puma_messages::{DisturbanceCommand, PlantFault, State, Tick, TickMode, Voltage, NO_SEQ};
 use puma_runtime::child::ChildArgs;
-use puma_runtime::messages::{
-    DisturbanceCommand, PlantFault, State, Tick, TickMode, Voltage, NO_SEQ,
-};
 use puma_runtime::node::{self, has_samples, Due, IpcNode, NodeError, ReactiveNode, Reply};
 use puma_runtime::topology::{
     drain, retry, Pub, Role, Sub, Topology, TopologyError, Wake, MAX_BUFFER, RT_BUFFER,

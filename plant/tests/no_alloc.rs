@@ -1,11 +1,11 @@
 //! The plant's per-tick path allocates nothing after start-up: receiving voltages (valid,
 //! non-finite, stale), handling ticks (normal, skipped, safe stop) and disturbances.
 
+use puma_messages::{ControllerKind, Tick, TickMode, Voltage};
 use puma_model::disturbance::DisturbanceEntry;
 use puma_plant::{Plant, VoltageVerdict};
-use puma_runtime::alloc_counter::{count_allocations, CountingAllocator};
-use puma_runtime::messages::{ControllerKind, Tick, TickMode, Voltage};
-use puma_runtime::scenario::Scenario;
+use puma_record::alloc_counter::{count_allocations, CountingAllocator};
+use puma_scenario::Scenario;
 use std::path::Path;
 
 #[global_allocator]

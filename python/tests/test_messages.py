@@ -28,8 +28,8 @@ def rust_struct(text, name):
 class Layout(unittest.TestCase):
     def test_sizes(self):
         self.assertEqual(ctypes.sizeof(m.Tick), 208)
-        self.assertEqual(ctypes.sizeof(m.State), 344)
-        self.assertEqual(ctypes.sizeof(m.Voltage), 256)
+        self.assertEqual(ctypes.sizeof(m.State), 352)
+        self.assertEqual(ctypes.sizeof(m.Voltage), 264)
         self.assertEqual(ctypes.sizeof(m.ControllerFault), 48)
         for t in m.MESSAGE_TYPES:
             self.assertEqual(ctypes.alignment(t), 8, t.__name__)
@@ -68,9 +68,9 @@ class Layout(unittest.TestCase):
         got = json.loads(out)
         self.assertEqual(set(got), {t.type_name() for t in m.MESSAGE_TYPES})
         self.assertEqual(got["puma::Tick"]["fields"]["q_d"], 40)
-        self.assertEqual(got["puma::State"]["fields"]["q"], 104)
-        self.assertEqual(got["puma::Voltage"]["fields"]["v"], 56)
-        self.assertEqual(got["puma::Voltage"]["fields"]["weight_norm"], 248)
+        self.assertEqual(got["puma::State"]["fields"]["q"], 112)
+        self.assertEqual(got["puma::Voltage"]["fields"]["v"], 64)
+        self.assertEqual(got["puma::Voltage"]["fields"]["weight_norm"], 256)
         self.assertEqual(got["puma::ControllerFault"]["size"], 48)
         self.assertEqual(got, m.layout())
 

@@ -1,7 +1,7 @@
 //! The command line of `puma-supervisor` (clap).
 
 use clap::{Parser, Subcommand, ValueEnum};
-use puma_runtime::scenario::ControllerChoice;
+use puma_scenario::ControllerChoice;
 use std::path::PathBuf;
 
 /// puma-rt supervisor: runs the PUMA 560 under the ANSMC or the classical SMC.
@@ -57,12 +57,6 @@ pub enum Command {
     /// Merge the output folders of `sweep --shard` runs into the files one `sweep` writes.
     #[command(name = "sweep-merge")]
     SweepMerge(SweepMergeArgs),
-    /// (internal) The plant process, started by `run`.
-    #[command(name = "__plant", hide = true)]
-    Plant(puma_runtime::child::ChildArgs),
-    /// (internal) The controller process, started by `run`.
-    #[command(name = "__controller", hide = true)]
-    Controller(puma_runtime::child::ChildArgs),
 }
 
 /// How plant and controller run.
@@ -141,7 +135,7 @@ pub struct RtArgs {
     /// How plant and controller wait for their inputs in a realtime run (default: the
     /// scenario's realtime.handoff): event, event-semaphore or timed-poll.
     #[arg(long, value_parser = puma_runtime::child::parse_handoff, value_name = "MODE")]
-    pub handoff: Option<puma_runtime::scenario::Handoff>,
+    pub handoff: Option<puma_scenario::Handoff>,
 }
 
 impl RtArgs {
@@ -250,7 +244,7 @@ pub struct RunArgs {
     /// Serve every topic of the recording live over the Foxglove WebSocket protocol on ADDR
     /// (default 127.0.0.1:8765; port 0: any free port); in Foxglove: Open connection ->
     /// Foxglove WebSocket -> ws://ADDR.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = crate::live::DEFAULT_ADDR)]
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = puma_recording::live::DEFAULT_ADDR)]
     pub live: Option<String>,
     /// With --live: at most this many ticks per second of wall-clock time go live (default 60 in
     /// lock-step and in-process, which run faster than real time; every tick in realtime).

@@ -1,22 +1,24 @@
 //! The subcommands of `puma-supervisor`.
 
-use crate::accounting::TimingSummary;
 use crate::cli::{AttachArg, CommonArgs, CompareArgs, Mode, RunArgs};
-use crate::faults::Schedule;
-use crate::mcap_log::{self, LogInfo, LogRecord, Logger};
-use crate::metrics::{comparison_table, per_joint_table, RunSummary};
-use crate::outcome::{Outcome, Pids};
 use crate::output::{ensure_writable, run_dir, write_atomic, BadInput, ReservedJson};
-use crate::record::RunMeta;
-use crate::stack::{self, ProcessMode, StackConfig, StopFlag};
-use crate::tally::RunTally;
-use crate::{inprocess, plots, scenarios};
 use anyhow::{Context, Result};
-use puma_runtime::faults::FaultSpec;
-use puma_runtime::messages::ControllerKind;
+use puma_analysis::metrics::{comparison_table, per_joint_table, RunSummary};
+use puma_analysis::plots;
+use puma_analysis::tally::RunTally;
+use puma_messages::ControllerKind;
+use puma_messages::Role;
+use puma_record::log::LogRecord;
+use puma_record::outcome::{Outcome, Pids};
+use puma_record::record::RunMeta;
+use puma_record::schedule::Schedule;
+use puma_recording::mcap_log::{self, LogInfo, Logger};
 use puma_runtime::rt::RtPlan;
-use puma_runtime::scenario::{ControllerChoice, Scenario};
-use puma_runtime::topology::Role;
+use puma_scenario::faults::FaultSpec;
+use puma_scenario::{ControllerChoice, Scenario};
+use puma_stack::accounting::TimingSummary;
+use puma_stack::processes::{self, ProcessMode, StackConfig, StopFlag};
+use puma_stack::{inprocess, scenarios};
 use serde::Serialize;
 use std::path::Path;
 use std::process::ExitCode;
@@ -54,7 +56,7 @@ pub struct SummaryFile {
     /// Messages in the recording.
     pub mcap_messages: u64,
     /// Every fault of the run with its parameters, ticks and measured effect.
-    pub faults: Vec<crate::faults::FaultReport>,
+    pub faults: Vec<puma_analysis::faults::FaultReport>,
     /// Voltage samples the plant rejected as non-finite (it held the last one).
     pub voltages_rejected: u64,
     /// Voltage samples the plant ignored as stale or out of order.
@@ -68,28 +70,15 @@ pub struct SummaryFile {
     /// While the run goes (`status: "running"`, rewritten at least every 10 s): its counters so
     /// far. Absent from the final file.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub running: Option<RunningCounters>,
+    pub running: Option<puma_record::record::RunCounters>,
     /// `--live`: the live stream's URL and rate, clients, messages sent and dropped (absent
     /// without `--live`).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub live: Option<crate::live::LiveSummary>,
+    pub live: Option<puma_recording::live::LiveSummary>,
     /// `--controller-cmd`: the command that ran as the controller (`controller` is then
     /// `external`; absent otherwise).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub controller_command: Option<String>,
-}
-
-/// The counters of a run still going.
-#[derive(Debug, Clone, Copy, Serialize)]
-pub struct RunningCounters {
-    /// Ticks released so far (process runs).
-    pub ticks_released: u64,
-    /// Ticks skipped so far.
-    pub skipped_ticks: u64,
-    /// Deadline misses so far.
-    pub deadline_misses: u64,
-    /// Voltages that never reached the plant so far.
-    pub voltages_lost: u64,
 }
 
 /// How often a run rewrites its `summary.json` while it goes.
@@ -98,14 +87,15 @@ pub const SUMMARY_EVERY: Duration = Duration::from_secs(5);
 /// The summary of a run still going: its numbers so far, `status: "running"`.
 fn running_file(
     meta: &RunMeta,
-    snap: &crate::tally::Snapshot,
+    snap: &puma_analysis::tally::Snapshot,
     scenario_file: &str,
     mcap: &str,
     log_dropped: u64,
     failure: Option<&mcap_log::RecorderFailure>,
 ) -> SummaryFile {
-    let run = crate::online::OnlineSummary::from_parts(meta.clone(), snap.tracking, snap.control)
-        .summary();
+    let run =
+        puma_analysis::online::OnlineSummary::from_parts(meta.clone(), snap.tracking, snap.control)
+            .summary();
     SummaryFile {
         run,
         scenario_file: scenario_file.to_string(),
@@ -124,19 +114,14 @@ fn running_file(
         voltages_rejected: 0,
         voltages_stale: 0,
         recording: mcap_log::RecordingStatus::of(failure, log_dropped),
-        running: Some(RunningCounters {
-            ticks_released: snap.ticks_released,
-            skipped_ticks: snap.skipped_ticks,
-            deadline_misses: snap.deadline_misses,
-            voltages_lost: snap.voltages_lost,
-        }),
+        running: Some(snap.counters),
         live: None,
         controller_command: None,
     }
 }
 
 /// The thread that rewrites `summary.json` during a process run (an ordinary thread, off the
-/// loop: it asks the loop for a [`crate::tally::Snapshot`] and writes the file itself).
+/// loop: it asks the loop for a [`puma_analysis::tally::Snapshot`] and writes the file itself).
 struct RunningSummary {
     done: std::sync::Arc<std::sync::atomic::AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
@@ -146,7 +131,7 @@ impl RunningSummary {
     fn start(
         file: ReservedJson,
         meta: RunMeta,
-        slot: std::sync::Arc<crate::tally::SnapshotSlot>,
+        slot: std::sync::Arc<puma_analysis::tally::SnapshotSlot>,
         scenario_file: String,
         mcap: String,
         log: mcap_log::LogSender,
@@ -302,7 +287,7 @@ fn prepare(arg: Option<&str>, common: &CommonArgs) -> Result<Prepared> {
     }
     let mut injected = Vec::new();
     for text in &common.inject {
-        let f = puma_runtime::faults::parse_inject(text, scenario.seed)
+        let f = puma_scenario::faults::parse_inject(text, scenario.seed)
             .map_err(|e| BadInput(format!("--inject {text:?}: {e}")))?;
         scenario
             .validate_fault_time(&f, "--inject")
@@ -310,8 +295,7 @@ fn prepare(arg: Option<&str>, common: &CommonArgs) -> Result<Prepared> {
         injected.push(f);
     }
     let schedule = Schedule::build(&scenario, &injected);
-    if common.mode == Mode::Realtime
-        && common.rt.handoff == Some(puma_runtime::scenario::Handoff::TimedPoll)
+    if common.mode == Mode::Realtime && common.rt.handoff == Some(puma_scenario::Handoff::TimedPoll)
     {
         scenario
             .validate_poll()
@@ -358,7 +342,7 @@ pub fn execute_with(
     common: &CommonArgs,
     dir: &Path,
     stop: &StopFlag,
-    mut live: Option<crate::live::LiveServer>,
+    mut live: Option<puma_recording::live::LiveServer>,
     external: Option<&str>,
 ) -> Result<RunOutput> {
     let scenario = &prepared.scenario;
@@ -388,12 +372,12 @@ pub fn execute_with(
     // The live server's threads start here: before any RT policy is raised (they inherit it),
     // off the control path, fed by the recorder.
     let mut tap = live.as_mut().map(|l| {
-        let core = crate::live::off_control_core(scenario);
+        let core = puma_recording::live::off_control_core(scenario);
         l.start(&info.metadata, &run_id, core)
     });
     let mut logger = None;
     let mut stats_inprocess = None;
-    let snapshot = std::sync::Arc::new(crate::tally::SnapshotSlot::default());
+    let snapshot = std::sync::Arc::new(puma_analysis::tally::SnapshotSlot::default());
     let (tally, outcome, timing, processes, run_id, events) = match common.mode {
         Mode::Inprocess => {
             // No deadline: never in the way of a realtime run on the same machine.
@@ -491,11 +475,9 @@ pub fn execute_with(
                     .wake_lead_us
                     .or_else(|| (common.rt.rt == Some(crate::cli::Switch::Off)).then_some(0))
                     .unwrap_or(scenario.realtime.wake_lead_us),
-                child_exe: None,
+                bin_dir: None,
                 run_id: Some(run_id.clone()),
                 progress: None,
-                keep_record: false,
-                snapshot: Some(snapshot.clone()),
                 external: external.map(str::to_string),
             };
             let mut cfg = cfg;
@@ -508,13 +490,17 @@ pub fn execute_with(
             let meta = RunMeta::of(scenario, kind, common.mode.name());
             let running = RunningSummary::start(
                 summary_file.clone(),
-                meta,
+                meta.clone(),
                 snapshot.clone(),
                 scenario.path.display().to_string(),
                 mcap_path.display().to_string(),
                 log.clone(),
             );
-            let run = stack::run(scenario, &cfg, stop, &log, schedule);
+            let mut tally = RunTally::new(meta.clone(), scenario.nominal_model(), schedule);
+            // Every deadline decision goes to the faults' reports too.
+            tally.faults.count_misses();
+            tally.snapshot_slot = Some(snapshot.clone());
+            let run = processes::run(scenario, &cfg, stop, &log, schedule, tally);
             running.stop();
             let progress_sched = progress.as_ref().and_then(|p| p.sched());
             drop(progress);
@@ -537,7 +523,7 @@ pub fn execute_with(
             if let Some(s) = progress_sched {
                 threads.insert("progress".into(), s);
             }
-            let events = stack::describe_events(run.accountant.events(), scenario.dt_s, 200);
+            let events = processes::describe_events(run.accountant.events(), scenario.dt_s, 200);
             let mut end = std::collections::BTreeMap::new();
             end.insert("outcome".to_string(), serde_json::to_string(&run.outcome)?);
             end.insert("timing".to_string(), serde_json::to_string(&timing)?);
@@ -554,22 +540,22 @@ pub fn execute_with(
                 eprintln!("warning: {text}");
                 log.send_blocking(LogRecord::Message {
                     tick: last,
-                    level: mcap_log::Level::Warning,
+                    level: puma_record::log::Level::Warning,
                     text: text.clone(),
                     flush: true,
                 });
                 warnings.push(text);
             }
-            let last = run.accountant.tally.last.map(|t| t.tick.seq).unwrap_or(0);
+            let last = run.accountant.sink.last.map(|t| t.tick.seq).unwrap_or(0);
             log.send(LogRecord::Message {
                 tick: last,
-                level: mcap_log::Level::Info,
+                level: puma_record::log::Level::Info,
                 text: format!("run stop: {}", outcome_text(&run.outcome)),
                 flush: false,
             });
             drop(log);
             (
-                run.accountant.tally,
+                run.accountant.sink,
                 run.outcome,
                 Some(timing),
                 Some(run.pids),
@@ -632,10 +618,10 @@ pub fn execute_with(
         stop_reason,
         // Only the plant's own confirmation counts (a dead plant engages nothing).
         brakes_engaged: match &outcome {
-            Outcome::SafeStop { plant, .. } => *plant == crate::outcome::PlantAtStop::Braked,
+            Outcome::SafeStop { plant, .. } => *plant == puma_record::outcome::PlantAtStop::Braked,
             _ => tally
                 .last
-                .is_some_and(|t| t.state.flags & puma_runtime::messages::STATE_FLAG_BRAKED != 0),
+                .is_some_and(|t| t.state.flags & puma_messages::STATE_FLAG_BRAKED != 0),
         },
         timing,
         processes,
@@ -728,7 +714,7 @@ fn log_info(
     put("ticks_scheduled", scenario.ticks().to_string());
     put("cartesian", scenario.reference().is_cartesian().to_string());
     put("run_id", run_id.to_string());
-    put("git_revision", puma_runtime::GIT_REVISION.to_string());
+    put("git_revision", puma_messages::GIT_REVISION.to_string());
     // What `replay` and `resim` need besides the effective configuration.
     put(
         "build_id",
@@ -778,7 +764,7 @@ fn log_info(
 fn rt_plan(scenario: &Scenario, common: &CommonArgs, external: bool) -> RtPlan {
     let mut o = common.rt.overrides();
     if external {
-        o.handoff = Some(puma_runtime::scenario::Handoff::Event);
+        o.handoff = Some(puma_scenario::Handoff::Event);
     }
     if common.mode == Mode::Lockstep {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -821,9 +807,13 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         .unwrap_or(scenario.controller.kind);
     let external = external_controller(args, &prepared)?;
     // --live: checked and listening before anything is written (a port in use is bad input).
-    let live = crate::live::options(args.live.as_deref(), args.live_rate_hz, args.common.mode)?
-        .map(|o| crate::live::LiveServer::bind(&o))
-        .transpose()?;
+    let live = puma_recording::live::options(
+        args.live.as_deref(),
+        args.live_rate_hz,
+        args.common.mode.name(),
+    )?
+    .map(|o| puma_recording::live::LiveServer::bind(&o))
+    .transpose()?;
     if let Some(l) = &live {
         eprintln!("{}", l.announce());
     }
@@ -908,7 +898,7 @@ fn external_controller(args: &RunArgs, prepared: &Prepared) -> Result<Option<Str
     }
     let s = &prepared.scenario;
     let configured = args.common.rt.handoff.unwrap_or(s.realtime.handoff);
-    if args.common.mode == Mode::Realtime && configured != puma_runtime::scenario::Handoff::Event {
+    if args.common.mode == Mode::Realtime && configured != puma_scenario::Handoff::Event {
         eprintln!(
             "note: an external controller speaks iceoryx2's default events (its bindings' ipc \
              service): this run uses the hand-off event instead of {}",
@@ -961,7 +951,7 @@ struct VariantFile<'a> {
     /// The `--variant` overrides, as given (empty: the scenario's own `[controller.ansmc]`).
     set: &'a [String],
     /// The variant's effective `[controller.ansmc]`.
-    controller_ansmc: &'a puma_runtime::scenario::AnsmcGains,
+    controller_ansmc: &'a puma_scenario::AnsmcGains,
     /// SMC / variant.
     ratios_smc_over_variant: Ratios,
 }
@@ -971,7 +961,7 @@ fn variant_sets(texts: &[String]) -> Result<Vec<(String, toml::Value)>> {
     texts
         .iter()
         .map(|t| {
-            let (key, value) = puma_runtime::scenario::parse_set(t, "--variant")?;
+            let (key, value) = puma_scenario::parse_set(t, "--variant")?;
             if !key.starts_with("controller.ansmc.") {
                 return Err(BadInput(format!(
                     "--variant {t:?}: {key} is not a key of the ANSMC; accepted: \
@@ -990,7 +980,7 @@ fn paper_law(scenario: &Scenario) -> Result<Scenario> {
     if scenario.controller.ansmc.is_paper_law() {
         return Ok(scenario.clone());
     }
-    let none = puma_runtime::scenario::AnsmcGains::BEYOND_PAPER_KEYS.map(|k| {
+    let none = puma_scenario::AnsmcGains::BEYOND_PAPER_KEYS.map(|k| {
         (
             format!("controller.ansmc.{k}"),
             toml::Value::String("none".into()),
@@ -1118,7 +1108,7 @@ pub fn compare(args: &CompareArgs) -> Result<ExitCode> {
 /// beyond the paper (with `friction_epsilon` where a smooth sign uses it), and any gain that
 /// differs from the paper's defaults.
 fn variant_label(s: &Scenario) -> String {
-    use puma_runtime::scenario::{AnsmcGains, FrictionFeedforward};
+    use puma_scenario::{AnsmcGains, FrictionFeedforward};
     let a = &s.controller.ansmc;
     let d = AnsmcGains::default();
     let mut parts = vec![format!(
@@ -1151,7 +1141,7 @@ fn variant_label(s: &Scenario) -> String {
 }
 
 /// A per-joint gain as a scenario file writes it: one number, or an array of six.
-fn gains_text(g: &puma_runtime::scenario::JointGains) -> String {
+fn gains_text(g: &puma_scenario::JointGains) -> String {
     let v = g.0;
     if v.iter().all(|x| *x == v[0]) {
         format!("{}", v[0])
@@ -1162,13 +1152,13 @@ fn gains_text(g: &puma_runtime::scenario::JointGains) -> String {
 
 /// `puma-supervisor info`.
 pub fn info(file: &Path) -> Result<ExitCode> {
-    let i = crate::mcap_read::info(file).map_err(input_error)?;
+    let i = puma_recording::mcap_read::info(file).map_err(input_error)?;
     print!("{}", i.text(file));
     Ok(ExitCode::SUCCESS)
 }
 
 /// Read errors of a file the user named are bad input (exit status 2).
-fn input_error(e: crate::mcap_read::ReadError) -> anyhow::Error {
+fn input_error(e: puma_recording::mcap_read::ReadError) -> anyhow::Error {
     anyhow::Error::new(crate::output::BadInput(e.to_string()))
 }
 
@@ -1181,7 +1171,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<ExitCode> {
         ))
         .into());
     }
-    let r = crate::mcap_read::recover(input, output).map_err(input_error)?;
+    let r = puma_recording::mcap_read::recover(input, output).map_err(input_error)?;
     println!(
         "{}: {} messages and {} metadata records copied into {}{}",
         input.display(),
@@ -1212,22 +1202,22 @@ pub struct ReviewFile {
     /// Runs of ticks missing from the recording that the supervisor did not skip (records lost
     /// on the way to the writer): `{first_tick, ticks, t_s}`. Not counted as deadline misses
     /// or skipped ticks.
-    pub recording_gaps: Vec<crate::mcap_read::TickSpan>,
+    pub recording_gaps: Vec<puma_recording::mcap_read::TickSpan>,
 }
 
 /// Percentiles from `/timing`.
 #[derive(Debug, Clone, Serialize)]
 pub struct ReviewTiming {
     /// Wake latency.
-    pub wake_latency_us: crate::accounting::Percentiles,
+    pub wake_latency_us: puma_stack::accounting::Percentiles,
     /// State latency.
-    pub state_latency_us: crate::accounting::Percentiles,
+    pub state_latency_us: puma_stack::accounting::Percentiles,
     /// Loop latency.
-    pub loop_latency_us: crate::accounting::Percentiles,
+    pub loop_latency_us: puma_stack::accounting::Percentiles,
     /// Plant compute.
-    pub plant_compute_us: crate::accounting::Percentiles,
+    pub plant_compute_us: puma_stack::accounting::Percentiles,
     /// Controller compute.
-    pub controller_compute_us: crate::accounting::Percentiles,
+    pub controller_compute_us: puma_stack::accounting::Percentiles,
     /// Deadline misses the recording decides (none inferred from a gap).
     pub deadline_misses: u64,
     /// Ticks the supervisor skipped (not the ticks missing from the recording).
@@ -1240,13 +1230,13 @@ pub struct ReviewTiming {
     pub undecided_ticks: u64,
 }
 
-fn review_timing(run: &crate::mcap_read::LoadedRun) -> Option<ReviewTiming> {
-    use crate::accounting::LatencyHistogram;
+fn review_timing(run: &puma_recording::mcap_read::LoadedRun) -> Option<ReviewTiming> {
+    use puma_stack::accounting::LatencyHistogram;
     let rows = &run.timing;
     if rows.is_empty() {
         return None;
     }
-    let hist = |f: &dyn Fn(&crate::mcap_read::TimingIn) -> Option<f64>| {
+    let hist = |f: &dyn Fn(&puma_recording::mcap_read::TimingIn) -> Option<f64>| {
         let mut h = LatencyHistogram::new();
         for r in rows {
             if let Some(v) = f(r) {
@@ -1273,7 +1263,7 @@ fn review_timing(run: &crate::mcap_read::LoadedRun) -> Option<ReviewTiming> {
 
 /// `puma-supervisor review`.
 pub fn review(file: &Path, out: Option<&Path>) -> Result<ExitCode> {
-    let run = crate::mcap_read::load_run(file).map_err(input_error)?;
+    let run = puma_recording::mcap_read::load_run(file).map_err(input_error)?;
     let dir = match out {
         Some(d) => d.to_path_buf(),
         None => file.parent().unwrap_or(Path::new(".")).join("review"),
@@ -1295,7 +1285,10 @@ pub fn review(file: &Path, out: Option<&Path>) -> Result<ExitCode> {
     // its exit status is then 1.
     let mut failed = Vec::new();
     if run.record.ticks.len() > 1 {
-        let env = crate::online::PlotEnvelope::of_record(&run.record, puma_model::Puma560::plant());
+        let env = puma_analysis::online::PlotEnvelope::of_record(
+            &run.record,
+            puma_model::Puma560::plant(),
+        );
         for e in plots::envelope_figures(&env, &dir).failed {
             eprintln!("warning: {e}; the review goes on without it");
             failed.push(e.to_string());
@@ -1374,7 +1367,10 @@ pub fn review(file: &Path, out: Option<&Path>) -> Result<ExitCode> {
 
 /// When the run's own counts (its `run_result`) differ from what the recording shows: the
 /// rest happened in the gaps (a skip or a miss whose records were lost).
-fn run_counts_note(run: &crate::mcap_read::LoadedRun, t: Option<&ReviewTiming>) -> Option<String> {
+fn run_counts_note(
+    run: &puma_recording::mcap_read::LoadedRun,
+    t: Option<&ReviewTiming>,
+) -> Option<String> {
     let ((misses, skipped), t) = (run.run_counts?, t?);
     ((misses, skipped) != (t.deadline_misses, t.skipped_ticks)).then(|| {
         format!(
@@ -1391,7 +1387,7 @@ fn run_counts_note(run: &crate::mcap_read::LoadedRun, t: Option<&ReviewTiming>) 
 }
 
 /// "recording gap: N ticks from tick A (t = … s)".
-fn gap_text(g: &crate::mcap_read::TickSpan) -> String {
+fn gap_text(g: &puma_recording::mcap_read::TickSpan) -> String {
     format!(
         "recording gap: {} tick{} from tick {} (t = {:.3} s)",
         g.ticks,
@@ -1414,7 +1410,7 @@ fn model_motors(
 
 fn review_report(
     file: &Path,
-    run: &crate::mcap_read::LoadedRun,
+    run: &puma_recording::mcap_read::LoadedRun,
     s: &RunSummary,
     t: Option<&ReviewTiming>,
 ) -> String {
@@ -1618,7 +1614,7 @@ fn replay_error(e: crate::replay::ReplayError) -> anyhow::Error {
 /// The `--set` texts, parsed.
 fn parse_sets(sets: &[String]) -> Result<Vec<(String, toml::Value)>> {
     sets.iter()
-        .map(|s| puma_runtime::scenario::parse_set(s, "--set").map_err(anyhow::Error::new))
+        .map(|s| puma_scenario::parse_set(s, "--set").map_err(anyhow::Error::new))
         .collect()
 }
 
@@ -1775,7 +1771,7 @@ pub fn resim(a: &crate::cli::ResimArgs) -> Result<ExitCode> {
             joint_text(&f.max_abs_dq_rad, 1e3, 4)
         ),
     }
-    let worst = |t: &crate::metrics::Tracking| {
+    let worst = |t: &puma_analysis::metrics::Tracking| {
         (
             t.rms_rad.iter().fold(0.0f64, |m, x| m.max(*x)) * 1e3,
             t.max_rad.iter().fold(0.0f64, |m, x| m.max(*x)) * 1e3,
@@ -1813,7 +1809,7 @@ pub fn resim(a: &crate::cli::ResimArgs) -> Result<ExitCode> {
     if !a.no_plots && r.record.ticks.len() > 1 {
         let keep: std::collections::BTreeSet<u64> = src.ticks().map(|t| t.tick.seq).collect();
         // The tracking error e = q_d - q, mrad: what the timing cost.
-        let e = |t: &crate::record::TickRecord| -> [f64; 6] {
+        let e = |t: &puma_record::record::TickRecord| -> [f64; 6] {
             core::array::from_fn(|j| (t.tick.q_d[j] - t.state.q[j]) * 1e3)
         };
         let rec: Vec<(f64, [f64; 6])> = src
@@ -1908,13 +1904,16 @@ fn sweep_progress(quiet: bool) -> impl Fn(u64, u64) + Sync {
 /// print the summary.
 fn write_sweep(
     dir: &Path,
-    file: &crate::sweep::SweepFile,
-    rows: &[crate::sweep::Row],
+    file: &puma_campaign::sweep::SweepFile,
+    rows: &[puma_campaign::sweep::Row],
     no_plots: bool,
 ) -> Result<Vec<String>> {
     let csv = dir.join("results.csv");
-    write_atomic(&csv, crate::sweep::csv(&file.columns, rows).as_bytes())
-        .with_context(|| format!("writing {}", csv.display()))?;
+    write_atomic(
+        &csv,
+        puma_campaign::sweep::csv(&file.columns, rows).as_bytes(),
+    )
+    .with_context(|| format!("writing {}", csv.display()))?;
     let json = dir.join("sweep.json");
     write_atomic(&json, &serde_json::to_vec_pretty(file)?)
         .with_context(|| format!("writing {}", json.display()))?;
@@ -1924,7 +1923,7 @@ fn write_sweep(
             .file_stem()
             .map_or("campaign".into(), |s| s.to_string_lossy().into_owned());
         let (files, failed) =
-            crate::sweep::figures(&stem, &file.columns, rows, file.tracking_rms_rad, dir);
+            puma_campaign::sweep::figures(&stem, &file.columns, rows, file.tracking_rms_rad, dir);
         for e in failed {
             eprintln!("warning: {e}; the sweep goes on without it");
         }
@@ -1932,15 +1931,15 @@ fn write_sweep(
     }
     print!(
         "{}",
-        crate::sweep::summary_text(&file.columns, rows, file.tracking_rms_rad)
+        puma_campaign::sweep::summary_text(&file.columns, rows, file.tracking_rms_rad)
     );
     Ok(wrote)
 }
 
 /// `puma-supervisor sweep`.
 pub fn sweep(a: &crate::cli::SweepArgs) -> Result<ExitCode> {
-    use crate::campaign::Campaign;
-    use crate::sweep::{Shard, SweepFile};
+    use puma_campaign::campaign::Campaign;
+    use puma_campaign::sweep::{Shard, SweepFile};
     let c = Campaign::load(&a.campaign).map_err(|e| BadInput(e.to_string()))?;
     if let Some(i) = a.print_scenario {
         if i >= c.runs() {
@@ -2008,7 +2007,8 @@ pub fn sweep(a: &crate::cli::SweepArgs) -> Result<ExitCode> {
         );
     }
     let progress = sweep_progress(a.quiet);
-    let swept = crate::sweep::sweep(&c, jobs, shard, &progress).map_err(anyhow::Error::msg)?;
+    let swept =
+        puma_campaign::sweep::sweep(&c, jobs, shard, &progress).map_err(anyhow::Error::msg)?;
     let columns: Vec<String> = c.columns.iter().map(|k| k.name.clone()).collect();
     let file = SweepFile {
         campaign: a.campaign.display().to_string(),
@@ -2019,7 +2019,7 @@ pub fn sweep(a: &crate::cli::SweepArgs) -> Result<ExitCode> {
         merged_shards: Vec::new(),
         columns,
         tracking_rms_rad: c.tracking_rms_rad,
-        counts: crate::sweep::counts(&swept.rows, c.tracking_rms_rad),
+        counts: puma_campaign::sweep::counts(&swept.rows, c.tracking_rms_rad),
         wall_s: swept.wall_s,
         runs_per_s: swept.rows.len() as f64 / swept.wall_s.max(1e-9),
         jobs: swept.jobs,
@@ -2041,13 +2041,13 @@ pub fn sweep(a: &crate::cli::SweepArgs) -> Result<ExitCode> {
 
 /// Re-run the rows that diverged or saturated with a recording (deterministic: the same run).
 fn record_failures(
-    c: &crate::campaign::Campaign,
-    rows: &[crate::sweep::Row],
+    c: &puma_campaign::campaign::Campaign,
+    rows: &[puma_campaign::sweep::Row],
     dir: &Path,
 ) -> Result<Vec<String>> {
-    use crate::sweep::Status;
+    use puma_campaign::sweep::Status;
     const MAX: usize = 100;
-    let failed: Vec<&crate::sweep::Row> = rows
+    let failed: Vec<&puma_campaign::sweep::Row> = rows
         .iter()
         .filter(|r| matches!(r.status, Status::Diverged | Status::Saturated))
         .collect();
@@ -2101,7 +2101,7 @@ fn record_failures(
 
 /// `puma-supervisor sweep-merge`.
 pub fn sweep_merge(a: &crate::cli::SweepMergeArgs) -> Result<ExitCode> {
-    use crate::sweep::{read_csv, Shard, SweepFile};
+    use puma_campaign::sweep::{read_csv, Shard, SweepFile};
     let mut first: Option<SweepFile> = None;
     let mut rows = Vec::new();
     let mut shards: Vec<Shard> = Vec::new();
@@ -2203,7 +2203,7 @@ pub fn sweep_merge(a: &crate::cli::SweepMergeArgs) -> Result<ExitCode> {
     let file = SweepFile {
         shard: None,
         merged_shards: shards,
-        counts: crate::sweep::counts(&rows, f0.tracking_rms_rad),
+        counts: puma_campaign::sweep::counts(&rows, f0.tracking_rms_rad),
         wall_s: wall,
         runs_per_s: rows.len() as f64 / wall.max(1e-9),
         ..f0

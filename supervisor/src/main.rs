@@ -3,21 +3,11 @@
 //! incomplete recording (README, "Operating it"), 128 + n when signal n stopped it.
 
 use clap::Parser;
-use puma_runtime::scenario::ScenarioError;
+use puma_scenario::ScenarioError;
 use puma_supervisor::cli::{Cli, Command};
 use puma_supervisor::commands;
 use puma_supervisor::output::BadInput;
 use std::process::ExitCode;
-
-fn child(code: Result<i32, impl std::fmt::Display>, who: &str) -> ExitCode {
-    match code {
-        Ok(c) => ExitCode::from(c.clamp(0, 255) as u8),
-        Err(e) => {
-            eprintln!("{who}: error: {e}");
-            ExitCode::from(1)
-        }
-    }
-}
 
 fn main() -> ExitCode {
     // A fixed mmap threshold: glibc's adaptive one lets the recorder's chunk buffers move into
@@ -33,7 +23,7 @@ fn main() -> ExitCode {
         Command::Run(a) => commands::run(a),
         Command::Compare(a) => commands::compare(a),
         Command::Faults => {
-            print!("{}", puma_runtime::faults::describe_kinds());
+            print!("{}", puma_scenario::faults::describe_kinds());
             return ExitCode::SUCCESS;
         }
         Command::Info { file } => commands::info(file),
@@ -43,10 +33,6 @@ fn main() -> ExitCode {
         Command::Resim(a) => commands::resim(a),
         Command::Sweep(a) => commands::sweep(a),
         Command::SweepMerge(a) => commands::sweep_merge(a),
-        Command::Plant(a) => return child(puma_plant::process::run(a), "puma-plant"),
-        Command::Controller(a) => {
-            return child(puma_controller::process::run(a), "puma-controller")
-        }
     };
     match result {
         Ok(code) => code,

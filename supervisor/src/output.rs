@@ -4,10 +4,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
-/// Bad input from the command line or a file: the process exits with status 2.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{0}")]
-pub struct BadInput(pub String);
+pub use puma_scenario::BadInput;
 
 /// `YYYYMMDDTHHMMSSZ` of the current UTC time.
 pub fn utc_stamp() -> String {

@@ -19,15 +19,15 @@
 //! the controller published (`/voltage`). Only the ticks before the first gap of the recording
 //! (records lost on the way) can be reproduced; a truncated file up to its last complete tick.
 
-use crate::faults::Schedule;
-use crate::inprocess::{self, InprocessError};
-use crate::mcap_read::{LoadedRun, ReadError};
-use crate::record::{RunMeta, RunRecord, TickRecord};
-use crate::tick::make_tick;
 use puma_controller::{ControllerNode, Decision};
+use puma_messages::{TickMode, Voltage, NO_SEQ};
 use puma_model::{Puma560, N_JOINTS};
-use puma_runtime::messages::{TickMode, Voltage, NO_SEQ};
-use puma_runtime::scenario::{ControllerChoice, Scenario, ScenarioError};
+use puma_record::record::{RunMeta, RunRecord, TickRecord};
+use puma_record::schedule::Schedule;
+use puma_recording::mcap_read::{LoadedRun, ReadError};
+use puma_scenario::{ControllerChoice, Scenario, ScenarioError};
+use puma_stack::inprocess::{self, InprocessError};
+use puma_stack::tick::make_tick;
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -121,7 +121,7 @@ pub fn load(
     controller: Option<ControllerChoice>,
     overrides: &[(String, toml::Value)],
 ) -> Result<Source, ReplayError> {
-    let run = crate::mcap_read::load_run(path)?;
+    let run = puma_recording::mcap_read::load_run(path)?;
     let refuse = |detail: String| ReplayError::NotReplayable {
         path: path.to_path_buf(),
         detail,
@@ -152,7 +152,7 @@ pub fn load(
         .map_err(|e| refuse(format!("its `inject` metadata is not a list of texts: {e}")))?;
     let mut injected = Vec::new();
     for text in &inject {
-        let f = puma_runtime::faults::parse_inject(text, scenario.seed).map_err(|e| {
+        let f = puma_scenario::faults::parse_inject(text, scenario.seed).map_err(|e| {
             refuse(format!(
                 "its recorded --inject {text:?} does not parse with this build: {e}"
             ))
@@ -185,7 +185,7 @@ pub fn load(
         notes.push(format!(
             "recorded by build {recorded_build} (git {}), this is build {this_build} (git {}): re-run with this build; bit-for-bit identity is expected only from the build that recorded it",
             meta.get("git_revision").map_or("unknown", |s| s.as_str()),
-            puma_runtime::GIT_REVISION
+            puma_messages::GIT_REVISION
         ));
     }
     let Some(last_recorded) = run.record.ticks.last().map(|t| t.tick.seq) else {
@@ -406,9 +406,9 @@ pub struct Imposed {
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct TrackingPair {
     /// As recorded.
-    pub recorded: crate::metrics::Tracking,
+    pub recorded: puma_analysis::metrics::Tracking,
     /// As re-simulated.
-    pub resim: crate::metrics::Tracking,
+    pub resim: puma_analysis::metrics::Tracking,
 }
 
 /// `resim.json`.
@@ -452,8 +452,8 @@ impl Resimulated {
     /// The `/log` lines of the re-run's recording: the fault lines of `schedule`, and one per
     /// run of ticks the recorded plant never answered (so that reading the file back tells
     /// them from a loss).
-    pub fn log_lines(&self, schedule: &Schedule) -> Vec<(u64, crate::mcap_log::LogRecord)> {
-        use crate::mcap_log::{Level, LogRecord};
+    pub fn log_lines(&self, schedule: &Schedule) -> Vec<(u64, puma_record::log::LogRecord)> {
+        use puma_record::log::{Level, LogRecord};
         let mut lines = schedule.log.clone();
         for &(first, count) in &self.not_answered {
             lines.push((
@@ -463,7 +463,7 @@ impl Resimulated {
                     level: Level::Info,
                     text: format!(
                         "{}{count} tick(s) from tick {first}",
-                        crate::mcap_read::NOT_ANSWERED_LINE
+                        puma_recording::mcap_read::NOT_ANSWERED_LINE
                     ),
                     flush: false,
                 },
@@ -587,8 +587,8 @@ pub fn resim(
     }
     let plant_model = sc.plant_dynamics().model;
     let tracking = TrackingPair {
-        recorded: crate::metrics::tracking(&rec_cmp, &plant_model),
-        resim: crate::metrics::tracking(&only(&out, &recorded), &plant_model),
+        recorded: puma_analysis::metrics::tracking(&rec_cmp, &plant_model),
+        resim: puma_analysis::metrics::tracking(&only(&out, &recorded), &plant_model),
     };
     Ok(Resimulated {
         file: ResimFile {
@@ -644,8 +644,11 @@ pub fn resim_metadata(src: &Source, ignore_timing: bool) -> BTreeMap<String, Str
         "build_id",
         puma_runtime::system::build_id().unwrap_or_else(|| "unknown".into()),
     );
-    put("git_revision", puma_runtime::GIT_REVISION.to_string());
-    put("replay_format", crate::mcap_log::REPLAY_FORMAT.to_string());
+    put("git_revision", puma_messages::GIT_REVISION.to_string());
+    put(
+        "replay_format",
+        puma_recording::mcap_log::REPLAY_FORMAT.to_string(),
+    );
     put("started_utc", crate::output::utc_stamp());
     put("ticks_scheduled", (src.last_tick + 1).to_string());
     m.remove("run_id");

@@ -6,12 +6,12 @@
 //! series, and a real run's summary, its `review` and (when Python has scipy and mcap) scipy on
 //! the recorded `/control` voltages agree. No timing assertions.
 
+use puma_analysis::chatter::{butterworth_highpass, hf_rms, ChatterFilter, HF_CUTOFF_HZ};
+use puma_analysis::metrics::RunSummary;
+use puma_messages::{ControllerKind, State, Tick, TickMode};
 use puma_model::trajectory::ReferenceSample;
 use puma_model::{Vec6, N_JOINTS};
-use puma_runtime::messages::{ControllerKind, State, Tick, TickMode};
-use puma_supervisor::chatter::{butterworth_highpass, hf_rms, ChatterFilter, HF_CUTOFF_HZ};
-use puma_supervisor::metrics::RunSummary;
-use puma_supervisor::record::{RunMeta, RunRecord, TickRecord};
+use puma_record::record::{RunMeta, RunRecord, TickRecord};
 use serde_json::Value;
 use std::f64::consts::PI;
 use std::path::{Path, PathBuf};

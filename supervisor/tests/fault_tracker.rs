@@ -4,15 +4,16 @@
 //! Real in-process runs with faults; records with skipped ticks are cut out of them. No timing
 //! assertions.
 
-use puma_model::Vec6;
-use puma_runtime::alloc_counter::{count_allocations, CountingAllocator};
-use puma_runtime::faults::parse_inject;
-use puma_runtime::scenario::{ControllerChoice, Scenario};
-use puma_supervisor::faults::{
-    effects, tick_at, Effect, FaultReport, FaultTracker, Recovery, Schedule, MIN_THRESHOLD_RAD,
-    PRE_FAULT_WINDOW_S, RECOVERY_HOLD_S,
+use puma_analysis::faults::{
+    effects, Effect, FaultReport, FaultTracker, Recovery, MIN_THRESHOLD_RAD, PRE_FAULT_WINDOW_S,
+    RECOVERY_HOLD_S,
 };
-use puma_supervisor::record::{RunRecord, TickRecord};
+use puma_model::Vec6;
+use puma_record::alloc_counter::{count_allocations, CountingAllocator};
+use puma_record::record::{RunRecord, TickRecord};
+use puma_record::schedule::{tick_at, Schedule};
+use puma_scenario::faults::parse_inject;
+use puma_scenario::{ControllerChoice, Scenario};
 
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
@@ -117,7 +118,7 @@ fn json(reports: &[FaultReport]) -> String {
 }
 
 fn scenario(name: &str) -> Scenario {
-    puma_supervisor::scenarios::resolve(Some(name))
+    puma_stack::scenarios::resolve(Some(name))
         .unwrap()
         .with_duration(3.0, "test")
         .unwrap()
@@ -238,8 +239,7 @@ fn run_and_check(scenario_name: &str, injects: &[&str]) -> Seen {
     let scenario = scenario(scenario_name);
     let schedule = schedule(&scenario, injects);
     let record =
-        puma_supervisor::inprocess::run_with(&scenario, ControllerChoice::Ansmc, &schedule)
-            .unwrap();
+        puma_stack::inprocess::run_with(&scenario, ControllerChoice::Ansmc, &schedule).unwrap();
     assert_eq!(record.ticks.len(), 3000);
     let mut total = Seen::default();
     for (variant, ticks) in variants(&record) {

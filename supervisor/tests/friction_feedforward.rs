@@ -7,10 +7,10 @@
 mod common;
 
 use common::{supervisor, tmp};
-use puma_runtime::scenario::{parse_set, ControllerChoice, Scenario};
-use puma_supervisor::inprocess;
-use puma_supervisor::metrics::RunSummary;
-use puma_supervisor::scenarios::BUILTIN;
+use puma_analysis::metrics::RunSummary;
+use puma_scenario::{parse_set, ControllerChoice, Scenario};
+use puma_stack::inprocess;
+use puma_stack::scenarios::BUILTIN;
 use std::path::Path;
 
 /// The variant docs/paper.md chooses, as `--variant` / `--set` texts.
@@ -207,7 +207,7 @@ fn the_chosen_variant_beats_the_smc_on_every_joint_of_the_four_cases() {
         assert!(
             m.is_empty(),
             "{name}: {m:?}\n{}",
-            puma_supervisor::metrics::per_joint_table(&[
+            puma_analysis::metrics::per_joint_table(&[
                 ("ANSMC", &paper),
                 ("variant", &v),
                 ("SMC", &smc)

@@ -9,10 +9,10 @@ use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use puma_controller::stability;
 use puma_plant::PlantError;
-use puma_runtime::faults::{parse_inject, FaultSpec, KINDS};
-use puma_runtime::scenario::{ControllerChoice, Scenario, ScenarioError};
-use puma_supervisor::faults::Schedule;
-use puma_supervisor::inprocess::{run_with, InprocessError};
+use puma_record::schedule::Schedule;
+use puma_scenario::faults::{parse_inject, FaultSpec, KINDS};
+use puma_scenario::{ControllerChoice, Scenario, ScenarioError};
+use puma_stack::inprocess::{run_with, InprocessError};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
@@ -876,7 +876,7 @@ fn inject_strings() {
 #[test]
 fn motor_constants_at_the_limits_run() {
     use puma_model::params::PUMA560_MOTORS;
-    use puma_runtime::scenario::MOTOR_RANGE;
+    use puma_scenario::MOTOR_RANGE;
     let tally = Tally::default();
     let arr = |v: [f64; 6], f: f64| {
         let v: Vec<String> = v.iter().map(|x| toml_f64(x * f)).collect();

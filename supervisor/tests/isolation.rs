@@ -76,10 +76,15 @@ fn finish(child: Child) -> (i32, String, String) {
     )
 }
 
-/// Start `role` (`__plant` or `__controller`) for run `run` by hand, as a stray would.
+/// The binary of `role` (`puma-plant`, `puma-controller`), beside the supervisor's.
+fn child_binary(role: &str) -> PathBuf {
+    Path::new(EXE).with_file_name(role)
+}
+
+/// Start `role` (`puma-plant` or `puma-controller`) for run `run` by hand, as a stray would.
 fn stray(role: &str, run: &str, scenario: &Path) -> (i32, String) {
-    let out = Command::new(EXE)
-        .args([role, "--run-id", run, "--scenario"])
+    let out = Command::new(child_binary(role))
+        .args(["--run-id", run, "--scenario"])
         .arg(scenario)
         .args(["--connect-timeout-ms", "300", "--watchdog-ms", "1000"])
         .output()
@@ -126,7 +131,7 @@ fn strays_are_refused_and_the_run_is_unaffected() {
     let scenario = dir.join("scenario.toml");
 
     // A second controller and a second plant of the same user, started by hand for this run.
-    for role in ["__controller", "__plant"] {
+    for role in ["puma-controller", "puma-plant"] {
         let (code, err) = stray(role, &run_id, &scenario);
         assert_ne!(code, 0, "a stray {role} joined the run: {err}");
         assert!(
@@ -146,7 +151,7 @@ fn strays_are_refused_and_the_run_is_unaffected() {
     let name = ServiceName::new(&format!("puma/{run_id}/voltage")).unwrap();
     assert!(node
         .service_builder(&name)
-        .publish_subscribe::<puma_runtime::messages::Voltage>()
+        .publish_subscribe::<puma_messages::Voltage>()
         .open()
         .is_err());
     drop(node);
@@ -233,6 +238,10 @@ fn a_run_killed_as_a_whole_leaves_nothing_after_the_next_run() {
     ]);
     let pid = run.id();
     let run_id = wait_for_run(pid, &mut run);
+    // Going, not starting: each process makes its second node (the semaphore trigger's) right
+    // after its first, and a process killed between the two leaves a half-made node that
+    // iceoryx2 reports as not existing (so no scan removes it).
+    std::thread::sleep(Duration::from_millis(500));
     let during = user_files();
     // Owner only: the root is 0700 and no file of the run is open to group or others.
     let root = PathBuf::from(topology::config().unwrap().global.root_path().to_string());
@@ -345,13 +354,19 @@ fn a_second_user_runs_beside_root_and_cannot_reach_roots_run() {
     if Command::new("setpriv").arg("--version").output().is_err() {
         panic!("setpriv (util-linux) is needed to run as a second user");
     }
-    // The binary where the second user can reach it, and a folder of theirs for the output.
+    // The binaries where the second user can reach them, and a folder of theirs for the output.
     let bin = tmp("isolation", "bin");
     std::fs::create_dir_all(&bin).unwrap();
     std::fs::set_permissions(&bin, std::fs::Permissions::from_mode(0o755)).unwrap();
     let exe = bin.join("puma-supervisor");
-    std::fs::copy(EXE, &exe).unwrap();
-    std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).unwrap();
+    for (from, to) in [
+        (PathBuf::from(EXE), exe.clone()),
+        (child_binary("puma-plant"), bin.join("puma-plant")),
+        (child_binary("puma-controller"), bin.join("puma-controller")),
+    ] {
+        std::fs::copy(&from, &to).unwrap();
+        std::fs::set_permissions(&to, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
     let theirs = tmp("isolation", "nobody");
     std::fs::create_dir_all(&theirs).unwrap();
     std::os::unix::fs::chown(&theirs, Some(NOBODY), Some(NOBODY)).unwrap();
@@ -393,8 +408,8 @@ fn a_second_user_runs_beside_root_and_cannot_reach_roots_run() {
     // in their own root, root's run does not exist for them.
     std::fs::copy(&scenario, theirs.join("scenario.toml")).unwrap();
     let their_scenario = theirs.join("scenario.toml");
+    let controller = bin.join("puma-controller");
     let join = [
-        "__controller",
         "--run-id",
         &run_id,
         "--scenario",
@@ -403,7 +418,7 @@ fn a_second_user_runs_beside_root_and_cannot_reach_roots_run() {
         "1000",
     ];
     let intruder = as_nobody(
-        &exe,
+        &controller,
         &join,
         &[("PUMA_IPC_ROOT", root_root.to_str().unwrap())],
     )
@@ -412,7 +427,7 @@ fn a_second_user_runs_beside_root_and_cannot_reach_roots_run() {
     let err = String::from_utf8_lossy(&intruder.stderr);
     assert_ne!(intruder.status.code(), Some(0), "{err}");
     assert!(err.contains("belongs to uid 0"), "{err}");
-    let lost = as_nobody(&exe, &join, &[]).output().unwrap();
+    let lost = as_nobody(&controller, &join, &[]).output().unwrap();
     let err = String::from_utf8_lossy(&lost.stderr);
     assert_ne!(lost.status.code(), Some(0), "{err}");
     assert!(err.contains("nothing created it"), "{err}");

@@ -261,7 +261,7 @@ fn check_channels(got: &Value) {
         .iter()
         .map(|c| (c["topic"].as_str().unwrap(), c))
         .collect();
-    for (topic, schema) in puma_supervisor::mcap_log::TOPIC_SCHEMAS {
+    for (topic, schema) in puma_recording::mcap_log::TOPIC_SCHEMAS {
         let c = by_topic
             .get(topic)
             .unwrap_or_else(|| panic!("{topic} not advertised: {channels:?}"));

@@ -4,7 +4,7 @@
 //! summary numbers (MCAP issue, point 5). No timing assertions.
 
 use mcap::read::Options;
-use puma_supervisor::mcap_log::{PER_TICK_TOPICS, SCHEMAS, TF_DECIMATION, TOPIC_SCHEMAS};
+use puma_recording::mcap_log::{PER_TICK_TOPICS, SCHEMAS, TF_DECIMATION, TOPIC_SCHEMAS};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -4,13 +4,13 @@
 //! and the [`PlotEnvelope`] of a run stays the same size while its bounds are exact and its
 //! figures are written. No timing assertions.
 
-use puma_runtime::scenario::ControllerChoice;
-use puma_supervisor::inprocess;
-use puma_supervisor::metrics::RunSummary;
-use puma_supervisor::online::{OnlineSummary, PlotEnvelope, Series, XyPath};
-use puma_supervisor::plots;
-use puma_supervisor::record::RunRecord;
-use puma_supervisor::scenarios::{resolve, BUILTIN};
+use puma_analysis::metrics::RunSummary;
+use puma_analysis::online::{OnlineSummary, PlotEnvelope, Series, XyPath};
+use puma_analysis::plots;
+use puma_record::record::RunRecord;
+use puma_scenario::ControllerChoice;
+use puma_stack::inprocess;
+use puma_stack::scenarios::{resolve, BUILTIN};
 
 fn json(s: &RunSummary) -> String {
     serde_json::to_string(s).unwrap()
@@ -53,12 +53,12 @@ fn the_online_summary_is_the_batch_summary_bit_for_bit_on_the_four_scenarios() {
             );
             // The parts agree with the free functions.
             assert_eq!(
-                puma_supervisor::metrics::control(&record),
+                puma_analysis::metrics::control(&record),
                 batch.control,
                 "{ctx}"
             );
             assert_eq!(
-                puma_supervisor::chatter::hf_rms(&record),
+                puma_analysis::chatter::hf_rms(&record),
                 batch.control.hf_rms_v,
                 "{ctx}"
             );
@@ -102,7 +102,7 @@ fn the_plot_envelope_has_a_fixed_size_and_exact_bounds() {
             });
         assert_eq!(env.bounds(Series::Voltage(j)), Some((lo, hi)));
         let pts = env.points(Series::Voltage(j));
-        assert!(pts.len() <= 4 * puma_supervisor::online::ENVELOPE_BUCKETS);
+        assert!(pts.len() <= 4 * puma_analysis::online::ENVELOPE_BUCKETS);
         assert!(pts.iter().any(|p| p.1 == lo) && pts.iter().any(|p| p.1 == hi));
     }
     let last = record.ticks.len() - 1;

@@ -1,10 +1,10 @@
 //! The paper's four test cases, run in-process with the default gains (controllers issue,
 //! point 7). Results only: no wall-time assertion.
 
-use puma_runtime::scenario::{ControllerChoice, Scenario};
-use puma_supervisor::inprocess;
-use puma_supervisor::metrics::RunSummary;
-use puma_supervisor::scenarios::BUILTIN;
+use puma_analysis::metrics::RunSummary;
+use puma_scenario::{ControllerChoice, Scenario};
+use puma_stack::inprocess;
+use puma_stack::scenarios::BUILTIN;
 use std::path::Path;
 
 fn scenario(name: &str) -> Scenario {

@@ -1,14 +1,15 @@
 //! The three-process stack on real processes and real iceoryx2 shared memory (processes issue,
 //! point 11). No timing assertions: counts, invariants, `seq` integrity, exit statuses.
 
+use puma_messages::ControllerKind;
+use puma_record::outcome::Outcome;
+use puma_record::record::{RunMeta, RunRecord, TickRecord};
+use puma_record::schedule::Schedule;
+use puma_recording::mcap_log::LogSender;
 use puma_runtime::rt::{RtOverrides, RtPlan};
-use puma_runtime::scenario::{ControllerChoice, Handoff, Scenario};
-use puma_supervisor::faults::Schedule;
-use puma_supervisor::inprocess;
-use puma_supervisor::mcap_log::LogSender;
-use puma_supervisor::outcome::Outcome;
-use puma_supervisor::record::{RunRecord, TickRecord};
-use puma_supervisor::stack::{self, ProcessMode, StackConfig, StopFlag};
+use puma_scenario::{ControllerChoice, Handoff, Scenario};
+use puma_stack::inprocess;
+use puma_stack::processes::{self as stack, ProcessMode, StackConfig, StopFlag};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -45,13 +46,19 @@ fn config(s: &Scenario, mode: ProcessMode, controller: ControllerChoice) -> Stac
         connect_timeout: Duration::from_secs(20),
         verbose: false,
         wake_lead_us: s.realtime.wake_lead_us,
-        child_exe: Some(PathBuf::from(EXE)),
+        bin_dir: None,
         run_id: None,
         progress: None,
-        keep_record: true,
-        snapshot: None,
         external: None,
     }
+}
+
+/// A sink that keeps every tick of a run of `s`.
+fn record_of(s: &Scenario) -> RunRecord {
+    RunRecord::with_capacity(
+        RunMeta::of(s, ControllerKind::Ansmc, "test"),
+        s.ticks() as usize,
+    )
 }
 
 /// A tick's physics and control, without the timestamps and compute times of a process run.
@@ -116,15 +123,12 @@ fn lockstep_reproduces_the_in_process_run_bit_for_bit() {
             &StopFlag::default(),
             &LogSender::disabled(),
             &Schedule::build(&s, &[]),
+            record_of(&s),
         )
         .unwrap();
         assert_eq!(run.outcome, Outcome::Completed);
         let reference = inprocess::run(&s, c).unwrap();
-        assert_same_physics(
-            run.accountant.tally.record.as_ref().unwrap(),
-            &reference,
-            name,
-        );
+        assert_same_physics(&run.accountant.sink, &reference, name);
         assert_eq!(run.accountant.deadline_misses, 0);
         assert_eq!(run.accountant.voltages_applied, run.accountant.released);
     }
@@ -157,6 +161,7 @@ fn realtime_run_accounts_for_every_tick(handoff: Handoff) {
         &StopFlag::default(),
         &LogSender::disabled(),
         &Schedule::build(&s, &[]),
+        record_of(&s),
     )
     .unwrap();
     assert_eq!(run.accountant.handoff, Some(handoff));
@@ -183,7 +188,7 @@ fn realtime_run_accounts_for_every_tick(handoff: Handoff) {
     assert_eq!(a.reordered_states, 0);
     // Every released tick has its state, in order, none twice — but for the ticks a stalled
     // plant merged into a later step, which are counted as states lost.
-    let record = run.accountant.tally.record.as_ref().unwrap();
+    let record = &run.accountant.sink;
     assert_eq!(record.ticks.len() as u64 + a.states_lost, a.released);
     for w in record.ticks.windows(2) {
         assert!(
@@ -454,7 +459,7 @@ fn two_runs_started_at_the_same_time_do_not_interfere() {
     assert_eq!((ca, cb), (0, 0), "{ea}\n{eb}");
     let s = scenario("joint-uncertain", 1.5);
     for (dir, c) in [(&d1, ControllerChoice::Ansmc), (&d2, ControllerChoice::Smc)] {
-        let expected = puma_supervisor::metrics::RunSummary::of(
+        let expected = puma_analysis::metrics::RunSummary::of(
             &inprocess::run(&s, c).unwrap(),
             &s.nominal_model(),
         );
@@ -543,4 +548,80 @@ fn bad_input_and_failed_start_ups_leave_no_child_process() {
     );
     let stray = processes_mentioning(dir.join("out2").to_str().unwrap());
     assert!(stray.is_empty(), "processes left behind: {stray:?}");
+}
+
+#[test]
+fn a_child_binary_of_another_build_is_refused_with_a_message_naming_it() {
+    let _g = serial();
+    // The three binaries in a folder of their own, the controller "of another build": the bytes
+    // of its build id (held once in its data) changed.
+    let bin = tmp("other-build-bin");
+    let ours = puma_messages::build_id();
+    for name in ["puma-supervisor", "puma-plant", "puma-controller"] {
+        let mut bytes = std::fs::read(Path::new(EXE).with_file_name(name)).unwrap();
+        if name == "puma-controller" {
+            let (needle, other) = (ours.to_le_bytes(), (ours ^ 0xff).to_le_bytes());
+            let at: Vec<usize> = bytes
+                .windows(8)
+                .enumerate()
+                .filter(|(_, w)| *w == needle)
+                .map(|(i, _)| i)
+                .collect();
+            assert_eq!(at.len(), 1, "the build id is in the controller binary once");
+            bytes[at[0]..at[0] + 8].copy_from_slice(&other);
+        }
+        let to = bin.join(name);
+        std::fs::write(&to, &bytes).unwrap();
+        std::fs::set_permissions(&to, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    }
+    let out = tmp("other-build-out");
+    let run = Command::new(bin.join("puma-supervisor"))
+        .args([
+            "run",
+            "joint-nominal",
+            "--mode",
+            "lockstep",
+            "--duration",
+            "0.5",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1), "{err}");
+    let want = format!(
+        "{} is of another build (build id {:016x}; this supervisor's is {ours:016x})",
+        bin.join("puma-controller").display(),
+        ours ^ 0xff
+    );
+    assert!(err.contains(&want), "{err}");
+    assert!(err.contains("cargo build --release --workspace"), "{err}");
+    // The same three binaries, the controller's bytes as built: the run goes.
+    std::fs::copy(
+        Path::new(EXE).with_file_name("puma-controller"),
+        bin.join("puma-controller"),
+    )
+    .unwrap();
+    let again = Command::new(bin.join("puma-supervisor"))
+        .args([
+            "run",
+            "joint-nominal",
+            "--mode",
+            "lockstep",
+            "--duration",
+            "0.5",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(
+        again.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    let _ = std::fs::remove_dir_all(&bin);
+    let _ = std::fs::remove_dir_all(&out);
 }

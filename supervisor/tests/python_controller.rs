@@ -8,7 +8,7 @@
 //! skipped with a note, unless `PUMA_REQUIRE_PYTHON_CONTROLLER` is set (CI sets it). No timing
 //! assertions.
 
-use puma_runtime::messages::{ControllerFault, State, Tick, Voltage};
+use puma_messages::{ControllerFault, State, Tick, Voltage};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -125,6 +125,7 @@ fn the_python_mirrors_match_the_rust_messages_field_by_field() {
                 rejected_voltages,
                 stale_voltages,
                 poll_ns,
+                build_id,
                 flags,
                 saturated_mask,
                 rt_granted,
@@ -147,6 +148,7 @@ fn the_python_mirrors_match_the_rust_messages_field_by_field() {
                 t_sent_ns,
                 compute_ns,
                 poll_ns,
+                build_id,
                 controller,
                 rt_granted,
                 faults_applied,

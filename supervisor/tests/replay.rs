@@ -4,8 +4,8 @@
 //! in-process recordings reproduce too; a truncated file up to its last complete tick; files
 //! that cannot be reproduced are refused or named. Counts and bits only, never timings.
 
-use puma_supervisor::mcap_log::{self, LogInfo};
-use puma_supervisor::mcap_read::load_run;
+use puma_recording::mcap_log::{self, LogInfo};
+use puma_recording::mcap_read::load_run;
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -244,7 +244,7 @@ fn rewrite(
     from: &Path,
     to: &Path,
     meta: impl FnOnce(&mut BTreeMap<String, String>),
-    tamper: impl FnOnce(&mut puma_supervisor::record::RunRecord),
+    tamper: impl FnOnce(&mut puma_record::record::RunRecord),
 ) {
     let mut run = load_run(from).unwrap();
     meta(&mut run.metadata);

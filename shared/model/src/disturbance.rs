@@ -66,7 +66,7 @@ impl ProfileKind {
 pub const ALL_JOINTS: u32 = (1 << N_JOINTS) - 1;
 
 /// One scheduled disturbance profile: fixed-size and self-contained (`#[repr(C)]`, no
-/// pointers), so the runtime can send it as it is (`puma_runtime::messages::WireDisturbance`).
+/// pointers), so the runtime can send it as it is (`puma_messages::WireDisturbance`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(C)]
 pub struct DisturbanceEntry {

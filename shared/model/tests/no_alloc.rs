@@ -1,8 +1,8 @@
 //! Every physics, kinematics and trajectory function is allocation-free.
 
-// The runtime's counting allocator, compiled into this test from its one source: the model
-// crate takes no dependency on the runtime, not even for its tests.
-#[path = "../../runtime/src/alloc_counter.rs"]
+// The record layer's counting allocator, compiled into this test from its one source: the model
+// crate takes no dependency on the other puma crates, not even for its tests.
+#[path = "../../record/src/alloc_counter.rs"]
 mod alloc_counter;
 use alloc_counter::{count_allocations, CountingAllocator};
 use puma_model::dynamics::*;

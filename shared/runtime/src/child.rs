@@ -3,8 +3,8 @@
 
 use crate::clock::monotonic_ns;
 use crate::rt::RtRequest;
-use crate::scenario::Handoff;
 use clap::Parser;
+use puma_scenario::Handoff;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;

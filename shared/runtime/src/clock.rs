@@ -36,17 +36,7 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     }
 }
 
-/// The step in whole nanoseconds.
-#[inline]
-pub fn dt_ns(dt_s: f64) -> u64 {
-    (dt_s * 1e9).round() as u64
-}
-
-/// Simulated time of tick `k`, ns: `k` whole steps (the only time the physics sees).
-#[inline]
-pub fn sim_time_ns(k: u64, dt_s: f64) -> u64 {
-    k * dt_ns(dt_s)
-}
+pub use puma_messages::{dt_ns, sim_time_ns};
 
 #[cfg(test)]
 mod tests {

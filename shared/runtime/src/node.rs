@@ -13,13 +13,13 @@
 use crate::child::{parent_pid, set_process_name, ChildArgs, Watchdog};
 use crate::clock::{monotonic_ns, sleep_until_ns};
 use crate::rt::{self, RtGranted};
-use crate::scenario::{Handoff, Scenario, ScenarioError};
 use crate::topology::{
     quiet_iceoryx_logs, retry, Ipc, Pub, Role, Topology, TopologyError, Trigger, Wake,
     WakeListener, WakeNotifier,
 };
 use iceoryx2::node::Node;
 use iceoryx2::prelude::ZeroCopySend;
+use puma_scenario::{Handoff, Scenario, ScenarioError};
 use std::time::Duration;
 
 /// The iceoryx2 node of a process.
@@ -87,6 +87,24 @@ pub trait Stamped {
     fn set_sent_ns(&mut self, ns: u64);
     /// Set the time the process has spent polling so far, ns (`timed-poll`).
     fn set_poll_ns(&mut self, _ns: u64) {}
+}
+
+impl Stamped for puma_messages::State {
+    fn set_sent_ns(&mut self, ns: u64) {
+        self.t_sent_ns = ns;
+    }
+    fn set_poll_ns(&mut self, ns: u64) {
+        self.poll_ns = ns;
+    }
+}
+
+impl Stamped for puma_messages::Voltage {
+    fn set_sent_ns(&mut self, ns: u64) {
+        self.t_sent_ns = ns;
+    }
+    fn set_poll_ns(&mut self, ns: u64) {
+        self.poll_ns = ns;
+    }
 }
 
 /// When a node's next input is due by the tick schedule (`timed-poll`), CLOCK_MONOTONIC ns.

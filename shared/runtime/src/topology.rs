@@ -27,8 +27,6 @@
 //! their own payloads and properties ([`Topology::pubsub_service`], [`Topology::event_service`]),
 //! made by the same code as the services of the roles.
 
-use crate::messages::{ControllerFault, DisturbanceCommand, PlantFault, State, Tick, Voltage};
-use crate::scenario::Handoff;
 pub use crate::semaphore_service::IpcSemaphore;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::listener::ListenerWaitError;
@@ -38,6 +36,8 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
+use puma_messages::{ControllerFault, DisturbanceCommand, PlantFault, State, Tick, Voltage};
+use puma_scenario::Handoff;
 use std::time::Duration;
 
 /// The iceoryx2 service variant (inter-process).
@@ -250,44 +250,7 @@ pub fn quiet_iceoryx_logs() {
     set_log_level_from_env_or(LogLevel::Fatal);
 }
 
-/// The roles of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Role {
-    /// `puma-supervisor`.
-    Supervisor,
-    /// `puma-plant`.
-    Plant,
-    /// `puma-controller`.
-    Controller,
-    /// The supervisor's MCAP writer thread.
-    Logger,
-}
-
-impl Role {
-    /// Process (or thread) name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Role::Supervisor => "puma-supervisor",
-            Role::Plant => "puma-plant",
-            Role::Controller => "puma-controller",
-            Role::Logger => "puma-logger",
-        }
-    }
-
-    /// Parse a node name `"<role>/<run id>"`.
-    pub fn parse_node_name(name: &str) -> Option<(Role, &str)> {
-        let (role, run) = name.split_once('/')?;
-        let role = [
-            Role::Supervisor,
-            Role::Plant,
-            Role::Controller,
-            Role::Logger,
-        ]
-        .into_iter()
-        .find(|r| r.name() == role)?;
-        Some((role, run))
-    }
-}
+pub use puma_messages::Role;
 
 /// The service namespace of the project's runs: services are `puma/<run>/<name>`.
 pub const NAMESPACE: &str = "puma";

@@ -1,9 +1,9 @@
 //! Building and reading the messages of the 1 ms path does not allocate.
 
+use puma_messages::{ControllerKind, State, Tick, TickMode, Voltage};
 use puma_model::trajectory::{Butterfly, JointElliptic, Reference};
 use puma_model::{Puma560, Vec6};
-use puma_runtime::alloc_counter::{count_allocations, CountingAllocator};
-use puma_runtime::messages::{ControllerKind, State, Tick, TickMode, Voltage};
+use puma_record::alloc_counter::{count_allocations, CountingAllocator};
 use std::hint::black_box;
 
 #[global_allocator]

@@ -1,0 +1,106 @@
+//! What the stack hands to the recorder besides its tick records: lines for `/log`, metadata,
+//! the supervisor's skips and misses; and the sink that takes them ([`LogSink`]), which the
+//! recording implements. The stack never knows how or where they are written.
+
+use puma_messages::{State, Tick, Voltage};
+use std::collections::BTreeMap;
+
+/// `foxglove.Log` levels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Level {
+    /// Info.
+    Info = 2,
+    /// Warning.
+    Warning = 3,
+    /// Error.
+    Error = 4,
+    /// Fatal.
+    Fatal = 5,
+}
+
+/// What the supervisor's loop hands to the writer thread. Per-tick records are `Copy` samples;
+/// text only travels on rare paths (start, faults, the end).
+#[derive(Debug, Clone)]
+pub enum LogRecord {
+    /// A tick as released.
+    Tick(Tick),
+    /// A state sample.
+    State(State),
+    /// A voltage sample.
+    Voltage(Voltage),
+    /// How the supervisor woke for the release of `seq` (CLOCK_MONOTONIC ns).
+    Woke {
+        /// The tick.
+        seq: u64,
+        /// The wake time it asked its timer for.
+        asked_ns: u64,
+        /// When the timer sleep returned.
+        woke_ns: u64,
+        /// When it released the tick (after the bounded spin).
+        released_ns: u64,
+    },
+    /// Voltage `seq` missed its deadline (`run` in a row).
+    Miss {
+        /// The tick.
+        seq: u64,
+        /// Consecutive misses.
+        run: u32,
+    },
+    /// `count` ticks from `first` were skipped.
+    Skipped {
+        /// First skipped tick.
+        first: u64,
+        /// How many.
+        count: u64,
+    },
+    /// A line for `/log`.
+    Message {
+        /// The tick it refers to.
+        tick: u64,
+        /// Level.
+        level: Level,
+        /// Text.
+        text: String,
+        /// Close the chunk right after it (faults, safe stop).
+        flush: bool,
+    },
+    /// The RT knobs every process got (once the children reported them), as the JSON of
+    /// `timing.rt` (the `rt_granted` key of the `run` metadata).
+    Granted(String),
+    /// A metadata record.
+    Metadata(String, BTreeMap<String, String>),
+}
+
+impl LogRecord {
+    /// The tick a record belongs to, if any.
+    pub fn tick(&self) -> Option<u64> {
+        match self {
+            LogRecord::Tick(t) => Some(t.seq),
+            LogRecord::State(s) => Some(s.seq),
+            LogRecord::Voltage(v) => Some(v.seq),
+            LogRecord::Woke { seq, .. } | LogRecord::Miss { seq, .. } => Some(*seq),
+            LogRecord::Skipped { first, .. } => Some(*first),
+            LogRecord::Message { tick, .. } => Some(*tick),
+            _ => None,
+        }
+    }
+}
+
+/// Where the stack sends its [`LogRecord`]s. `send` never blocks a realtime loop (what does not
+/// fit is counted by the sink); `send_blocking` waits for room (off the tick path only).
+pub trait LogSink: Send + Sync {
+    /// Hand a record over.
+    fn send(&self, r: LogRecord);
+    /// Hand a record over, waiting for room.
+    fn send_blocking(&self, r: LogRecord) {
+        self.send(r)
+    }
+}
+
+/// A sink that discards everything (no recording).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoLog;
+
+impl LogSink for NoLog {
+    fn send(&self, _: LogRecord) {}
+}

@@ -1,0 +1,306 @@
+//! The fault schedule of a run: the scenario's `[plant] disturbance` and `[[fault]]` tables plus
+//! `--inject`, turned into the commands the plant and the controller receive, the supervisor's
+//! own actions (killing the controller or the plant) and the `/log` lines at each fault's start
+//! and end. Each fault's measured effect is `puma_analysis::faults`.
+
+use crate::log::{Level, LogRecord};
+use puma_messages::Role;
+use puma_messages::{
+    ControllerFault, ControllerFaultKind, DisturbanceCommand, DisturbanceOp, PlantFault,
+    PlantFaultKind,
+};
+use puma_model::disturbance::DisturbanceEntry;
+use puma_scenario::faults::FaultSpec;
+use puma_scenario::{DisturbanceChoice, Scenario};
+
+/// A fault and where it came from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScheduledFault {
+    /// The fault.
+    pub spec: FaultSpec,
+    /// `scenario`, `scenario fault[i]` or `--inject`.
+    pub origin: String,
+}
+
+/// Everything a run's faults make happen.
+#[derive(Debug, Clone, Default)]
+pub struct Schedule {
+    /// The faults.
+    pub faults: Vec<ScheduledFault>,
+    /// Commands for the plant's disturbance service.
+    pub disturbances: Vec<DisturbanceCommand>,
+    /// Commands for the plant-fault service.
+    pub plant_faults: Vec<PlantFault>,
+    /// Commands for the controller-fault service.
+    pub controller_faults: Vec<ControllerFault>,
+    /// The processes the supervisor kills, in the order of their ticks.
+    pub kills: Vec<Kill>,
+    /// `/log` lines by tick (start and end of each fault), in tick order.
+    pub log: Vec<(u64, LogRecord)>,
+}
+
+/// A process the supervisor kills (SIGKILL) at a tick (`controller-kill`, `plant-kill`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Kill {
+    /// The tick before whose release it is killed.
+    pub tick: u64,
+    /// Which process.
+    pub role: Role,
+    /// The fault's index in [`Schedule::faults`].
+    pub fault: usize,
+}
+
+/// The tick at or after time `t`.
+pub fn tick_at(t: f64, dt: f64) -> u64 {
+    if t.is_infinite() {
+        return u64::MAX;
+    }
+    ((t / dt) - 1e-9).ceil().max(0.0) as u64
+}
+
+impl Schedule {
+    /// The schedule of `scenario` plus `injected` (from `--inject`).
+    pub fn build(scenario: &Scenario, injected: &[FaultSpec]) -> Self {
+        let mut faults = Vec::new();
+        let paper = match scenario.plant.disturbance {
+            DisturbanceChoice::None => None,
+            DisturbanceChoice::Paper => Some(puma_model::disturbance::ProfileKind::Paper),
+            DisturbanceChoice::PaperLiteral => {
+                Some(puma_model::disturbance::ProfileKind::PaperLiteral)
+            }
+        };
+        let scale = scenario.plant.disturbance_scale;
+        if let Some(kind) = paper.filter(|_| scale != 0.0) {
+            faults.push(ScheduledFault {
+                spec: FaultSpec::Disturbance(DisturbanceEntry {
+                    profile: kind as u32,
+                    // 0: the paper's amplitude, bit for bit.
+                    amp: if scale == 1.0 { 0.0 } else { scale },
+                    ..DisturbanceEntry::paper_all_joints()
+                }),
+                origin: "scenario [plant] disturbance".into(),
+            });
+        }
+        for (i, f) in scenario.faults.iter().enumerate() {
+            faults.push(ScheduledFault {
+                spec: *f,
+                origin: format!("scenario fault[{i}]"),
+            });
+        }
+        for f in injected {
+            faults.push(ScheduledFault {
+                spec: *f,
+                origin: "--inject".into(),
+            });
+        }
+        let dt = scenario.dt_s;
+        let mut s = Schedule {
+            faults: faults.clone(),
+            ..Default::default()
+        };
+        let mut seq = 0u64;
+        let mut next = || {
+            seq += 1;
+            seq
+        };
+        for (i, f) in faults.iter().enumerate() {
+            let (start, end) = f.spec.interval();
+            let (t0, t1) = (tick_at(start, dt), tick_at(end, dt));
+            // Stack faults act from the first tick after the start-up hello.
+            let stack_tick = |t: u64| t.max(1);
+            match f.spec {
+                FaultSpec::Disturbance(entry) => s.disturbances.push(DisturbanceCommand {
+                    seq: next(),
+                    op: DisturbanceOp::Add as u32,
+                    reserved: 0,
+                    t_sent_ns: 0,
+                    entry: entry.into(),
+                }),
+                FaultSpec::Payload {
+                    mass,
+                    com_z,
+                    inertia,
+                    ..
+                } => s.plant_faults.push(PlantFault {
+                    seq: next(),
+                    kind: PlantFaultKind::Payload as u32,
+                    joint: 5,
+                    at_tick: t0,
+                    mass,
+                    com_z,
+                    inertia,
+                    factor: 1.0,
+                    stall_ms: 0.0,
+                }),
+                FaultSpec::MotorGain { joint, factor, .. } => s.plant_faults.push(PlantFault {
+                    seq: next(),
+                    kind: PlantFaultKind::MotorGain as u32,
+                    joint: joint as u32,
+                    at_tick: t0,
+                    mass: 0.0,
+                    com_z: 0.0,
+                    inertia: 0.0,
+                    factor,
+                    stall_ms: 0.0,
+                }),
+                FaultSpec::PlantStall { ms, .. } => s.plant_faults.push(PlantFault {
+                    seq: next(),
+                    kind: PlantFaultKind::Stall as u32,
+                    joint: 0,
+                    at_tick: stack_tick(t0),
+                    mass: 0.0,
+                    com_z: 0.0,
+                    inertia: 0.0,
+                    factor: 1.0,
+                    stall_ms: ms,
+                }),
+                FaultSpec::ControllerKill { .. } => s.kills.push(Kill {
+                    tick: stack_tick(t0),
+                    role: Role::Controller,
+                    fault: i,
+                }),
+                FaultSpec::PlantKill { .. } => s.kills.push(Kill {
+                    tick: stack_tick(t0),
+                    role: Role::Plant,
+                    fault: i,
+                }),
+                FaultSpec::ControllerStall { ms, .. } => {
+                    s.controller_faults.push(controller_fault(
+                        i,
+                        ControllerFaultKind::Stall,
+                        stack_tick(t0),
+                        stack_tick(t0) + 1,
+                        ms,
+                        0,
+                    ))
+                }
+                FaultSpec::VoltageDelay { ticks, .. } => {
+                    s.controller_faults.push(controller_fault(
+                        i,
+                        ControllerFaultKind::Delay,
+                        stack_tick(t0),
+                        t1,
+                        ticks as f64,
+                        0,
+                    ))
+                }
+                FaultSpec::VoltageDrop { share, seed, .. } => {
+                    s.controller_faults.push(controller_fault(
+                        i,
+                        ControllerFaultKind::Drop,
+                        stack_tick(t0),
+                        t1,
+                        share,
+                        seed,
+                    ))
+                }
+                FaultSpec::VoltageCorrupt { value, .. } => {
+                    s.controller_faults.push(controller_fault(
+                        i,
+                        ControllerFaultKind::Corrupt,
+                        stack_tick(t0),
+                        stack_tick(t0) + 1,
+                        value,
+                        0,
+                    ))
+                }
+            }
+            let text = format!(
+                "fault {} ({}) starts: {}",
+                i + 1,
+                f.origin,
+                f.spec.describe()
+            );
+            s.log.push((
+                t0,
+                LogRecord::Message {
+                    tick: t0,
+                    level: Level::Warning,
+                    text,
+                    flush: true,
+                },
+            ));
+            if end.is_finite() && end > start {
+                let text = format!("fault {} ends: {}", i + 1, f.spec.kind());
+                s.log.push((
+                    t1,
+                    LogRecord::Message {
+                        tick: t1,
+                        level: Level::Info,
+                        text,
+                        flush: true,
+                    },
+                ));
+            }
+        }
+        s.log.sort_by_key(|(t, _)| *t);
+        s.kills.sort_by_key(|k| k.tick);
+        s
+    }
+
+    /// Number of commands the plant acknowledges.
+    pub fn plant_commands(&self) -> u32 {
+        (self.disturbances.len() + self.plant_faults.len()) as u32
+    }
+
+    /// The first fault that needs separate processes (killing or stalling the plant, killing
+    /// the controller), if any: the in-process mode has none to act on.
+    pub fn needs_processes(&self) -> Option<&ScheduledFault> {
+        self.faults.iter().find(|f| f.needs_process().is_some())
+    }
+
+    /// The longest `plant-stall`, ms (0: none).
+    pub fn longest_plant_stall_ms(&self) -> f64 {
+        self.faults
+            .iter()
+            .filter_map(|f| match f.spec {
+                FaultSpec::PlantStall { ms, .. } => Some(ms),
+                _ => None,
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// The longest stall of either child, ms (0: none): neither child's watchdog may take it
+    /// for a hung supervisor.
+    pub fn longest_stall_ms(&self) -> f64 {
+        self.faults
+            .iter()
+            .filter_map(|f| match f.spec {
+                FaultSpec::PlantStall { ms, .. } | FaultSpec::ControllerStall { ms, .. } => {
+                    Some(ms)
+                }
+                _ => None,
+            })
+            .fold(0.0, f64::max)
+    }
+}
+
+impl ScheduledFault {
+    /// The process this fault needs to act on, if it needs one (`the plant`, `the controller`).
+    pub fn needs_process(&self) -> Option<&'static str> {
+        match self.spec {
+            FaultSpec::ControllerKill { .. } => Some("the controller"),
+            FaultSpec::PlantKill { .. } | FaultSpec::PlantStall { .. } => Some("the plant"),
+            _ => None,
+        }
+    }
+}
+
+fn controller_fault(
+    i: usize,
+    kind: ControllerFaultKind,
+    start: u64,
+    end: u64,
+    value: f64,
+    seed: u64,
+) -> ControllerFault {
+    ControllerFault {
+        seq: i as u64 + 1,
+        kind: kind as u32,
+        reserved: 0,
+        start_tick: start,
+        end_tick: end,
+        value,
+        seed,
+    }
+}
