@@ -13,6 +13,7 @@
 use puma_messages::NO_SEQ;
 use puma_record::log::LogRecord;
 use puma_record::record::RunRecord;
+use puma_record::timing::{tick_timing, End, TickFacts, Woke};
 use puma_recording::mcap_log::{self, LogInfo, Logger, QUEUE_CAPACITY};
 use puma_runtime::clock::monotonic_ns;
 use puma_runtime::rt::ThreadSched;
@@ -115,16 +116,37 @@ fn records_of(
         *prev_voltage_received = v.t_sent_ns + 3_000 + j.ns(4_000);
         v
     });
-    [
-        Some(LogRecord::Tick(tick)),
-        Some(LogRecord::Woke {
-            seq: k,
-            asked_ns: asked,
-            woke_ns: woke,
+    // The verdict a run's accountant would give it, by the one rule.
+    let timing = tick_timing(&TickFacts {
+        seq: k,
+        counted: true,
+        release_ns: release,
+        period_ns,
+        wake: Some(Woke {
+            overshoot_ns: woke - asked,
             released_ns: released,
         }),
-        Some(LogRecord::State(state)),
+        state: Some(&state),
+        voltage: voltage.as_ref(),
+        state_end: End::At(state.t_sent_ns),
+        voltage_end: match voltage {
+            Some(_) => End::At(*prev_voltage_received),
+            None => End::Lost(release + period_ns),
+        },
+        applied: Some(voltage.is_some()),
+        skipped_before: 0,
+        unanswered_before: 0,
+    });
+    [
         voltage.map(LogRecord::Voltage),
+        Some(LogRecord::Record(puma_record::record::TickRecord {
+            tick,
+            state,
+            voltage,
+            withheld: r.withheld,
+        })),
+        Some(LogRecord::Timing(timing)),
+        None,
     ]
 }
 
@@ -322,7 +344,7 @@ mod tests {
     fn every_tick_reaches_the_file() {
         let (r, info, bytes) = small(false);
         assert_eq!(r.ticks, 300);
-        assert_eq!(r.records, 4 * r.ticks);
+        assert_eq!(r.records, 3 * r.ticks);
         assert_eq!(r.log_dropped, 0);
         assert!(!info.truncated);
         assert_eq!(info.messages, r.mcap_messages);
@@ -341,7 +363,7 @@ mod tests {
         // The real-time writer writes the clock fields of the timing rows.
         let (msgs, err) = puma_recording::mcap_read::stream_messages(&bytes);
         assert!(err.is_none());
-        let rows: Vec<mcap_log::TimingRow> = msgs
+        let rows: Vec<puma_record::timing::TimingRow> = msgs
             .iter()
             .filter(|m| m.topic == mcap_log::TIMING_TOPIC)
             .map(|m| serde_json::from_slice(&m.data).unwrap())
@@ -349,10 +371,10 @@ mod tests {
         assert!(rows
             .iter()
             .all(|t| t.wake_latency_us.is_some() && t.state_latency_us.is_some() && !t.miss));
-        // Loop latency: every tick whose voltage the next state applied.
+        // Loop latency: every released tick has its sample.
         assert_eq!(
             rows.iter().filter(|t| t.loop_latency_us.is_some()).count() as u64,
-            r.ticks - 1
+            r.ticks
         );
         let wake = rows[10].wake_latency_us.unwrap();
         assert!((6.0..20.0).contains(&wake), "{wake}");
@@ -361,7 +383,7 @@ mod tests {
     #[test]
     fn lockstep_writer_is_lossless_too() {
         let (r, info, _) = small(true);
-        assert_eq!(r.records, 4 * r.ticks);
+        assert_eq!(r.records, 3 * r.ticks);
         assert_eq!(r.log_dropped, 0);
         assert_eq!(info.messages, r.mcap_messages);
         assert_eq!(r.writer_mode, "lockstep");

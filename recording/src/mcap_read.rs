@@ -9,6 +9,7 @@ use mcap::Writer;
 use puma_messages::{ControllerKind, State, Tick, TickMode, Voltage, TICK_FLAG_CARTESIAN};
 use puma_model::N_JOINTS;
 use puma_record::record::{RunMeta, RunRecord, TickRecord};
+use puma_record::timing::TimingRow;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::BufWriter;
@@ -425,43 +426,6 @@ struct DisturbanceIn {
     d: [f64; N_JOINTS],
 }
 
-/// A `/timing` row (process runs), as the recorder wrote it (older recordings lack the fields
-/// that are `Option`s here).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
-pub struct TimingIn {
-    /// Tick k.
-    pub seq: u64,
-    /// Overshoot of the supervisor's timer sleep, µs.
-    pub wake_latency_us: Option<f64>,
-    /// Actual minus scheduled release, µs.
-    #[serde(default)]
-    pub release_error_us: Option<f64>,
-    /// Release -> state published, µs.
-    pub state_latency_us: Option<f64>,
-    /// Release -> voltage received at the plant, µs.
-    pub loop_latency_us: Option<f64>,
-    /// Plant step, µs.
-    pub plant_compute_us: Option<f64>,
-    /// Control law, µs.
-    pub controller_compute_us: Option<f64>,
-    /// The voltage missed its deadline.
-    pub miss: bool,
-    /// Ticks the supervisor skipped right before this one (older recordings: every tick missing
-    /// from the recording right before this one).
-    pub skipped_ticks: u64,
-    /// Ticks missing from the recording right before this one that the supervisor did not skip,
-    /// lost on the way (`None`: an older recording, which did not tell them apart).
-    #[serde(default)]
-    pub recording_gap_ticks: Option<u64>,
-    /// Ticks released right before this one that the plant never answered (`None`: an older
-    /// recording).
-    #[serde(default)]
-    pub unanswered_ticks: Option<u64>,
-    /// The recording cannot tell whether the voltage missed (`None`: an older recording).
-    #[serde(default)]
-    pub miss_undecided: Option<bool>,
-}
-
 /// A run of ticks: `ticks` ticks from `first_tick`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TickSpan {
@@ -490,8 +454,9 @@ pub struct LoadedRun {
     pub record: RunRecord,
     /// The `run` metadata.
     pub metadata: BTreeMap<String, String>,
-    /// `/timing` rows of the ticks in `record`, in tick order (process runs).
-    pub timing: Vec<TimingIn>,
+    /// Every `/timing` row, with its tick, in tick order (process runs): the ticks of `record`
+    /// and the released ticks whose state never came.
+    pub timing: Vec<(u64, TimingRow)>,
     /// `/log` lines.
     pub log: Vec<(u64, u8, String)>,
     /// The file had no summary (a killed writer); the record stops at the last closed chunk.
@@ -683,7 +648,7 @@ fn incomplete_line(text: &str) -> Option<(u64, u64)> {
 /// one); `lossy`: records were dropped but the recording does not say of which ticks.
 fn coverage(
     recorded: &[u64],
-    rows: &BTreeMap<u64, TimingIn>,
+    rows: &BTreeMap<u64, TimingRow>,
     log: &[(u64, u8, String)],
     last: Option<u64>,
     lossy: bool,
@@ -715,6 +680,10 @@ fn coverage(
     // (their `/log` lines, or right before it if those were cut out of the file), never
     // answered (all of the others if none was lost on the way) and lost.
     for (&k, r) in rows {
+        if r.answered == Some(false) {
+            // A released tick whose state never came: its verdict says so.
+            unanswered.add(k, k + 1);
+        }
         let (Some(gap), Some(unans)) = (r.recording_gap_ticks, r.unanswered_ticks) else {
             // An older recording: `skipped_ticks` was every missing tick, skipped or not.
             continue;
@@ -766,8 +735,7 @@ fn coverage(
     let gaps = collect(gap_parts);
     // The supervisor's own decisions, whether or not their ticks are in the recording.
     let mut misses = logged_misses;
-    for &k in recorded {
-        let Some(r) = rows.get(&k) else { continue };
+    for (&k, r) in rows {
         let decided = match r.miss_undecided {
             Some(u) => !u,
             // An older recording decided with the next state it had: only trust it when the
@@ -946,7 +914,7 @@ pub fn load_run(path: &Path) -> Result<LoadedRun, ReadError> {
                 p.have |= 16;
             }
             "/timing" => {
-                timing.insert(seq, parse::<TimingIn>(path, m)?);
+                timing.insert(seq, parse::<TimingRow>(path, m)?);
             }
             "/log" => {
                 #[derive(Deserialize)]
@@ -999,10 +967,7 @@ pub fn load_run(path: &Path) -> Result<LoadedRun, ReadError> {
     let lossy = all_log_dropped > 0;
     let coverage = coverage(&recorded, &timing, &log, last, lossy, dt_s);
     Ok(LoadedRun {
-        timing: recorded
-            .iter()
-            .filter_map(|k| timing.get(k).copied())
-            .collect(),
+        timing: timing.into_iter().collect(),
         record,
         metadata,
         log,

@@ -16,7 +16,7 @@
 //! period late skips to the next future release (no catch-up burst). A dead child is seen at
 //! the next release, confirmed by iceoryx2's dead-node scan, and ends the run in a safe stop.
 
-use crate::accounting::{Accountant, Event};
+use crate::accounting::{Accountant, Event, Missed};
 use crate::children::{
     bin_dir, child_binary, describe, manual_command, manual_external_command, ChildProcess,
 };
@@ -29,6 +29,7 @@ use puma_record::log::{Level, LogRecord, LogSink};
 use puma_record::outcome::{Outcome, Pids, PlantAtStop, RtByProcess};
 use puma_record::record::TickSink;
 use puma_record::schedule::Schedule;
+use puma_record::timing::Woke;
 use puma_runtime::child::ChildArgs;
 use puma_runtime::clock::{monotonic_ns, sleep_until_ns};
 use puma_runtime::rt::{self, RtGranted, RtPlan, RtRequest, ThreadSched};
@@ -185,13 +186,8 @@ impl Ports {
         });
         drain(&self.states, |s| {
             if let Some(m) = acc.state(&s) {
-                // The plant's deadline decisions, one `/log` line per missed voltage.
-                for seq in m.first..m.first + m.count {
-                    let run = m.run.saturating_sub((m.first + m.count - 1 - seq) as u32);
-                    log.send(LogRecord::Miss { seq, run });
-                }
+                log_misses(log, &m);
             }
-            log.send(LogRecord::State(s));
             if latest.is_none_or(|l| s.seq >= l.seq) {
                 *latest = Some(s);
             }
@@ -213,13 +209,12 @@ impl Ports {
     }
 }
 
-/// A tick the realtime loop released, with its wake-up, for the recorder.
-#[derive(Clone, Copy)]
-struct Released {
-    tick: Tick,
-    asked_ns: u64,
-    woke_ns: u64,
-    released_ns: u64,
+/// The plant's deadline decisions, one `/log` line per missed voltage.
+fn log_misses(log: &dyn LogSink, m: &Missed) {
+    for seq in m.first..m.first + m.count {
+        let run = m.run.saturating_sub((m.first + m.count - 1 - seq) as u32);
+        log.send(LogRecord::Miss { seq, run });
+    }
 }
 
 /// Run `scenario` as three processes.
@@ -483,9 +478,8 @@ fn run_here<S: TickSink>(
             )));
         }
     }
-    acc.released(&hello, 0, true);
+    acc.released(&hello, 0, true, None);
     acc.handshake_done();
-    log.send(LogRecord::Tick(hello));
     if cfg.rt.supervisor.mlockall {
         let (ok, w) = rt::lock_memory(Role::Supervisor.name());
         rt_by.supervisor.mlockall = Some(ok);
@@ -591,7 +585,7 @@ fn run_here<S: TickSink>(
     }
     let accountant = acc;
     if cfg.verbose {
-        let hops = accountant.hops.percentiles();
+        let hops = accountant.timing.hops.percentiles();
         for (name, p) in hops.named() {
             if p.count > 0 {
                 eprintln!("{name:<32} p50 {:8.1} us  p99 {:8.1} us", p.p50, p.p99);
@@ -917,18 +911,9 @@ impl<S: TickSink, F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, S, 
         )
     }
 
-    /// The records of a released tick to the recorder, and the summary snapshot if asked for.
+    /// The run's counters to the sink (for the summary written while the run goes).
     #[inline]
-    fn log_released(&mut self, r: Option<Released>) {
-        let Some(r) = r else { return };
-        // The wake-up first: the tick's record completes its bundle in the writer.
-        self.log.send(LogRecord::Woke {
-            seq: r.tick.seq,
-            asked_ns: r.asked_ns,
-            woke_ns: r.woke_ns,
-            released_ns: r.released_ns,
-        });
-        self.log.send(LogRecord::Tick(r.tick));
+    fn progress(&mut self) {
         let counters = self.acc.counters();
         self.acc.sink.progress(&counters);
     }
@@ -941,9 +926,6 @@ impl<S: TickSink, F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, S, 
         let lead = self.wake_lead_ns;
         let mut prev = 0u64;
         let mut k = 1u64;
-        // The records of the tick released last, handed to the recorder in the next lead:
-        // waking the writer thread must not delay plant and controller.
-        let mut released: Option<Released> = None;
         while k < n {
             let r = release(k);
             let asked = r.saturating_sub(lead);
@@ -951,7 +933,7 @@ impl<S: TickSink, F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, S, 
             let slept = monotonic_ns();
             // The timer's own overshoot (what `puma-bench timer` measures for a bare timer).
             self.acc.woke(slept.saturating_sub(asked));
-            self.log_released(released.take());
+            self.progress();
             let late = slept >= r + period;
             if !late {
                 // The release's bookkeeping runs in the lead, before the spin, so none of it
@@ -988,17 +970,14 @@ impl<S: TickSink, F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, S, 
             }
             tick.t_release_ns = r;
             let sent = self.ports.publish(&tick, false)?;
-            self.acc.released(&sent, r, true);
-            released = Some(Released {
-                tick: sent,
-                asked_ns: asked,
-                woke_ns: slept,
+            let wake = Woke {
+                overshoot_ns: slept.saturating_sub(asked),
                 released_ns: woke,
-            });
+            };
+            self.acc.released(&sent, r, true, Some(wake));
             prev = k;
             k += 1;
         }
-        self.log_released(released.take());
         // The last voltage gets its full period too: the shutdown tick carries this release,
         // so the plant applies the same deadline rule to it.
         self.final_release_ns = release(n);
@@ -1020,10 +999,8 @@ impl<S: TickSink, F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, S, 
             self.scheduled(k);
             let tick = (self.make)(k, TickMode::Run)?;
             let sent = self.ports.publish(&tick, false)?;
-            self.acc.released(&sent, 0, true);
-            self.log.send(LogRecord::Tick(sent));
-            let counters = self.acc.counters();
-            self.acc.sink.progress(&counters);
+            self.acc.released(&sent, 0, true, None);
+            self.progress();
             let mut silent = 0u32;
             loop {
                 let woke = self.ports.listener.timed_wait(watchdog).map_err(ipc)?;
@@ -1084,8 +1061,7 @@ impl<S: TickSink, F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, S, 
                 // The controller stops commanding; a living plant sets V = 0 and brakes.
                 let t = (self.make)(next, TickMode::SafeStop)?;
                 let sent = self.ports.publish(&t, true)?;
-                self.acc.released(&sent, 0, false);
-                self.log.send(LogRecord::Tick(sent));
+                self.acc.released(&sent, 0, false, None);
                 // Wait (briefly; a stalled plant: until it wakes) for the plant to confirm.
                 let until = Instant::now() + self.brake_wait;
                 while !plant_dead && Instant::now() < until {
@@ -1119,8 +1095,7 @@ impl<S: TickSink, F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, S, 
         let sent = self.ports.publish(&t, true)?;
         // The final state accounts for the last voltage; the shutdown tick itself is not one
         // of the run's ticks.
-        self.acc.released(&sent, 0, false);
-        self.log.send(LogRecord::Tick(sent));
+        self.acc.released(&sent, 0, false, None);
         // A dead plant sends no final state.
         let until = Instant::now() + Duration::from_millis(if plant_dead { 0 } else { 500 });
         while Instant::now() < until {
@@ -1175,7 +1150,10 @@ impl<S: TickSink, F: Fn(u64, TickMode) -> Result<Tick, StackError>> Loop<'_, S, 
         }
         self.ports
             .drain(&mut self.acc, &mut self.latest, self.log)?;
-        self.acc.finish(monotonic_ns());
+        // The ticks no state ever decided (a dead or stalled plant), said in `/log` as any miss.
+        if let Some(m) = self.acc.finish(monotonic_ns()) {
+            log_misses(self.log, &m);
+        }
         Ok(())
     }
 }

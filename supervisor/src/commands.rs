@@ -500,7 +500,8 @@ pub fn execute_with(
             // Every deadline decision goes to the faults' reports too.
             tally.faults.count_misses();
             tally.snapshot_slot = Some(snapshot.clone());
-            let run = processes::run(scenario, &cfg, stop, &log, schedule, tally);
+            let sink = mcap_log::Recorded::new(tally, log.clone());
+            let run = processes::run(scenario, &cfg, stop, &log, schedule, sink);
             running.stop();
             let progress_sched = progress.as_ref().and_then(|p| p.sched());
             drop(progress);
@@ -546,7 +547,13 @@ pub fn execute_with(
                 });
                 warnings.push(text);
             }
-            let last = run.accountant.sink.last.map(|t| t.tick.seq).unwrap_or(0);
+            let last = run
+                .accountant
+                .sink
+                .inner
+                .last
+                .map(|t| t.tick.seq)
+                .unwrap_or(0);
             log.send(LogRecord::Message {
                 tick: last,
                 level: puma_record::log::Level::Info,
@@ -555,7 +562,7 @@ pub fn execute_with(
             });
             drop(log);
             (
-                run.accountant.sink,
+                run.accountant.sink.inner,
                 run.outcome,
                 Some(timing),
                 Some(run.pids),
@@ -1205,15 +1212,22 @@ pub struct ReviewFile {
     pub recording_gaps: Vec<puma_recording::mcap_read::TickSpan>,
 }
 
-/// Percentiles from `/timing`.
+/// The timing figures of `/timing`: every row back into its tick's verdict, aggregated by the
+/// same [`TimingTally`](puma_record::timing::TimingTally) as the run's own `summary.json`, so a
+/// complete recording reviews to the same figures, value for value.
 #[derive(Debug, Clone, Serialize)]
 pub struct ReviewTiming {
-    /// Wake latency.
+    /// Overshoot of the supervisor's timer sleep, over the released ticks (`summary.json`
+    /// counts the skipped releases' wake-ups too).
     pub wake_latency_us: puma_stack::accounting::Percentiles,
+    /// Actual minus scheduled release, over the released ticks.
+    pub release_error_us: puma_stack::accounting::Percentiles,
     /// State latency.
     pub state_latency_us: puma_stack::accounting::Percentiles,
     /// Loop latency.
     pub loop_latency_us: puma_stack::accounting::Percentiles,
+    /// The loop hop by hop.
+    pub hops_us: puma_record::timing::HopsSummary,
     /// Plant compute.
     pub plant_compute_us: puma_stack::accounting::Percentiles,
     /// Controller compute.
@@ -1226,39 +1240,63 @@ pub struct ReviewTiming {
     /// gap of it; their voltages missed).
     pub unanswered_ticks: u64,
     /// `/timing` rows whose deadline the recording cannot decide (the state after them may be
-    /// in a gap).
+    /// in a gap; older recordings only).
     pub undecided_ticks: u64,
+    /// Released ticks whose voltage never reached the plant.
+    pub voltages_lost: u64,
+    /// Released ticks whose state never came.
+    pub states_lost: u64,
 }
 
 fn review_timing(run: &puma_recording::mcap_read::LoadedRun) -> Option<ReviewTiming> {
-    use puma_stack::accounting::LatencyHistogram;
-    let rows = &run.timing;
-    if rows.is_empty() {
+    if run.timing.is_empty() {
         return None;
     }
-    let hist = |f: &dyn Fn(&puma_recording::mcap_read::TimingIn) -> Option<f64>| {
-        let mut h = LatencyHistogram::new();
-        for r in rows {
-            if let Some(v) = f(r) {
-                h.record_ns((v * 1000.0).round() as u64);
-            }
-        }
-        h.percentiles()
-    };
+    let mut t = puma_record::timing::TimingTally::new();
+    for (k, r) in &run.timing {
+        t.push(&r.timing(*k));
+    }
     Some(ReviewTiming {
-        wake_latency_us: hist(&|r| r.wake_latency_us),
-        state_latency_us: hist(&|r| r.state_latency_us),
-        loop_latency_us: hist(&|r| r.loop_latency_us),
-        plant_compute_us: hist(&|r| r.plant_compute_us),
-        controller_compute_us: hist(&|r| r.controller_compute_us),
+        wake_latency_us: t.wake.percentiles(),
+        release_error_us: t.release_error.percentiles(),
+        state_latency_us: t.state.percentiles(),
+        loop_latency_us: t.loop_latency.percentiles(),
+        hops_us: t.hops.percentiles(),
+        plant_compute_us: t.plant_compute.percentiles(),
+        controller_compute_us: t.controller_compute.percentiles(),
         deadline_misses: run.coverage.deadline_misses,
         skipped_ticks: run.skipped_ticks(),
         unanswered_ticks: run.unanswered_ticks(),
-        undecided_ticks: rows
+        undecided_ticks: run
+            .timing
             .iter()
-            .filter(|r| r.miss_undecided == Some(true))
+            .filter(|(_, r)| r.miss_undecided == Some(true))
             .count() as u64,
+        voltages_lost: t.voltages_lost,
+        states_lost: t.states_lost,
     })
+}
+
+/// What `review` prints of the timing: the figures `summary.json` has, in its words.
+fn review_timing_lines(t: &ReviewTiming) -> String {
+    let p = |x: &puma_stack::accounting::Percentiles| {
+        format!("p50 {:.1} us, p99 {:.1} us", x.p50, x.p99)
+    };
+    let h = &t.hops_us;
+    format!(
+        "timing from /timing: loop latency {}; state latency {}; {} deadline misses, {} skipped ticks; {} voltages and {} states never came\nloop hop by hop, p50 us: release -> plant {:.1}, plant step {:.1}, state -> controller {:.1}, controller step {:.1}, voltage -> plant {:.1}\n",
+        p(&t.loop_latency_us),
+        p(&t.state_latency_us),
+        t.deadline_misses,
+        t.skipped_ticks,
+        t.voltages_lost,
+        t.states_lost,
+        h.release_to_plant.p50,
+        h.plant_step.p50,
+        h.state_to_controller.p50,
+        h.controller_step.p50,
+        h.voltage_to_plant.p50
+    )
 }
 
 /// `puma-supervisor review`.
@@ -1317,7 +1355,7 @@ pub fn review(file: &Path, out: Option<&Path>) -> Result<ExitCode> {
     }
     print!("{}", summary.table());
     if let Some(t) = &timing {
-        println!("timing from /timing: loop latency p50 {:.1} us, p99 {:.1} us; {} deadline misses, {} skipped ticks", t.loop_latency_us.p50, t.loop_latency_us.p99, t.deadline_misses, t.skipped_ticks);
+        print!("{}", review_timing_lines(t));
     }
     for line in run.incomplete_lines() {
         println!("{line}");
@@ -1447,13 +1485,19 @@ fn review_report(
     let _ = writeln!(r, "## Tracking and control\n\n```\n{}```\n", s.table());
     if let Some(t) = t {
         let _ = writeln!(r, "## Timing (from `/timing`)\n\n| latency (us) | p50 | p90 | p99 | p99.9 | max | count |\n|---|---|---|---|---|---|---|");
+        let hops = t.hops_us.named();
         for (n, p) in [
             ("wake", &t.wake_latency_us),
+            ("release error", &t.release_error_us),
             ("state", &t.state_latency_us),
             ("loop", &t.loop_latency_us),
+        ]
+        .into_iter()
+        .chain(hops)
+        .chain([
             ("plant compute", &t.plant_compute_us),
             ("controller compute", &t.controller_compute_us),
-        ] {
+        ]) {
             let _ = writeln!(
                 r,
                 "| {n} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} |",

@@ -227,8 +227,11 @@ fn full_disk_run(mode: &str) {
         .collect();
     assert!(joints.windows(2).all(|w| w[0] < w[1]), "ticks in order");
     let last_tick = *joints.last().unwrap();
+    // The controller's sample of a tick is written as it comes, which is before the record of
+    // the tick before it is complete (a later state completes it): the file's last message
+    // may be that voltage, up to two ticks past the last complete tick.
     assert!(
-        last_tick <= stopped_tick && last_tick + 1 >= stopped_tick,
+        last_tick <= stopped_tick && last_tick + 2 >= stopped_tick,
         "last tick recovered {last_tick}, stopped at tick {stopped_tick}"
     );
     if !realtime {

@@ -189,7 +189,7 @@ fn realtime_run_accounts_for_every_tick(handoff: Handoff) {
     // Every released tick has its state, in order, none twice — but for the ticks a stalled
     // plant merged into a later step, which are counted as states lost.
     let record = &run.accountant.sink;
-    assert_eq!(record.ticks.len() as u64 + a.states_lost, a.released);
+    assert_eq!(record.ticks.len() as u64 + a.timing.states_lost, a.released);
     for w in record.ticks.windows(2) {
         assert!(
             w[1].state.seq > w[0].state.seq,
@@ -201,13 +201,13 @@ fn realtime_run_accounts_for_every_tick(handoff: Handoff) {
     }
     // Latencies were measured on every released tick.
     assert!(a.wake.percentiles().count >= a.released - 1);
-    assert!(a.loop_latency.percentiles().count > 0);
+    assert!(a.timing.loop_latency.percentiles().count > 0);
     eprintln!(
         "realtime 2 s, {handoff}: {} released, {} skipped, {} misses; loop p50 {:.1} us",
         a.released,
         a.skipped,
         a.deadline_misses,
-        a.loop_latency.percentiles().p50
+        a.timing.loop_latency.percentiles().p50
     );
 }
 

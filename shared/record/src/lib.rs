@@ -8,6 +8,8 @@
 //! - [`outcome`]: how a run ended and who ran it;
 //! - [`schedule`]: the fault schedule of a run (what the processes are told to do, and when);
 //! - [`log`]: the `/log` lines and metadata the stack hands on, and the sink that takes them;
+//! - [`timing`]: the one timing rule of a tick ([`timing::tick_timing`]), its aggregate and
+//!   its `/timing` row;
 //! - [`stats`]: latency histograms and percentiles;
 //! - [`alloc_counter`]: a counting allocator for the no-allocation tests.
 //!
@@ -20,3 +22,4 @@ pub mod outcome;
 pub mod record;
 pub mod schedule;
 pub mod stats;
+pub mod timing;

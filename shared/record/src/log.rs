@@ -2,7 +2,9 @@
 //! the supervisor's skips and misses; and the sink that takes them ([`LogSink`]), which the
 //! recording implements. The stack never knows how or where they are written.
 
-use puma_messages::{State, Tick, Voltage};
+use crate::record::TickRecord;
+use crate::timing::TickTiming;
+use puma_messages::Voltage;
 use std::collections::BTreeMap;
 
 /// `foxglove.Log` levels.
@@ -18,27 +20,20 @@ pub enum Level {
     Fatal = 5,
 }
 
-/// What the supervisor's loop hands to the writer thread. Per-tick records are `Copy` samples;
+/// What the supervisor's loop hands to the writer thread. Per-tick records are `Copy` values;
 /// text only travels on rare paths (start, faults, the end).
+// Records travel by value through the preallocated queue to the writer: boxing the large one
+// would allocate on the tick path.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum LogRecord {
-    /// A tick as released.
-    Tick(Tick),
-    /// A state sample.
-    State(State),
-    /// A voltage sample.
+    /// A complete tick of the run (its per-tick topics), in order of `seq`.
+    Record(TickRecord),
+    /// A settled tick's timing verdict (its `/timing` row), in order of `seq`.
+    Timing(TickTiming),
+    /// A sample the controller published (a voltage, or the marker of a withheld one), as the
+    /// supervisor received it (`/voltage`).
     Voltage(Voltage),
-    /// How the supervisor woke for the release of `seq` (CLOCK_MONOTONIC ns).
-    Woke {
-        /// The tick.
-        seq: u64,
-        /// The wake time it asked its timer for.
-        asked_ns: u64,
-        /// When the timer sleep returned.
-        woke_ns: u64,
-        /// When it released the tick (after the bounded spin).
-        released_ns: u64,
-    },
     /// Voltage `seq` missed its deadline (`run` in a row).
     Miss {
         /// The tick.
@@ -75,10 +70,10 @@ impl LogRecord {
     /// The tick a record belongs to, if any.
     pub fn tick(&self) -> Option<u64> {
         match self {
-            LogRecord::Tick(t) => Some(t.seq),
-            LogRecord::State(s) => Some(s.seq),
+            LogRecord::Record(r) => Some(r.tick.seq),
+            LogRecord::Timing(t) => Some(t.seq),
             LogRecord::Voltage(v) => Some(v.seq),
-            LogRecord::Woke { seq, .. } | LogRecord::Miss { seq, .. } => Some(*seq),
+            LogRecord::Miss { seq, .. } => Some(*seq),
             LogRecord::Skipped { first, .. } => Some(*first),
             LogRecord::Message { tick, .. } => Some(*tick),
             _ => None,

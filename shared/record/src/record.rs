@@ -140,6 +140,9 @@ pub trait TickSink {
     fn decided(&mut self, _seq: u64, _applied: bool) {}
     /// The run's counters, once per release (for a summary written while the run goes).
     fn progress(&mut self, _counters: &RunCounters) {}
+    /// The timing verdict of a settled tick, in order of `seq` (process runs; the recorder
+    /// writes it as the tick's `/timing` row).
+    fn timing(&mut self, _t: &crate::timing::TickTiming) {}
 }
 
 /// Discards every tick.
