@@ -8,7 +8,9 @@
 //!   [`chatter`] the high-pass chattering meter;
 //! - [`tally`]: what a run keeps of its ticks ([`tally::RunTally`], the stack's tick sink);
 //! - [`faults`]: each fault's measured effect;
-//! - [`plots`]: the figures of a run, a comparison and a campaign.
+//! - [`plots`]: the figures of a run, a comparison and a campaign;
+//! - [`review`]: the review of a recording (its timing back from `/timing`, what `review`
+//!   prints, `report.md`).
 //!
 //! No IPC: this crate depends on `puma-model`, `puma-messages`, `puma-scenario` and
 //! `puma-record` among the puma crates.
@@ -18,6 +20,7 @@ pub mod faults;
 pub mod metrics;
 pub mod online;
 pub mod plots;
+pub mod review;
 pub mod tally;
 
 /// Unit tests count allocations (the per-tick paths must not allocate).

@@ -8,9 +8,11 @@ use mcap::records::{Metadata, Record};
 use mcap::Writer;
 use puma_messages::{ControllerKind, State, Tick, TickMode, Voltage, TICK_FLAG_CARTESIAN};
 use puma_model::N_JOINTS;
+use puma_record::coverage::{Coverage, TickSpan};
+use puma_record::log::INCOMPLETE_LINE;
 use puma_record::record::{RunMeta, RunRecord, TickRecord};
 use puma_record::timing::TimingRow;
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -426,17 +428,6 @@ struct DisturbanceIn {
     d: [f64; N_JOINTS],
 }
 
-/// A run of ticks: `ticks` ticks from `first_tick`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct TickSpan {
-    /// The first tick.
-    pub first_tick: u64,
-    /// How many.
-    pub ticks: u64,
-    /// Simulated time of the first tick, s.
-    pub t_s: f64,
-}
-
 /// The `/log` line the writer adds for every supervisor skip (`LogRecord::Skipped`).
 const SKIP_LINE: &str = "release more than a period late: ";
 /// The `/log` line the writer adds for every deadline miss (`LogRecord::Miss`).
@@ -444,8 +435,6 @@ const MISS_LINE: &str = "deadline miss: voltage ";
 /// The `/log` line a re-simulation adds for the ticks the recorded plant never answered (the
 /// pattern it imposed): missing from its recording, not a loss of it.
 pub const NOT_ANSWERED_LINE: &str = "not answered, as in the recorded run: ";
-/// The `/log` line a run adds when its writer's queue dropped records.
-const INCOMPLETE_LINE: &str = "recording incomplete";
 
 /// A run rebuilt from its recording.
 #[derive(Debug, Clone)]
@@ -469,54 +458,6 @@ pub struct LoadedRun {
     /// Every `/voltage` sample, in the order the supervisor received them (empty in recordings
     /// made before `replay_format` 1).
     pub voltages: Vec<Voltage>,
-}
-
-/// The ticks of a run, from tick 0 to the last one recorded (or the last one scheduled, for a
-/// completed run), that are not in its recording, and why; and its deadline misses.
-#[derive(Debug, Clone, Default)]
-pub struct Coverage {
-    /// Ticks the supervisor skipped (its `/log` lines, or the `/timing` rows' counts).
-    pub skipped: Vec<TickSpan>,
-    /// Released ticks the plant never answered (no state ever existed): the supervisor logged
-    /// their deadline miss outside the ticks whose records were dropped, or the writer saw no
-    /// record lost before them.
-    pub unanswered: Vec<TickSpan>,
-    /// The recording's gaps: the other missing ticks, whose records were lost on the way to
-    /// the writer (or cut out of the file). Neither skipped ticks nor deadline misses.
-    pub gaps: Vec<TickSpan>,
-    /// The deadline misses the recording shows: the supervisor's own (its `/log` lines, one
-    /// per miss) and the `/timing` rows that decided one. Never inferred from a gap: an older
-    /// recording's `miss` right before a gap is not counted.
-    pub deadline_misses: u64,
-}
-
-fn total(spans: &[TickSpan]) -> u64 {
-    spans.iter().map(|s| s.ticks).sum()
-}
-
-impl LoadedRun {
-    /// Ticks the supervisor skipped.
-    pub fn skipped_ticks(&self) -> u64 {
-        total(&self.coverage.skipped)
-    }
-
-    /// Released ticks the plant never answered.
-    pub fn unanswered_ticks(&self) -> u64 {
-        total(&self.coverage.unanswered)
-    }
-
-    /// Ticks in the recording's gaps.
-    pub fn gap_ticks(&self) -> u64 {
-        total(&self.coverage.gaps)
-    }
-
-    /// The `/log` lines that say the recording is incomplete (the run's own warning).
-    pub fn incomplete_lines(&self) -> impl Iterator<Item = &str> {
-        self.log
-            .iter()
-            .map(|(_, _, t)| t.as_str())
-            .filter(|t| t.starts_with(INCOMPLETE_LINE))
-    }
 }
 
 /// Disjoint, sorted half-open tick ranges.

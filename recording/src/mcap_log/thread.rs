@@ -534,6 +534,12 @@ impl<S> Recorded<S> {
     pub fn new(inner: S, log: LogSender) -> Self {
         Recorded { inner, log }
     }
+
+    /// The inner sink; the sender is dropped (the writer thread ends once every sender is
+    /// gone).
+    pub fn into_inner(self) -> S {
+        self.inner
+    }
 }
 
 impl<S: TickSink> TickSink for Recorded<S> {

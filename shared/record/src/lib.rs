@@ -6,6 +6,7 @@
 //! - [`record`]: the samples of each tick ([`record::TickRecord`]) and the identification of
 //!   a run ([`record::RunMeta`]);
 //! - [`outcome`]: how a run ended and who ran it;
+//! - [`coverage`]: what a recording holds of its run's ticks;
 //! - [`schedule`]: the fault schedule of a run (what the processes are told to do, and when);
 //! - [`log`]: the `/log` lines and metadata the stack hands on, and the sink that takes them;
 //! - [`timing`]: the one timing rule of a tick ([`timing::tick_timing`]), its aggregate and
@@ -17,6 +18,7 @@
 //! (`puma-recording`) writes and reads them, the analysis (`puma-analysis`) computes from them.
 
 pub mod alloc_counter;
+pub mod coverage;
 pub mod log;
 pub mod outcome;
 pub mod record;

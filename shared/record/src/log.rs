@@ -7,6 +7,10 @@ use crate::timing::TickTiming;
 use puma_messages::Voltage;
 use std::collections::BTreeMap;
 
+/// How the `/log` line that says a recording is incomplete (its writer's queue dropped records)
+/// begins: the run writes it, the reader finds the dropped ticks in it, `review` repeats it.
+pub const INCOMPLETE_LINE: &str = "recording incomplete";
+
 /// `foxglove.Log` levels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Level {

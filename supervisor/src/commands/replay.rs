@@ -1,0 +1,272 @@
+//! `puma-supervisor replay` and `resim`: a recording re-run open loop (its recorded voltages
+//! into the plant) or closed loop (a controller on the re-simulated plant), compared bit for
+//! bit.
+
+use super::run::recording_line;
+use crate::output::{ensure_writable, write_atomic, BadInput};
+use anyhow::{Context, Result};
+use puma_analysis::plots;
+use puma_recording::mcap_log::{self, LogInfo};
+use std::path::Path;
+use std::process::ExitCode;
+
+/// A replay or re-simulation problem: the file or an override is bad input (exit status 2),
+/// a re-run that cannot go on is an error (1).
+fn replay_error(e: crate::replay::ReplayError) -> anyhow::Error {
+    use crate::replay::ReplayError;
+    match e {
+        ReplayError::Run { .. } => anyhow::Error::new(e),
+        ReplayError::Scenario(s) => anyhow::Error::new(s),
+        other => anyhow::Error::new(BadInput(other.to_string())),
+    }
+}
+
+/// The `--set` texts, parsed.
+fn parse_sets(sets: &[String]) -> Result<Vec<(String, toml::Value)>> {
+    sets.iter()
+        .map(|s| puma_scenario::parse_set(s, "--set").map_err(anyhow::Error::new))
+        .collect()
+}
+
+/// Load a recording for `replay`/`resim`, print its notes, check the (overridden) law's
+/// stability limit and make the output folder.
+fn replay_source(
+    file: &Path,
+    controller: Option<crate::cli::ControllerArg>,
+    sets: &[String],
+    out: Option<&Path>,
+    default_dir: &str,
+) -> Result<(crate::replay::Source, std::path::PathBuf)> {
+    let overrides = parse_sets(sets)?;
+    let src =
+        crate::replay::load(file, controller.map(Into::into), &overrides).map_err(replay_error)?;
+    for n in &src.notes {
+        eprintln!("note: {n}");
+    }
+    for w in puma_controller::stability::check(&src.scenario)? {
+        eprintln!("warning: {w}");
+    }
+    let dir = match out {
+        Some(d) => d.to_path_buf(),
+        None => file.parent().unwrap_or(Path::new(".")).join(default_dir),
+    };
+    ensure_writable(
+        &dir,
+        if out.is_some() {
+            "--out"
+        } else {
+            "the default output folder"
+        },
+    )?;
+    let r = &src.run.record.meta;
+    println!(
+        "{}: {} · {} · {} · {} ticks recorded (t = 0 to {:.3} s)",
+        file.display(),
+        r.scenario,
+        r.controller.name().to_uppercase(),
+        r.mode,
+        src.run.record.ticks.len(),
+        src.last_tick as f64 * src.scenario.dt_s
+    );
+    Ok((src, dir))
+}
+
+/// Whether the user changed what re-runs (then a difference is the answer, not a failure).
+fn changes_something(src: &crate::replay::Source, sets: &[String]) -> bool {
+    !sets.is_empty() || src.controller != src.recorded_controller
+}
+
+fn joint_text(v: &[f64; 6], scale: f64, digits: usize) -> String {
+    v.iter()
+        .map(|x| format!("{:.*}", digits, x * scale))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// `puma-supervisor replay`.
+pub fn replay(a: &crate::cli::ReplayArgs) -> Result<ExitCode> {
+    let (src, dir) = replay_source(&a.file, a.controller, &a.set, a.out.as_deref(), "replay")?;
+    let r = crate::replay::replay(&src, &a.set).map_err(replay_error)?;
+    let f = &r.file;
+    println!(
+        "replayed the {} states the recorded {} ran its law on into a fresh {}{}",
+        f.ticks,
+        f.source.recorded_controller.to_uppercase(),
+        f.source.controller.to_uppercase(),
+        if a.set.is_empty() {
+            String::new()
+        } else {
+            format!(" with {}", a.set.join(", "))
+        }
+    );
+    match f.first_divergent_tick {
+        None if f.identical => println!("identical: {} of {} ticks", f.ticks, f.ticks),
+        None => println!("nothing to compare: the recorded controller answered no state"),
+        Some(k) => println!(
+            "not identical: first divergent tick {k} (t = {:.3} s); {} of {} ticks identical; max |dV| per joint: {} V",
+            k as f64 * src.scenario.dt_s,
+            f.ticks_identical,
+            f.ticks,
+            joint_text(&f.max_abs_dv_v, 1.0, 4)
+        ),
+    }
+    let json = dir.join("replay.json");
+    write_atomic(&json, &serde_json::to_vec_pretty(f)?)
+        .with_context(|| format!("writing {}", json.display()))?;
+    let mut wrote = vec![json.display().to_string()];
+    if !a.no_plots && !r.series.is_empty() {
+        let rec: Vec<(f64, [f64; 6])> = r.series.iter().map(|s| (s.0, s.1)).collect();
+        let rep: Vec<(f64, [f64; 6])> = r.series.iter().map(|s| (s.0, s.2)).collect();
+        let title = format!(
+            "replay · {} · recorded {} vs replayed {}",
+            src.run.record.meta.scenario,
+            f.source.recorded_controller.to_uppercase(),
+            f.source.controller.to_uppercase()
+        );
+        match plots::plot_comparison(
+            &title,
+            "V (V)",
+            plots::JointSeries {
+                label: "recorded",
+                points: &rec,
+            },
+            plots::JointSeries {
+                label: "replayed",
+                points: &rep,
+            },
+            true,
+            &dir,
+            "replay_voltages.png",
+        ) {
+            Ok(p) => wrote.push(p.display().to_string()),
+            Err(e) => eprintln!("warning: {e}; the replay goes on without it"),
+        }
+    }
+    println!("wrote {}", wrote.join(", "));
+    Ok(if f.identical || changes_something(&src, &a.set) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+/// `puma-supervisor resim`.
+pub fn resim(a: &crate::cli::ResimArgs) -> Result<ExitCode> {
+    let default_dir = if a.ignore_timing {
+        "resim-ignore-timing"
+    } else {
+        "resim"
+    };
+    let (src, dir) = replay_source(&a.file, a.controller, &a.set, a.out.as_deref(), default_dir)?;
+    let r = crate::replay::resim(&src, a.ignore_timing, &a.set).map_err(replay_error)?;
+    let mut f = r.file.clone();
+    let i = &f.imposed;
+    if a.ignore_timing {
+        println!(
+            "re-simulated ticks 0 to {} in lock-step without the recorded timing (every voltage on time)",
+            f.source.last_tick
+        );
+    } else {
+        println!(
+            "re-simulated the {} recorded states in lock-step with the recorded timing imposed: {} held voltage(s), {} tick(s) skipped or merged, {} state(s) without a law run, {} withheld command(s)",
+            f.ticks, i.held_voltages, i.ticks_not_answered, i.states_without_law, i.withheld
+        );
+    }
+    match f.first_divergent_tick {
+        None if f.identical => println!("identical: {} of {} ticks", f.ticks, f.ticks),
+        None => println!("nothing to compare"),
+        Some(k) => println!(
+            "not identical: first divergent tick {k} (t = {:.3} s); max |dq| per joint: {} mrad",
+            k as f64 * src.scenario.dt_s,
+            joint_text(&f.max_abs_dq_rad, 1e3, 4)
+        ),
+    }
+    let worst = |t: &puma_analysis::metrics::Tracking| {
+        (
+            t.rms_rad.iter().fold(0.0f64, |m, x| m.max(*x)) * 1e3,
+            t.max_rad.iter().fold(0.0f64, |m, x| m.max(*x)) * 1e3,
+        )
+    };
+    let (rr, rm) = worst(&f.tracking.recorded);
+    let (sr, sm) = worst(&f.tracking.resim);
+    println!(
+        "tracking, worst joint: recorded RMS {rr:.4} mrad, max {rm:.4} mrad; re-run RMS {sr:.4} mrad, max {sm:.4} mrad"
+    );
+    // The re-run's own recording: replayable and re-simulatable in its turn.
+    let mcap = dir.join("run.mcap");
+    let info = LogInfo {
+        metadata: crate::replay::resim_metadata(&src, a.ignore_timing),
+        dt_s: src.scenario.dt_s,
+        controller: src.controller.kind(),
+        wall_offset_ns: mcap_log::wall_offset_ns(),
+    };
+    let lines = r.log_lines(&src.schedule);
+    let mut writer = mcap_log::RecordWriter::create(&mcap, &info, &r.record.meta, &lines)
+        .with_context(|| format!("creating {}", mcap.display()))?;
+    for t in &r.record.ticks {
+        writer.push(t);
+    }
+    let stats = writer.finish("run stop: re-simulated", std::collections::BTreeMap::new());
+    if let Some(line) = recording_line(&stats.status(), &mcap.display().to_string()) {
+        eprintln!("warning: {line}");
+    } else {
+        f.resim_mcap = Some(mcap.display().to_string());
+    }
+    let json = dir.join("resim.json");
+    write_atomic(&json, &serde_json::to_vec_pretty(&f)?)
+        .with_context(|| format!("writing {}", json.display()))?;
+    let mut wrote = vec![json.display().to_string(), mcap.display().to_string()];
+    if !a.no_plots && r.record.ticks.len() > 1 {
+        let keep: std::collections::BTreeSet<u64> = src.ticks().map(|t| t.tick.seq).collect();
+        // The tracking error e = q_d - q, mrad: what the timing cost.
+        let e = |t: &puma_record::record::TickRecord| -> [f64; 6] {
+            core::array::from_fn(|j| (t.tick.q_d[j] - t.state.q[j]) * 1e3)
+        };
+        let rec: Vec<(f64, [f64; 6])> = src
+            .ticks()
+            .map(|t| (src.run.record.time_of(t), e(t)))
+            .collect();
+        let sim: Vec<(f64, [f64; 6])> = r
+            .record
+            .ticks
+            .iter()
+            .filter(|t| keep.contains(&t.tick.seq))
+            .map(|t| (t.tick.seq as f64 * src.scenario.dt_s, e(t)))
+            .collect();
+        let title = format!(
+            "resim · {} · tracking error e = q_d − q, recorded vs re-run{}",
+            src.run.record.meta.scenario,
+            if a.ignore_timing {
+                " without the recorded timing"
+            } else {
+                ""
+            }
+        );
+        match plots::plot_comparison(
+            &title,
+            "e (mrad)",
+            plots::JointSeries {
+                label: "recorded",
+                points: &rec,
+            },
+            plots::JointSeries {
+                label: "re-run",
+                points: &sim,
+            },
+            true,
+            &dir,
+            "resim_errors.png",
+        ) {
+            Ok(p) => wrote.push(p.display().to_string()),
+            Err(e) => eprintln!("warning: {e}; the re-simulation goes on without it"),
+        }
+    }
+    println!("wrote {}", wrote.join(", "));
+    Ok(
+        if f.identical || a.ignore_timing || changes_something(&src, &a.set) {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(1)
+        },
+    )
+}

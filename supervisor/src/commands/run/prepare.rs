@@ -1,0 +1,125 @@
+//! A run's scenario with the command line's overrides and faults, checked before anything is
+//! started or written; and `--controller-cmd`, checked.
+
+use crate::cli::{CommonArgs, Mode, RunArgs};
+use crate::output::BadInput;
+use anyhow::Result;
+use puma_record::schedule::Schedule;
+use puma_scenario::faults::FaultSpec;
+use puma_scenario::Scenario;
+use puma_stack::scenarios;
+
+/// A scenario with the command line's overrides and faults, checked before anything is
+/// started or written.
+pub struct Prepared {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// Its fault schedule (scenario plus `--inject`).
+    pub schedule: Schedule,
+    /// Warnings so far.
+    pub warnings: Vec<String>,
+}
+
+pub(crate) fn prepare(arg: Option<&str>, common: &CommonArgs) -> Result<Prepared> {
+    let mut scenario = scenarios::resolve(arg)?;
+    if let Some(d) = common.duration {
+        scenario = scenario.with_duration(d, "--duration")?;
+    }
+    let mut injected = Vec::new();
+    for text in &common.inject {
+        let f = puma_scenario::faults::parse_inject(text, scenario.seed)
+            .map_err(|e| BadInput(format!("--inject {text:?}: {e}")))?;
+        scenario
+            .validate_fault_time(&f, "--inject")
+            .map_err(|e| BadInput(format!("--inject {text:?}: {}", e.message)))?;
+        injected.push(f);
+    }
+    let schedule = Schedule::build(&scenario, &injected);
+    if common.mode == Mode::Realtime && common.rt.handoff == Some(puma_scenario::Handoff::TimedPoll)
+    {
+        scenario
+            .validate_poll()
+            .map_err(|e| BadInput(format!("--handoff timed-poll: {e}")))?;
+    }
+    if common.mode == Mode::Inprocess {
+        if let Some(f) = schedule.needs_processes() {
+            return Err(BadInput(format!(
+                "{}: {} needs {} to be a process; accepted with --mode realtime or --mode lockstep",
+                f.origin,
+                f.spec.kind(),
+                f.needs_process().unwrap_or("the controller")
+            ))
+            .into());
+        }
+    }
+    let warnings = puma_controller::stability::check(&scenario)?;
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(Prepared {
+        scenario,
+        schedule,
+        warnings,
+    })
+}
+
+/// `--controller-cmd`, checked: a command, in a process mode, with no fault the built-in
+/// controller would have to apply; says so when another hand-off was configured.
+pub(crate) fn external_controller(args: &RunArgs, prepared: &Prepared) -> Result<Option<String>> {
+    let Some(cmd) = &args.controller_cmd else {
+        return Ok(None);
+    };
+    let cmd = cmd.trim();
+    if cmd.is_empty() {
+        return Err(BadInput(
+            "--controller-cmd: empty; accepted: a shell command that starts a controller, \
+             e.g. \"python3 python/examples/pd.py\""
+                .into(),
+        )
+        .into());
+    }
+    if args.controller.is_some() {
+        return Err(BadInput(
+            "--controller and --controller-cmd: give one; --controller-cmd runs that command \
+             as the controller instead of a built-in law"
+                .into(),
+        )
+        .into());
+    }
+    if args.common.mode == Mode::Inprocess {
+        return Err(BadInput(
+            "--controller-cmd needs the controller to be a process; accepted with --mode \
+             realtime or --mode lockstep"
+                .into(),
+        )
+        .into());
+    }
+    if let Some(f) = prepared.schedule.faults.iter().find(|f| {
+        matches!(
+            f.spec,
+            FaultSpec::ControllerStall { .. }
+                | FaultSpec::VoltageDelay { .. }
+                | FaultSpec::VoltageDrop { .. }
+                | FaultSpec::VoltageCorrupt { .. }
+        )
+    }) {
+        return Err(BadInput(format!(
+            "{}: {} acts inside the built-in controller, which --controller-cmd replaces; \
+             accepted with an external controller: the plant's faults, disturbances and \
+             controller-kill",
+            f.origin,
+            f.spec.kind()
+        ))
+        .into());
+    }
+    let s = &prepared.scenario;
+    let configured = args.common.rt.handoff.unwrap_or(s.realtime.handoff);
+    if args.common.mode == Mode::Realtime && configured != puma_scenario::Handoff::Event {
+        eprintln!(
+            "note: an external controller speaks iceoryx2's default events (its bindings' ipc \
+             service): this run uses the hand-off event instead of {}",
+            configured.name()
+        );
+    }
+    Ok(Some(cmd.to_string()))
+}
