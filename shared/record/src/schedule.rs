@@ -61,181 +61,88 @@ pub fn tick_at(t: f64, dt: f64) -> u64 {
 impl Schedule {
     /// The schedule of `scenario` plus `injected` (from `--inject`).
     pub fn build(scenario: &Scenario, injected: &[FaultSpec]) -> Self {
-        let mut faults = Vec::new();
-        let paper = match scenario.plant.disturbance {
-            DisturbanceChoice::None => None,
-            DisturbanceChoice::Paper => Some(puma_model::disturbance::ProfileKind::Paper),
-            DisturbanceChoice::PaperLiteral => {
-                Some(puma_model::disturbance::ProfileKind::PaperLiteral)
-            }
-        };
-        let scale = scenario.plant.disturbance_scale;
-        if let Some(kind) = paper.filter(|_| scale != 0.0) {
-            faults.push(ScheduledFault {
-                spec: FaultSpec::Disturbance(DisturbanceEntry {
-                    profile: kind as u32,
-                    // 0: the paper's amplitude, bit for bit.
-                    amp: if scale == 1.0 { 0.0 } else { scale },
-                    ..DisturbanceEntry::paper_all_joints()
-                }),
-                origin: "scenario [plant] disturbance".into(),
-            });
-        }
-        for (i, f) in scenario.faults.iter().enumerate() {
-            faults.push(ScheduledFault {
-                spec: *f,
-                origin: format!("scenario fault[{i}]"),
-            });
-        }
-        for f in injected {
-            faults.push(ScheduledFault {
-                spec: *f,
-                origin: "--inject".into(),
-            });
-        }
+        let faults = scheduled_faults(scenario, injected);
         let dt = scenario.dt_s;
         let mut s = Schedule {
             faults: faults.clone(),
             ..Default::default()
         };
-        let mut seq = 0u64;
-        let mut next = || {
-            seq += 1;
-            seq
-        };
         for (i, f) in faults.iter().enumerate() {
             let (start, end) = f.spec.interval();
             let (t0, t1) = (tick_at(start, dt), tick_at(end, dt));
-            // Stack faults act from the first tick after the start-up hello.
-            let stack_tick = |t: u64| t.max(1);
-            match f.spec {
-                FaultSpec::Disturbance(entry) => s.disturbances.push(DisturbanceCommand {
-                    seq: next(),
-                    op: DisturbanceOp::Add as u32,
-                    reserved: 0,
-                    t_sent_ns: 0,
-                    entry: entry.into(),
-                }),
-                FaultSpec::Payload {
-                    mass,
-                    com_z,
-                    inertia,
-                    ..
-                } => s.plant_faults.push(PlantFault {
-                    seq: next(),
-                    kind: PlantFaultKind::Payload as u32,
-                    joint: 5,
-                    at_tick: t0,
-                    mass,
-                    com_z,
-                    inertia,
-                    factor: 1.0,
-                    stall_ms: 0.0,
-                }),
-                FaultSpec::MotorGain { joint, factor, .. } => s.plant_faults.push(PlantFault {
-                    seq: next(),
-                    kind: PlantFaultKind::MotorGain as u32,
-                    joint: joint as u32,
-                    at_tick: t0,
-                    mass: 0.0,
-                    com_z: 0.0,
-                    inertia: 0.0,
-                    factor,
-                    stall_ms: 0.0,
-                }),
-                FaultSpec::PlantStall { ms, .. } => s.plant_faults.push(PlantFault {
-                    seq: next(),
-                    kind: PlantFaultKind::Stall as u32,
-                    joint: 0,
-                    at_tick: stack_tick(t0),
-                    mass: 0.0,
-                    com_z: 0.0,
-                    inertia: 0.0,
-                    factor: 1.0,
-                    stall_ms: ms,
-                }),
-                FaultSpec::ControllerKill { .. } => s.kills.push(Kill {
-                    tick: stack_tick(t0),
-                    role: Role::Controller,
-                    fault: i,
-                }),
-                FaultSpec::PlantKill { .. } => s.kills.push(Kill {
-                    tick: stack_tick(t0),
-                    role: Role::Plant,
-                    fault: i,
-                }),
-                FaultSpec::ControllerStall { ms, .. } => {
-                    s.controller_faults.push(controller_fault(
-                        i,
-                        ControllerFaultKind::Stall,
-                        stack_tick(t0),
-                        stack_tick(t0) + 1,
-                        ms,
-                        0,
-                    ))
-                }
-                FaultSpec::VoltageDelay { ticks, .. } => {
-                    s.controller_faults.push(controller_fault(
-                        i,
-                        ControllerFaultKind::Delay,
-                        stack_tick(t0),
-                        t1,
-                        ticks as f64,
-                        0,
-                    ))
-                }
-                FaultSpec::VoltageDrop { share, seed, .. } => {
-                    s.controller_faults.push(controller_fault(
-                        i,
-                        ControllerFaultKind::Drop,
-                        stack_tick(t0),
-                        t1,
-                        share,
-                        seed,
-                    ))
-                }
-                FaultSpec::VoltageCorrupt { value, .. } => {
-                    s.controller_faults.push(controller_fault(
-                        i,
-                        ControllerFaultKind::Corrupt,
-                        stack_tick(t0),
-                        stack_tick(t0) + 1,
-                        value,
-                        0,
-                    ))
-                }
-            }
-            let text = format!(
-                "fault {} ({}) starts: {}",
-                i + 1,
-                f.origin,
-                f.spec.describe()
-            );
-            s.log.push((
-                t0,
-                LogRecord::Message {
-                    tick: t0,
-                    level: Level::Warning,
-                    text,
-                    flush: true,
-                },
-            ));
-            if end.is_finite() && end > start {
-                let text = format!("fault {} ends: {}", i + 1, f.spec.kind());
-                s.log.push((
-                    t1,
-                    LogRecord::Message {
-                        tick: t1,
-                        level: Level::Info,
-                        text,
-                        flush: true,
-                    },
-                ));
-            }
+            s.add_commands(i, f.spec, t0, t1);
+            s.add_log_lines(i, f, (start, end), (t0, t1));
         }
         s.log.sort_by_key(|(t, _)| *t);
         s.kills.sort_by_key(|k| k.tick);
         s
+    }
+
+    /// What fault `i` (`spec`, acting from tick `t0` to tick `t1`) tells the plant, the
+    /// controller or the supervisor to do.
+    fn add_commands(&mut self, i: usize, spec: FaultSpec, t0: u64, t1: u64) {
+        // The plant numbers its commands (disturbances and plant faults) 1, 2, ... in the
+        // order of the faults.
+        let seq = (self.disturbances.len() + self.plant_faults.len()) as u64 + 1;
+        match spec {
+            FaultSpec::Disturbance(entry) => self.disturbances.push(DisturbanceCommand {
+                seq,
+                op: DisturbanceOp::Add as u32,
+                reserved: 0,
+                t_sent_ns: 0,
+                entry: entry.into(),
+            }),
+            FaultSpec::Payload { .. }
+            | FaultSpec::MotorGain { .. }
+            | FaultSpec::PlantStall { .. } => self.plant_faults.extend(plant_fault(spec, seq, t0)),
+            FaultSpec::ControllerKill { .. } | FaultSpec::PlantKill { .. } => {
+                self.kills.extend(kill(spec, i, t0))
+            }
+            FaultSpec::ControllerStall { .. }
+            | FaultSpec::VoltageDelay { .. }
+            | FaultSpec::VoltageDrop { .. }
+            | FaultSpec::VoltageCorrupt { .. } => self
+                .controller_faults
+                .extend(controller_command(spec, i, t0, t1)),
+        }
+    }
+
+    /// The `/log` lines of fault `i`: a warning at its start (tick `t0`) and, if it ends
+    /// within the run after it starts, a note at its end (tick `t1`).
+    fn add_log_lines(
+        &mut self,
+        i: usize,
+        f: &ScheduledFault,
+        (start, end): (f64, f64),
+        (t0, t1): (u64, u64),
+    ) {
+        let text = format!(
+            "fault {} ({}) starts: {}",
+            i + 1,
+            f.origin,
+            f.spec.describe()
+        );
+        self.log.push((
+            t0,
+            LogRecord::Message {
+                tick: t0,
+                level: Level::Warning,
+                text,
+                flush: true,
+            },
+        ));
+        if end.is_finite() && end > start {
+            let text = format!("fault {} ends: {}", i + 1, f.spec.kind());
+            self.log.push((
+                t1,
+                LogRecord::Message {
+                    tick: t1,
+                    level: Level::Info,
+                    text,
+                    flush: true,
+                },
+            ));
+        }
     }
 
     /// Number of commands the plant acknowledges.
@@ -284,6 +191,130 @@ impl ScheduledFault {
             _ => None,
         }
     }
+}
+
+/// The faults of a run in order: the scenario's `[plant] disturbance`, its `[[fault]]`
+/// tables, then `injected` (`--inject`).
+fn scheduled_faults(scenario: &Scenario, injected: &[FaultSpec]) -> Vec<ScheduledFault> {
+    let mut faults = Vec::new();
+    faults.extend(plant_disturbance(scenario));
+    for (i, f) in scenario.faults.iter().enumerate() {
+        faults.push(ScheduledFault {
+            spec: *f,
+            origin: format!("scenario fault[{i}]"),
+        });
+    }
+    for f in injected {
+        faults.push(ScheduledFault {
+            spec: *f,
+            origin: "--inject".into(),
+        });
+    }
+    faults
+}
+
+/// The scenario's `[plant] disturbance` (eq. 29 on every joint, scaled) as a fault, if it has
+/// one and its scale is not 0.
+fn plant_disturbance(scenario: &Scenario) -> Option<ScheduledFault> {
+    let paper = match scenario.plant.disturbance {
+        DisturbanceChoice::None => None,
+        DisturbanceChoice::Paper => Some(puma_model::disturbance::ProfileKind::Paper),
+        DisturbanceChoice::PaperLiteral => Some(puma_model::disturbance::ProfileKind::PaperLiteral),
+    };
+    let scale = scenario.plant.disturbance_scale;
+    paper.filter(|_| scale != 0.0).map(|kind| ScheduledFault {
+        spec: FaultSpec::Disturbance(DisturbanceEntry {
+            profile: kind as u32,
+            // 0: the paper's amplitude, bit for bit.
+            amp: if scale == 1.0 { 0.0 } else { scale },
+            ..DisturbanceEntry::paper_all_joints()
+        }),
+        origin: "scenario [plant] disturbance".into(),
+    })
+}
+
+/// Stack faults act from the first tick after the start-up hello.
+fn stack_tick(t: u64) -> u64 {
+    t.max(1)
+}
+
+/// The plant-fault command (number `seq`) of a `payload`, `motor-gain` or `plant-stall`
+/// starting at tick `t0`; none for another kind.
+fn plant_fault(spec: FaultSpec, seq: u64, t0: u64) -> Option<PlantFault> {
+    let fault = match spec {
+        FaultSpec::Payload {
+            mass,
+            com_z,
+            inertia,
+            ..
+        } => PlantFault {
+            seq,
+            kind: PlantFaultKind::Payload as u32,
+            joint: 5,
+            at_tick: t0,
+            mass,
+            com_z,
+            inertia,
+            factor: 1.0,
+            stall_ms: 0.0,
+        },
+        FaultSpec::MotorGain { joint, factor, .. } => PlantFault {
+            seq,
+            kind: PlantFaultKind::MotorGain as u32,
+            joint: joint as u32,
+            at_tick: t0,
+            mass: 0.0,
+            com_z: 0.0,
+            inertia: 0.0,
+            factor,
+            stall_ms: 0.0,
+        },
+        FaultSpec::PlantStall { ms, .. } => PlantFault {
+            seq,
+            kind: PlantFaultKind::Stall as u32,
+            joint: 0,
+            at_tick: stack_tick(t0),
+            mass: 0.0,
+            com_z: 0.0,
+            inertia: 0.0,
+            factor: 1.0,
+            stall_ms: ms,
+        },
+        _ => return None,
+    };
+    Some(fault)
+}
+
+/// The supervisor's kill of fault `i`, a `controller-kill` or `plant-kill` starting at tick
+/// `t0`; none for another kind.
+fn kill(spec: FaultSpec, i: usize, t0: u64) -> Option<Kill> {
+    let role = match spec {
+        FaultSpec::ControllerKill { .. } => Role::Controller,
+        FaultSpec::PlantKill { .. } => Role::Plant,
+        _ => return None,
+    };
+    Some(Kill {
+        tick: stack_tick(t0),
+        role,
+        fault: i,
+    })
+}
+
+/// The controller-fault command of fault `i`, a `controller-stall` or a voltage fault acting
+/// from tick `t0` to tick `t1` (a stall and a corrupted voltage: one tick); none for another
+/// kind.
+fn controller_command(spec: FaultSpec, i: usize, t0: u64, t1: u64) -> Option<ControllerFault> {
+    let start = stack_tick(t0);
+    let (kind, end, value, seed) = match spec {
+        FaultSpec::ControllerStall { ms, .. } => (ControllerFaultKind::Stall, start + 1, ms, 0),
+        FaultSpec::VoltageDelay { ticks, .. } => (ControllerFaultKind::Delay, t1, ticks as f64, 0),
+        FaultSpec::VoltageDrop { share, seed, .. } => (ControllerFaultKind::Drop, t1, share, seed),
+        FaultSpec::VoltageCorrupt { value, .. } => {
+            (ControllerFaultKind::Corrupt, start + 1, value, 0)
+        }
+        _ => return None,
+    };
+    Some(controller_fault(i, kind, start, end, value, seed))
 }
 
 fn controller_fault(

@@ -329,6 +329,28 @@ impl Keys<'_> {
         }
     }
 
+    /// A time, s, >= 0.
+    fn time(&self, key: &str, default: Option<f64>) -> Result<f64, FaultError> {
+        self.num(key, default, "s, >= 0", |x| x >= 0.0)
+    }
+
+    /// `[start, end)`, s: `start` from 0 (the default), `end` after it (default: the end of
+    /// the run, infinite).
+    fn interval(&self) -> Result<(f64, f64), FaultError> {
+        let start = self.time("start", Some(0.0))?;
+        let end = self
+            .num("end", Some(f64::INFINITY), "s, > start", |x| x > start)
+            .or_else(|e| {
+                // INFINITY is the default only; an explicit value must be finite.
+                if self.raw("end").is_none() {
+                    Ok(f64::INFINITY)
+                } else {
+                    Err(e)
+                }
+            })?;
+        Ok((start, end))
+    }
+
     fn joint(&self, allow_all: bool) -> Result<u32, FaultError> {
         let accepts = if allow_all { "1..6 or all" } else { "1..6" };
         match self.raw("joint") {
@@ -373,6 +395,7 @@ fn stall_ms(k: &Keys<'_>) -> Result<f64, FaultError> {
     })
 }
 
+/// The fault of kind `kind` with the keys of `map` (`kind` left out); `seed` is the scenario's.
 fn build(kind: &str, map: &BTreeMap<String, String>, seed: u64) -> Result<FaultSpec, FaultError> {
     let doc = KINDS.iter().find(|d| d.kind == kind).ok_or_else(|| {
         err(
@@ -382,145 +405,150 @@ fn build(kind: &str, map: &BTreeMap<String, String>, seed: u64) -> Result<FaultS
     })?;
     check_keys(doc, map)?;
     let k = Keys { map };
-    let time = |key: &str, default: Option<f64>| k.num(key, default, "s, >= 0", |x| x >= 0.0);
-    let interval = || -> Result<(f64, f64), FaultError> {
-        let start = time("start", Some(0.0))?;
-        let end = k
-            .num("end", Some(f64::INFINITY), "s, > start", |x| x > start)
-            .or_else(|e| {
-                // INFINITY is the default only; an explicit value must be finite.
-                if k.raw("end").is_none() {
-                    Ok(f64::INFINITY)
-                } else {
-                    Err(e)
-                }
-            })?;
-        Ok((start, end))
-    };
-    Ok(match kind {
-        "disturbance" => {
-            let joint_mask = k.joint(true)?;
-            let profile_name = k.raw("profile").ok_or_else(|| {
-                err(
-                    "profile",
-                    "missing; accepted: paper, paper-literal, step, sine, impulse, ramp, noise",
-                )
-            })?;
-            let profile = ProfileKind::from_name(profile_name).ok_or_else(|| {
-                err("profile", format!("{profile_name:?} is not a profile; accepted: paper, paper-literal, step, sine, impulse, ramp, noise"))
-            })?;
-            let (start_s, end_s) = interval()?;
-            let default_freq = if profile == ProfileKind::Noise {
-                20.0
-            } else {
-                1.0
-            };
-            FaultSpec::Disturbance(DisturbanceEntry {
-                profile: profile as u32,
-                joint_mask,
-                start_s,
-                end_s,
-                amp: k.num("amp", Some(0.0), "N m, |amp| <= 1000", |x| {
-                    x.abs() <= 1000.0
-                })?,
-                freq_hz: k.num("freq", Some(default_freq), "Hz, > 0 and <= 500", |x| {
-                    x > 0.0 && x <= 500.0
-                })?,
-                phase_rad: k.num("phase", Some(0.0), "rad", |_| true)?,
-                width_s: k.num("width", Some(0.01), "s, > 0", |x| x > 0.0)?,
-                seed: k.int("seed", Some(seed), "an integer")?,
-            })
-        }
-        "payload" => {
-            let mass = k.num("mass", None, "kg, >= 0 and <= 50", |x| {
-                (0.0..=50.0).contains(&x)
-            })?;
-            FaultSpec::Payload {
-                mass,
-                com_z: k.num(
-                    "com",
-                    Some(0.05),
-                    "m along the flange axis, |com| <= 0.5",
-                    |x| x.abs() <= 0.5,
-                )?,
-                inertia: k.num(
-                    "inertia",
-                    Some(0.4 * mass * 0.05 * 0.05),
-                    // Bounded: 10 kg m^2 is more than a 50 kg ring of radius 0.45 m; 1.8e19
-                    // made the plant's integration non-finite.
-                    "kg m^2, >= 0 and <= 10",
-                    |x| (0.0..=10.0).contains(&x),
-                )?,
-                at: time("at", Some(0.0))?,
-            }
-        }
-        "motor-gain" => FaultSpec::MotorGain {
-            joint: k.joint(false)?.trailing_zeros() as usize,
-            factor: k.num("factor", None, "remaining share, 0..=2", |x| {
-                (0.0..=2.0).contains(&x)
-            })?,
-            at: time("at", Some(0.0))?,
-        },
-        "controller-kill" => FaultSpec::ControllerKill {
-            at: time("at", None)?,
-        },
-        "controller-stall" => FaultSpec::ControllerStall {
-            at: time("at", None)?,
+    match kind {
+        "disturbance" => disturbance(&k, seed),
+        "payload" => payload(&k),
+        "motor-gain" => motor_gain(&k),
+        "controller-kill" => Ok(FaultSpec::ControllerKill {
+            at: k.time("at", None)?,
+        }),
+        "controller-stall" => Ok(FaultSpec::ControllerStall {
+            at: k.time("at", None)?,
             ms: stall_ms(&k)?,
-        },
-        "plant-kill" => FaultSpec::PlantKill {
-            at: time("at", None)?,
-        },
-        "plant-stall" => FaultSpec::PlantStall {
-            at: time("at", None)?,
+        }),
+        "plant-kill" => Ok(FaultSpec::PlantKill {
+            at: k.time("at", None)?,
+        }),
+        "plant-stall" => Ok(FaultSpec::PlantStall {
+            at: k.time("at", None)?,
             ms: stall_ms(&k)?,
-        },
-        "voltage-delay" => {
-            let ticks = k.int("ticks", None, "1..=1000")?;
-            if !(1..=1000).contains(&ticks) {
-                return Err(err(
-                    "ticks",
-                    format!("{ticks} is out of range; accepted: 1..=1000"),
-                ));
-            }
-            let (start, end) = interval()?;
-            FaultSpec::VoltageDelay {
-                ticks: ticks as u32,
-                start,
-                end,
-            }
-        }
-        "voltage-drop" => {
-            let share = k.num("share", None, "0..=1", |x| (0.0..=1.0).contains(&x))?;
-            let (start, end) = interval()?;
-            FaultSpec::VoltageDrop {
-                share,
-                start,
-                end,
-                seed: k.int("seed", Some(seed), "an integer")?,
-            }
-        }
-        "voltage-corrupt" => {
-            let raw = k
-                .raw("value")
-                .ok_or_else(|| err("value", "missing; accepted: nan, inf, -inf or a number"))?;
-            let value = match raw.to_ascii_lowercase().as_str() {
-                "nan" => f64::NAN,
-                "inf" | "+inf" => f64::INFINITY,
-                "-inf" => f64::NEG_INFINITY,
-                _ => raw.parse().map_err(|_| {
-                    err(
-                        "value",
-                        format!("{raw:?} is not nan, inf, -inf or a number"),
-                    )
-                })?,
-            };
-            FaultSpec::VoltageCorrupt {
-                value,
-                at: time("at", None)?,
-            }
-        }
+        }),
+        "voltage-delay" => voltage_delay(&k),
+        "voltage-drop" => voltage_drop(&k, seed),
+        "voltage-corrupt" => voltage_corrupt(&k),
         _ => unreachable!("kinds are checked above"),
+    }
+}
+
+/// `disturbance`: joint, profile, interval, then the profile's parameters.
+fn disturbance(k: &Keys<'_>, seed: u64) -> Result<FaultSpec, FaultError> {
+    let joint_mask = k.joint(true)?;
+    let profile_name = k.raw("profile").ok_or_else(|| {
+        err(
+            "profile",
+            "missing; accepted: paper, paper-literal, step, sine, impulse, ramp, noise",
+        )
+    })?;
+    let profile = ProfileKind::from_name(profile_name).ok_or_else(|| {
+        err("profile", format!("{profile_name:?} is not a profile; accepted: paper, paper-literal, step, sine, impulse, ramp, noise"))
+    })?;
+    let (start_s, end_s) = k.interval()?;
+    let default_freq = if profile == ProfileKind::Noise {
+        20.0
+    } else {
+        1.0
+    };
+    Ok(FaultSpec::Disturbance(DisturbanceEntry {
+        profile: profile as u32,
+        joint_mask,
+        start_s,
+        end_s,
+        amp: k.num("amp", Some(0.0), "N m, |amp| <= 1000", |x| {
+            x.abs() <= 1000.0
+        })?,
+        freq_hz: k.num("freq", Some(default_freq), "Hz, > 0 and <= 500", |x| {
+            x > 0.0 && x <= 500.0
+        })?,
+        phase_rad: k.num("phase", Some(0.0), "rad", |_| true)?,
+        width_s: k.num("width", Some(0.01), "s, > 0", |x| x > 0.0)?,
+        seed: k.int("seed", Some(seed), "an integer")?,
+    }))
+}
+
+/// `payload`: mass, centre of mass, inertia (default: a 5 cm solid sphere of that mass), from.
+fn payload(k: &Keys<'_>) -> Result<FaultSpec, FaultError> {
+    let mass = k.num("mass", None, "kg, >= 0 and <= 50", |x| {
+        (0.0..=50.0).contains(&x)
+    })?;
+    Ok(FaultSpec::Payload {
+        mass,
+        com_z: k.num(
+            "com",
+            Some(0.05),
+            "m along the flange axis, |com| <= 0.5",
+            |x| x.abs() <= 0.5,
+        )?,
+        inertia: k.num(
+            "inertia",
+            Some(0.4 * mass * 0.05 * 0.05),
+            // Bounded: 10 kg m^2 is more than a 50 kg ring of radius 0.45 m; 1.8e19
+            // made the plant's integration non-finite.
+            "kg m^2, >= 0 and <= 10",
+            |x| (0.0..=10.0).contains(&x),
+        )?,
+        at: k.time("at", Some(0.0))?,
+    })
+}
+
+/// `motor-gain`: joint, remaining share, from.
+fn motor_gain(k: &Keys<'_>) -> Result<FaultSpec, FaultError> {
+    Ok(FaultSpec::MotorGain {
+        joint: k.joint(false)?.trailing_zeros() as usize,
+        factor: k.num("factor", None, "remaining share, 0..=2", |x| {
+            (0.0..=2.0).contains(&x)
+        })?,
+        at: k.time("at", Some(0.0))?,
+    })
+}
+
+/// `voltage-delay`: ticks, interval.
+fn voltage_delay(k: &Keys<'_>) -> Result<FaultSpec, FaultError> {
+    let ticks = k.int("ticks", None, "1..=1000")?;
+    if !(1..=1000).contains(&ticks) {
+        return Err(err(
+            "ticks",
+            format!("{ticks} is out of range; accepted: 1..=1000"),
+        ));
+    }
+    let (start, end) = k.interval()?;
+    Ok(FaultSpec::VoltageDelay {
+        ticks: ticks as u32,
+        start,
+        end,
+    })
+}
+
+/// `voltage-drop`: share, interval, seed.
+fn voltage_drop(k: &Keys<'_>, seed: u64) -> Result<FaultSpec, FaultError> {
+    let share = k.num("share", None, "0..=1", |x| (0.0..=1.0).contains(&x))?;
+    let (start, end) = k.interval()?;
+    Ok(FaultSpec::VoltageDrop {
+        share,
+        start,
+        end,
+        seed: k.int("seed", Some(seed), "an integer")?,
+    })
+}
+
+/// `voltage-corrupt`: value (nan, inf, -inf or a number), when.
+fn voltage_corrupt(k: &Keys<'_>) -> Result<FaultSpec, FaultError> {
+    let raw = k
+        .raw("value")
+        .ok_or_else(|| err("value", "missing; accepted: nan, inf, -inf or a number"))?;
+    let value = match raw.to_ascii_lowercase().as_str() {
+        "nan" => f64::NAN,
+        "inf" | "+inf" => f64::INFINITY,
+        "-inf" => f64::NEG_INFINITY,
+        _ => raw.parse().map_err(|_| {
+            err(
+                "value",
+                format!("{raw:?} is not nan, inf, -inf or a number"),
+            )
+        })?,
+    };
+    Ok(FaultSpec::VoltageCorrupt {
+        value,
+        at: k.time("at", None)?,
     })
 }
 
@@ -559,52 +587,8 @@ impl FaultSpec {
     /// Its parameters, for the summary and the log.
     pub fn params(&self) -> BTreeMap<&'static str, String> {
         let mut m = BTreeMap::new();
-        let joints = |mask: u32| {
-            if mask == ALL_JOINTS {
-                "all".to_string()
-            } else {
-                (0..N_JOINTS)
-                    .filter(|i| mask & (1 << i) != 0)
-                    .map(|i| (i + 1).to_string())
-                    .collect::<Vec<_>>()
-                    .join("+")
-            }
-        };
-        let fmt = |x: f64| {
-            if x.is_infinite() && x > 0.0 {
-                "end of run".to_string()
-            } else {
-                format!("{x}")
-            }
-        };
         match *self {
-            FaultSpec::Disturbance(e) => {
-                m.insert("joint", joints(e.joint_mask));
-                m.insert(
-                    "profile",
-                    ProfileKind::from_wire(e.profile)
-                        .map(|p| p.name())
-                        .unwrap_or("?")
-                        .to_string(),
-                );
-                m.insert("amp", format!("{}", e.amp));
-                m.insert("start", fmt(e.start_s));
-                m.insert("end", fmt(e.end_s));
-                match ProfileKind::from_wire(e.profile) {
-                    Some(ProfileKind::Sine) => {
-                        m.insert("freq", format!("{}", e.freq_hz));
-                        m.insert("phase", format!("{}", e.phase_rad));
-                    }
-                    Some(ProfileKind::Noise) => {
-                        m.insert("freq", format!("{}", e.freq_hz));
-                        m.insert("seed", e.seed.to_string());
-                    }
-                    Some(ProfileKind::Impulse) => {
-                        m.insert("width", format!("{}", e.width_s));
-                    }
-                    _ => {}
-                }
-            }
+            FaultSpec::Disturbance(e) => disturbance_params(&e, &mut m),
             FaultSpec::Payload {
                 mass,
                 com_z,
@@ -630,8 +614,8 @@ impl FaultSpec {
             }
             FaultSpec::VoltageDelay { ticks, start, end } => {
                 m.insert("ticks", ticks.to_string());
-                m.insert("start", fmt(start));
-                m.insert("end", fmt(end));
+                m.insert("start", time_param(start));
+                m.insert("end", time_param(end));
             }
             FaultSpec::VoltageDrop {
                 share,
@@ -640,8 +624,8 @@ impl FaultSpec {
                 seed,
             } => {
                 m.insert("share", format!("{share}"));
-                m.insert("start", fmt(start));
-                m.insert("end", fmt(end));
+                m.insert("start", time_param(start));
+                m.insert("end", time_param(end));
                 m.insert("seed", seed.to_string());
             }
             FaultSpec::VoltageCorrupt { value, at } => {
@@ -663,6 +647,56 @@ impl FaultSpec {
                 .collect::<Vec<_>>()
                 .join(",")
         )
+    }
+}
+
+/// A time parameter: `end of run` for an infinite end.
+fn time_param(x: f64) -> String {
+    if x.is_infinite() && x > 0.0 {
+        "end of run".to_string()
+    } else {
+        format!("{x}")
+    }
+}
+
+/// The parameters of a disturbance: joints, profile, amplitude, interval and those of its
+/// profile.
+fn disturbance_params(e: &DisturbanceEntry, m: &mut BTreeMap<&'static str, String>) {
+    let joints = |mask: u32| {
+        if mask == ALL_JOINTS {
+            "all".to_string()
+        } else {
+            (0..N_JOINTS)
+                .filter(|i| mask & (1 << i) != 0)
+                .map(|i| (i + 1).to_string())
+                .collect::<Vec<_>>()
+                .join("+")
+        }
+    };
+    m.insert("joint", joints(e.joint_mask));
+    m.insert(
+        "profile",
+        ProfileKind::from_wire(e.profile)
+            .map(|p| p.name())
+            .unwrap_or("?")
+            .to_string(),
+    );
+    m.insert("amp", format!("{}", e.amp));
+    m.insert("start", time_param(e.start_s));
+    m.insert("end", time_param(e.end_s));
+    match ProfileKind::from_wire(e.profile) {
+        Some(ProfileKind::Sine) => {
+            m.insert("freq", format!("{}", e.freq_hz));
+            m.insert("phase", format!("{}", e.phase_rad));
+        }
+        Some(ProfileKind::Noise) => {
+            m.insert("freq", format!("{}", e.freq_hz));
+            m.insert("seed", e.seed.to_string());
+        }
+        Some(ProfileKind::Impulse) => {
+            m.insert("width", format!("{}", e.width_s));
+        }
+        _ => {}
     }
 }
 
