@@ -8,13 +8,16 @@
 //!   [`chatter`] the high-pass chattering meter;
 //! - [`tally`]: what a run keeps of its ticks ([`tally::RunTally`], the stack's tick sink);
 //! - [`faults`]: each fault's measured effect;
-//! - [`plots`]: the figures of a run, a comparison and a campaign.
+//! - [`plots`]: the figures of a run, a comparison and a campaign (each family in its module
+//!   of `figures`, drawn with the small kit of `draw`).
 //!
 //! No IPC: this crate depends on `puma-model`, `puma-messages`, `puma-scenario` and
 //! `puma-record` among the puma crates.
 
 pub mod chatter;
+mod draw;
 pub mod faults;
+mod figures;
 pub mod metrics;
 pub mod online;
 pub mod plots;
