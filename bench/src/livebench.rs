@@ -14,6 +14,7 @@
 //! (release -> voltage at the plant, as `summary.json` reports it), deadline misses, and for the
 //! client the messages it received and the server's counts (sent, dropped).
 
+use puma_recording::live::client::Received;
 use puma_recording::live::{self, LiveServer, LiveSummary};
 use puma_recording::mcap_log::{LogInfo, Logger};
 use puma_runtime::rt::{RtOverrides, RtPlan};
@@ -23,9 +24,10 @@ use puma_stack::processes::{self as stack, ProcessMode, StackConfig, StopFlag};
 use puma_stack::scenarios;
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::thread::JoinHandle;
 use std::time::Duration;
 
 /// What to run.
@@ -133,17 +135,10 @@ pub fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-fn one(
-    scenario: &Scenario,
-    file: &std::path::Path,
-    dir: &std::path::Path,
-    opts: &LiveBenchOptions,
-    condition: &'static str,
-    round: usize,
-    stop: &StopFlag,
-) -> anyhow::Result<LiveRun> {
+/// The stack of one run: realtime, ANSMC, the scenario's RT plan with `opts`'s overrides.
+fn stack_config(scenario: &Scenario, file: &Path, opts: &LiveBenchOptions) -> StackConfig {
     let overrides = opts.rt.map(RtOverrides::all).unwrap_or_default();
-    let cfg = StackConfig {
+    StackConfig {
         mode: ProcessMode::Realtime,
         controller: ControllerChoice::Ansmc,
         rt: RtPlan::from_scenario(scenario, &overrides),
@@ -160,8 +155,11 @@ fn one(
         run_id: None,
         progress: None,
         external: None,
-    };
-    let mcap = dir.join(format!("{condition}-{round}.mcap"));
+    }
+}
+
+/// The recording's metadata, and the writer's [`LogInfo`] with it.
+fn log_info(scenario: &Scenario) -> (BTreeMap<String, String>, LogInfo) {
     let mut metadata = BTreeMap::new();
     metadata.insert("scenario".to_string(), scenario.name.clone());
     metadata.insert("controller".to_string(), "ansmc".to_string());
@@ -172,28 +170,74 @@ fn one(
         controller: ControllerChoice::Ansmc.kind(),
         wall_offset_ns: puma_recording::mcap_log::wall_offset_ns(),
     };
-    let mut server = if condition == "no-live" {
-        None
-    } else {
-        let o = live::options(Some("127.0.0.1:0"), None, "realtime")
-            .map_err(|e| anyhow::anyhow!(e.0))?
-            .expect("--live given");
-        Some(LiveServer::bind(&o).map_err(|e| anyhow::anyhow!(e.0))?)
-    };
-    let tap = server.as_mut().map(|s| {
-        let core = live::off_control_core(scenario);
-        s.start(&metadata, &format!("bench-{condition}-{round}"), core)
-    });
-    let stop_client = Arc::new(AtomicBool::new(false));
-    let client = if condition == "live-client" {
-        let url = server.as_ref().expect("a server").url();
-        let stop = stop_client.clone();
+    (metadata, info)
+}
+
+/// The live server of `condition`, bound to a free local port (none for `no-live`).
+fn live_server(condition: &str) -> anyhow::Result<Option<LiveServer>> {
+    if condition == "no-live" {
+        return Ok(None);
+    }
+    let o = live::options(Some("127.0.0.1:0"), None, "realtime")
+        .map_err(|e| anyhow::anyhow!(e.0))?
+        .expect("--live given");
+    Ok(Some(
+        LiveServer::bind(&o).map_err(|e| anyhow::anyhow!(e.0))?,
+    ))
+}
+
+/// The client of `live-client`: subscribed to every topic of `server`, on a thread of its own
+/// until `stop` (none for the other conditions).
+fn spawn_client(
+    condition: &str,
+    server: Option<&LiveServer>,
+    stop: &Arc<AtomicBool>,
+) -> Option<JoinHandle<anyhow::Result<Received>>> {
+    if condition == "live-client" {
+        let url = server.expect("a server").url();
+        let stop = stop.clone();
         Some(std::thread::spawn(move || {
             live::client::drain(&url, &[], Duration::from_secs(10), &stop)
         }))
     } else {
         None
-    };
+    }
+}
+
+/// The messages the client received (none without a client).
+fn join_client(
+    client: Option<JoinHandle<anyhow::Result<Received>>>,
+) -> anyhow::Result<Option<u64>> {
+    Ok(match client {
+        Some(c) => Some(
+            c.join()
+                .map_err(|_| anyhow::anyhow!("the client thread panicked"))??
+                .messages,
+        ),
+        None => None,
+    })
+}
+
+/// One realtime run of `condition` in `round`, recording into `dir`.
+fn one(
+    scenario: &Scenario,
+    file: &std::path::Path,
+    dir: &std::path::Path,
+    opts: &LiveBenchOptions,
+    condition: &'static str,
+    round: usize,
+    stop: &StopFlag,
+) -> anyhow::Result<LiveRun> {
+    let cfg = stack_config(scenario, file, opts);
+    let mcap = dir.join(format!("{condition}-{round}.mcap"));
+    let (metadata, info) = log_info(scenario);
+    let mut server = live_server(condition)?;
+    let tap = server.as_mut().map(|s| {
+        let core = live::off_control_core(scenario);
+        s.start(&metadata, &format!("bench-{condition}-{round}"), core)
+    });
+    let stop_client = Arc::new(AtomicBool::new(false));
+    let client = spawn_client(condition, server.as_ref(), &stop_client);
     // The writer thread first: it must not inherit the supervisor's RT policy.
     let logger = Logger::spawn_live(&mcap, info, false, tap)?;
     let log = logger.sender();
@@ -217,14 +261,7 @@ fn one(
     logger.finish()?;
     let live = server.map(|s| s.finish());
     stop_client.store(true, Ordering::Relaxed);
-    let client_messages = match client {
-        Some(c) => Some(
-            c.join()
-                .map_err(|_| anyhow::anyhow!("the client thread panicked"))??
-                .messages,
-        ),
-        None => None,
-    };
+    let client_messages = join_client(client)?;
     let _ = std::fs::remove_file(&mcap);
     let timing = TimingSummary::of(
         &run.accountant,

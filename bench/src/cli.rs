@@ -1,0 +1,153 @@
+//! The command line of `puma-bench` (clap): the global flags and one variant per subcommand.
+//! Part of the binary, not of the `puma_bench` library.
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+/// puma-rt benchmarks: every number next to a baseline of the same run.
+#[derive(Debug, Parser)]
+#[command(name = "puma-bench", version, about)]
+pub(crate) struct Cli {
+    #[command(subcommand)]
+    pub(crate) command: Cmd,
+    /// Print one JSON object instead of a table.
+    #[arg(long, global = true)]
+    pub(crate) json: bool,
+    /// Real-time knobs (SCHED_FIFO, pinning, mlockall, timer slack, PM QoS) on or off.
+    #[arg(long, value_enum, global = true, default_value_t = Rt::On)]
+    pub(crate) rt: Rt,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum Rt {
+    On,
+    Off,
+}
+
+#[derive(Debug, Subcommand)]
+pub(crate) enum Cmd {
+    /// A bare 1 ms absolute-deadline loop (the cyclictest equivalent).
+    Timer {
+        /// Length, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+    },
+    /// The three-process stack in real time, with the bare timer in the same invocation.
+    Loop {
+        /// Length of each part, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Scenario (file or built-in name).
+        #[arg(long, default_value = "joint-uncertain")]
+        scenario: String,
+        /// The supervisor's early wake before each release, µs (default: the scenario's).
+        #[arg(long)]
+        wake_lead_us: Option<u64>,
+        /// Tick rate, Hz, 1 to 4000 (default: the scenario's dt_s, 1000 Hz): the stack and the
+        /// bare timer run at this period, the plant's step follows.
+        #[arg(long)]
+        rate_hz: Option<f64>,
+        /// Hand-off mode: event, event-semaphore or timed-poll (default: the scenario's
+        /// realtime.handoff).
+        #[arg(long, value_parser = puma_runtime::child::parse_handoff)]
+        handoff: Option<puma_scenario::Handoff>,
+    },
+    /// In-process and lock-step throughput on a scenario.
+    Sim {
+        /// Simulated length, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Scenario (file or built-in name).
+        #[arg(long, default_value = "joint-uncertain")]
+        scenario: String,
+    },
+    /// Per-call time of the model's functions (median over batches).
+    Dynamics,
+    /// One-way and round-trip latency between two processes: iceoryx2 busy-poll, iceoryx2 with
+    /// event wake-ups (socket or POSIX-semaphore trigger), the stack's timed-poll, a Unix domain
+    /// socket and a pipe, same-core and cross-core.
+    Ipc {
+        /// Round trips per transport and placement.
+        #[arg(long, default_value_t = 20_000)]
+        iterations: usize,
+        /// Round trips discarded first.
+        #[arg(long, default_value_t = 2_000)]
+        warmup: usize,
+        /// Also measure every path at the loop's cadence: one round trip per this many µs, the
+        /// receiver idle in between (0: back to back only).
+        #[arg(long, default_value_t = 1_000)]
+        cadence_us: u64,
+        /// Round trips per transport and placement at the cadence.
+        #[arg(long, default_value_t = 2_000)]
+        cadence_iterations: usize,
+    },
+    /// Throughput of the MCAP recorder: real records of an in-process run, with the per-tick
+    /// records of a real-time run (Tick, Woke, State, Voltage), pushed as fast as possible
+    /// through the supervisor's writer thread into a temporary file (lossless: the sender waits
+    /// for queue space). The file is deleted afterwards.
+    Record {
+        /// Simulated length, s (1000 ticks per second at 1 kHz).
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// Scenario (file or built-in name).
+        #[arg(long, default_value = "joint-uncertain")]
+        scenario: String,
+        /// Run the writer as in a lock-step run (its `/timing` rows carry no clock fields).
+        #[arg(long)]
+        lockstep: bool,
+    },
+    /// Campaign throughput: runs/s of `puma-supervisor sweep` on one thread and on every core
+    /// over the same rows, alternating, medians, and their ratio.
+    Sweep {
+        /// The campaign.
+        #[arg(long, default_value = "campaigns/robustness.toml")]
+        campaign: std::path::PathBuf,
+        /// Rows run per measurement (the campaign's first).
+        #[arg(long, default_value_t = 200)]
+        runs: u64,
+        /// Repeats of each measurement.
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
+    /// Loop latency of the realtime stack with a live Foxglove-protocol client connected vs
+    /// without (`--live` off, on without a client, on with a client of every topic), alternated
+    /// over rounds in one invocation.
+    Live {
+        /// Length of each run, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Rounds (each runs the three conditions).
+        #[arg(long, default_value_t = 2)]
+        rounds: usize,
+        /// Scenario (file or built-in name).
+        #[arg(long, default_value = "joint-uncertain")]
+        scenario: String,
+    },
+    /// What a controller costs on the realtime tick: the built-in ANSMC and PD (Rust) and the
+    /// same PD in Python (`--controller-cmd`, the `puma_rt` package), alternated over rounds
+    /// in one invocation: compute, the controller's step, loop latency, misses.
+    Controllers {
+        /// Length of each run, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Rounds (each runs the three controllers).
+        #[arg(long, default_value_t = 2)]
+        rounds: usize,
+        /// Scenario (file or built-in name).
+        #[arg(long, default_value = "joint-uncertain")]
+        scenario: String,
+        /// The Python controller (run from the repository root; `python/` is put on
+        /// PYTHONPATH, so the package need not be installed).
+        #[arg(long, default_value = "python3 python/examples/pd.py")]
+        python_cmd: String,
+    },
+    /// Everything above in one invocation (dynamics, sim, record, ipc, loop with its timer), as
+    /// one table: the README's Performance table.
+    All {
+        /// Length of each part of `loop`, s.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Round trips per IPC transport and placement.
+        #[arg(long, default_value_t = 20_000)]
+        iterations: usize,
+    },
+}
