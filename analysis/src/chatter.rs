@@ -20,7 +20,6 @@
 //! polynomials (`supervisor/tests/data/butterworth_scipy.json` holds scipy's values).
 
 use puma_model::{Vec6, N_JOINTS};
-use puma_record::record::RunRecord;
 
 /// Cut-off of the chattering measure, Hz.
 pub const HF_CUTOFF_HZ: f64 = 50.0;
@@ -293,18 +292,6 @@ impl ChatterMeter {
     pub fn rms(&self) -> [f64; N_JOINTS] {
         self.filter.rms()
     }
-}
-
-/// `control.hf_rms_v` of a record: the applied voltage reported by every state (`v_applied`,
-/// from the first recorded tick, normally tick 0 at rest), skipped ticks filled with the held
-/// voltage, through [`ChatterMeter`] (the one [`crate::online::OnlineControl`] holds, so a run's
-/// on-line summary and this agree).
-pub fn hf_rms(record: &RunRecord) -> [f64; N_JOINTS] {
-    let mut control = crate::online::OnlineControl::new(record.meta.dt_s);
-    for t in &record.ticks {
-        control.push(t);
-    }
-    control.hf_rms()
 }
 
 #[cfg(test)]

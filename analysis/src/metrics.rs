@@ -10,9 +10,7 @@
 //!   variation `sum |V_k - V_(k-1)| / duration`, and the chattering measure: the RMS of V after
 //!   a causal 4th-order Butterworth high-pass at 50 Hz, computed tick by tick ([`crate::chatter`]).
 
-use crate::online::{OnlineControl, OnlineSummary, OnlineTracking};
-use puma_model::{Puma560, N_JOINTS};
-use puma_record::record::RunRecord;
+use puma_model::N_JOINTS;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
@@ -45,7 +43,7 @@ pub struct Control {
     /// Chattering per joint, V: RMS over every tick of the applied voltage (one sample per tick,
     /// from rest, skipped ticks holding the voltage) after a causal 4th-order Butterworth
     /// high-pass at 50 Hz with zero initial state, as `scipy.signal.lfilter(*butter(4, 50,
-    /// 'highpass', fs=1/dt), v)` ([`crate::chatter::hf_rms`]).
+    /// 'highpass', fs=1/dt), v)` ([`crate::online::hf_rms`]).
     pub hf_rms_v: [f64; N_JOINTS],
 }
 
@@ -59,24 +57,6 @@ impl Control {
     pub fn energy_sum(&self) -> f64 {
         self.energy_v2s.iter().sum()
     }
-}
-
-/// The tracking error of a record (its ticks through [`OnlineTracking`]).
-pub fn tracking(record: &RunRecord, model: &Puma560) -> Tracking {
-    let mut t = OnlineTracking::new(record.meta.cartesian, *model);
-    for r in &record.ticks {
-        t.push(r);
-    }
-    t.tracking()
-}
-
-/// The control-effort metrics of a record (its ticks through [`OnlineControl`]).
-pub fn control(record: &RunRecord) -> Control {
-    let mut c = OnlineControl::new(record.meta.dt_s);
-    for r in &record.ticks {
-        c.push(r);
-    }
-    c.control()
 }
 
 /// The first keys of `summary.json` (later keys are added by other parts of the supervisor).
@@ -103,12 +83,6 @@ pub struct RunSummary {
 }
 
 impl RunSummary {
-    /// Compute the summary of a record: its ticks pushed through an [`OnlineSummary`] (the one
-    /// implementation of the metrics; a run can read the same numbers at any moment).
-    pub fn of(record: &RunRecord, model: &Puma560) -> Self {
-        OnlineSummary::of_record(record, *model).summary()
-    }
-
     /// Largest per-joint RMS error, rad.
     pub fn worst_rms(&self) -> f64 {
         self.tracking.rms_rad.iter().fold(0.0, |m, x| m.max(*x))

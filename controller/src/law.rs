@@ -1,8 +1,6 @@
-//! The one small interface both control laws implement: state + reference in, voltage out.
+//! The one small interface every control law implements: state + reference in, voltage out,
+//! and the sliding surface the sliding-mode laws share. (Which law runs: [`crate::dispatch`].)
 
-use crate::ansmc::Ansmc;
-use crate::pd::Pd;
-use crate::smc::Smc;
 use puma_messages::ControllerKind;
 use puma_model::integrator::JointState;
 use puma_model::trajectory::ReferenceSample;
@@ -41,51 +39,6 @@ pub trait ControlLaw {
     fn reset(&mut self);
     /// Which law this is.
     fn kind(&self) -> ControllerKind;
-}
-
-/// Either control law, dispatched statically. (One exists per process: its size does not
-/// matter, and no box keeps it a plain value.)
-#[derive(Debug, Clone, PartialEq)]
-#[allow(clippy::large_enum_variant)]
-pub enum Controller {
-    /// Adaptive neuro-sliding-mode control.
-    Ansmc(Ansmc),
-    /// Classical sliding-mode control.
-    Smc(Smc),
-    /// The PD law (the built-in twin of the Python example).
-    Pd(Pd),
-}
-
-impl ControlLaw for Controller {
-    #[inline]
-    fn compute(
-        &mut self,
-        seq: u64,
-        state: &JointState,
-        reference: &ReferenceSample,
-    ) -> ControlOutput {
-        match self {
-            Controller::Ansmc(c) => c.compute(seq, state, reference),
-            Controller::Smc(c) => c.compute(seq, state, reference),
-            Controller::Pd(c) => c.compute(seq, state, reference),
-        }
-    }
-
-    fn reset(&mut self) {
-        match self {
-            Controller::Ansmc(c) => c.reset(),
-            Controller::Smc(c) => c.reset(),
-            Controller::Pd(c) => c.reset(),
-        }
-    }
-
-    fn kind(&self) -> ControllerKind {
-        match self {
-            Controller::Ansmc(c) => c.kind(),
-            Controller::Smc(c) => c.kind(),
-            Controller::Pd(c) => c.kind(),
-        }
-    }
 }
 
 /// Tracking error `e = q_d - q`, its rate `ed = qd_d - qd` and the sliding surface

@@ -9,6 +9,7 @@
 //! law, the built-in twin of the Python example controller (`python/examples/pd.py`).
 
 pub mod ansmc;
+pub mod dispatch;
 pub mod law;
 pub mod node;
 pub mod pd;
@@ -17,5 +18,6 @@ pub mod process;
 pub mod smc;
 pub mod stability;
 
-pub use law::{ControlLaw, ControlOutput, Controller};
+pub use dispatch::Controller;
+pub use law::{ControlLaw, ControlOutput};
 pub use node::{ControllerNode, Decision};

@@ -2,7 +2,8 @@
 //! `puma-controller` process: tick `k` and state `k` in, voltage `k` out.
 
 use crate::ansmc::Ansmc;
-use crate::law::{ControlLaw, Controller};
+use crate::dispatch::Controller;
+use crate::law::ControlLaw;
 use crate::pd::Pd;
 use crate::smc::Smc;
 use puma_messages::{

@@ -587,8 +587,8 @@ pub fn resim(
     }
     let plant_model = sc.plant_dynamics().model;
     let tracking = TrackingPair {
-        recorded: puma_analysis::metrics::tracking(&rec_cmp, &plant_model),
-        resim: puma_analysis::metrics::tracking(&only(&out, &recorded), &plant_model),
+        recorded: puma_analysis::online::tracking(&rec_cmp, &plant_model),
+        resim: puma_analysis::online::tracking(&only(&out, &recorded), &plant_model),
     };
     Ok(Resimulated {
         file: ResimFile {

@@ -6,8 +6,9 @@
 //! series, and a real run's summary, its `review` and (when Python has scipy and mcap) scipy on
 //! the recorded `/control` voltages agree. No timing assertions.
 
-use puma_analysis::chatter::{butterworth_highpass, hf_rms, ChatterFilter, HF_CUTOFF_HZ};
+use puma_analysis::chatter::{butterworth_highpass, ChatterFilter, HF_CUTOFF_HZ};
 use puma_analysis::metrics::RunSummary;
+use puma_analysis::online::hf_rms;
 use puma_messages::{ControllerKind, State, Tick, TickMode};
 use puma_model::trajectory::ReferenceSample;
 use puma_model::{Vec6, N_JOINTS};

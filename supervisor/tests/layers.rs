@@ -252,3 +252,89 @@ fn the_real_time_processes_link_no_plotting_recording_websocket_or_thread_pool()
         assert!(deps.contains(IPC), "{process}: {deps:?}");
     }
 }
+
+/// The top-level modules of a crate's `src` (a file `x.rs` or a folder `x/`), each with the
+/// text of its files (comments and test modules left out).
+fn modules(src: &std::path::Path) -> Vec<(String, String)> {
+    fn text_of(path: &std::path::Path, out: &mut String) {
+        if path.is_dir() {
+            let mut entries: Vec<_> = std::fs::read_dir(path).unwrap().flatten().collect();
+            entries.sort_by_key(|e| e.path());
+            for e in entries {
+                text_of(&e.path(), out);
+            }
+        } else if path.extension().is_some_and(|x| x == "rs") {
+            let t = std::fs::read_to_string(path).unwrap();
+            // The code before the first test module, without its comments.
+            let code = t.split("#[cfg(test)]").next().unwrap_or("");
+            for line in code.lines().filter(|l| !l.trim_start().starts_with("//")) {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+    }
+    let mut mods = Vec::new();
+    for e in std::fs::read_dir(src).unwrap().flatten() {
+        let path = e.path();
+        let name = path.file_stem().unwrap().to_string_lossy().to_string();
+        if name == "lib" || name == "main" {
+            continue;
+        }
+        let mut text = String::new();
+        text_of(&path, &mut text);
+        mods.push((name, text));
+    }
+    mods
+}
+
+#[test]
+fn no_module_of_a_crate_imports_another_in_a_circle() {
+    let root = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
+    let mut circles = Vec::new();
+    for rule in RULES {
+        let folder = match rule.name {
+            "puma-model" | "puma-messages" | "puma-scenario" | "puma-record" | "puma-runtime" => {
+                format!("shared/{}", &rule.name[5..])
+            }
+            other => other[5..].to_string(),
+        };
+        let mods = modules(&root.join(folder).join("src"));
+        let names: Vec<&str> = mods.iter().map(|(n, _)| n.as_str()).collect();
+        // Module -> the crate's other modules it names.
+        let uses = |text: &str| -> Vec<usize> {
+            (0..names.len())
+                .filter(|&j| {
+                    let pat = format!("crate::{}", names[j]);
+                    text.match_indices(&pat).any(|(i, _)| {
+                        let next = text[i + pat.len()..].chars().next();
+                        !next.is_some_and(|c| c.is_alphanumeric() || c == '_')
+                    })
+                })
+                .collect()
+        };
+        let edges: Vec<Vec<usize>> = mods.iter().map(|(_, t)| uses(t)).collect();
+        // A module that reaches itself through the others is in a circle.
+        for start in 0..names.len() {
+            let mut seen = vec![false; names.len()];
+            let mut todo: Vec<usize> = edges[start]
+                .iter()
+                .copied()
+                .filter(|&j| j != start)
+                .collect();
+            while let Some(j) = todo.pop() {
+                if j == start {
+                    circles.push(format!("{}: {}", rule.name, names[start]));
+                    break;
+                }
+                if !std::mem::replace(&mut seen[j], true) {
+                    todo.extend(edges[j].iter().copied());
+                }
+            }
+        }
+    }
+    assert!(
+        circles.is_empty(),
+        "modules that import each other in a circle:\n{}",
+        circles.join("\n")
+    );
+}

@@ -53,12 +53,12 @@ fn the_online_summary_is_the_batch_summary_bit_for_bit_on_the_four_scenarios() {
             );
             // The parts agree with the free functions.
             assert_eq!(
-                puma_analysis::metrics::control(&record),
+                puma_analysis::online::control(&record),
                 batch.control,
                 "{ctx}"
             );
             assert_eq!(
-                puma_analysis::chatter::hf_rms(&record),
+                puma_analysis::online::hf_rms(&record),
                 batch.control.hf_rms_v,
                 "{ctx}"
             );

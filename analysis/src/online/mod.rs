@@ -5,9 +5,9 @@
 //! - [`OnlineSummary`] accumulates the metrics of [`crate::metrics`]: its
 //!   [`OnlineSummary::summary`], readable at any moment, is exactly (bit for bit) the
 //!   [`RunSummary`] of the record of the ticks pushed so far. It is the only implementation:
-//!   [`RunSummary::of`], [`crate::metrics::tracking`], [`crate::metrics::control`] and
-//!   [`crate::chatter::hf_rms`] push the record's ticks through it (or through its parts
-//!   [`OnlineTracking`] and [`OnlineControl`]), in the module `summary`.
+//!   [`RunSummary::of`], [`tracking`], [`control`] and [`hf_rms`] push a whole record's ticks
+//!   through it (or through its parts [`OnlineTracking`] and [`OnlineControl`]), in the
+//!   modules `summary` and `batch`.
 //! - [`PlotEnvelope`] keeps a fixed-size, decimated envelope of the series the plots show
 //!   (per joint q_d, q, e and the applied voltage; the wrist-centre error and x-y paths of
 //!   Cartesian runs). [`crate::plots::plot_envelope`] draws the figures from it;
@@ -22,11 +22,13 @@ use puma_model::kinematics::wrist_centre;
 use puma_model::{Puma560, Vec3, Vec6};
 use puma_record::record::TickRecord;
 
+mod batch;
 mod envelope;
 mod summary;
 #[cfg(test)]
 mod testing;
 
+pub use batch::{control, hf_rms, tracking};
 pub use envelope::{PlotEnvelope, Series, XyPath, ENVELOPE_BUCKETS, ENVELOPE_PATH_POINTS};
 pub use summary::{OnlineControl, OnlineSummary, OnlineTracking};
 
