@@ -291,18 +291,28 @@ impl<W: Write + Seek> McapSink<W> {
         let (t, s) = (&b.tick, &b.state);
         let k = t.seq;
         let log_time = t.sim_time_ns.max(k * self.dt_ns);
-        let ts = Time::of_ns(log_time);
         let state_wall = self.wall(s.t_sent_ns);
-        let joints =
-            |pos: &[f64; 6], vel: &[f64; 6], acc: Option<&[f64; 6]>, eff: Option<&[f64; 6]>| {
-                core::array::from_fn(|i| JointMsg {
-                    name: JOINT_NAMES[i],
-                    position: pos[i],
-                    velocity: vel[i],
-                    acceleration: acc.map(|a| a[i]),
-                    effort: eff.map(|e| e[i]),
-                })
-            };
+        self.write_joint_states(b, log_time, state_wall)?;
+        self.write_control(b, log_time, state_wall)?;
+        self.write_tracking(b, log_time, state_wall)?;
+        self.write_disturbance(b, log_time, state_wall)?;
+        if k % TF_DECIMATION == 0 {
+            self.write_tf(k, log_time, state_wall, &s.q)?;
+        }
+        Ok(())
+    }
+
+    /// `/joint_states` (the plant's, published when its state was sent: `state_wall`) and
+    /// `/joint_states/desired` (the reference, when the tick was sent) of a tick.
+    fn write_joint_states(
+        &mut self,
+        b: &TickRecord,
+        log_time: u64,
+        state_wall: u64,
+    ) -> Result<(), LogError> {
+        let (t, s) = (&b.tick, &b.state);
+        let k = t.seq;
+        let ts = Time::of_ns(log_time);
         self.put(
             "/joint_states",
             k,
@@ -323,7 +333,19 @@ impl<W: Write + Seek> McapSink<W> {
                 timestamp: ts,
                 joints: joints(&t.q_d, &t.qd_d, Some(&t.qdd_d), None),
             },
-        )?;
+        )
+    }
+
+    /// `/control` of a tick: the command in force (the last one received, held) and what the
+    /// plant applied.
+    fn write_control(
+        &mut self,
+        b: &TickRecord,
+        log_time: u64,
+        state_wall: u64,
+    ) -> Result<(), LogError> {
+        let (t, s) = (&b.tick, &b.state);
+        let k = t.seq;
         let received = b.voltage.is_some();
         if let Some(v) = b.voltage {
             self.last_cmd = v;
@@ -333,7 +355,7 @@ impl<W: Write + Seek> McapSink<W> {
             self.non_finite += 1;
         }
         let control = ControlMsg {
-            timestamp: ts,
+            timestamp: Time::of_ns(log_time),
             seq: k,
             controller: self.controller.name(),
             voltage_received: received,
@@ -353,7 +375,18 @@ impl<W: Write + Seek> McapSink<W> {
             .voltage
             .map(|v| self.wall(v.t_sent_ns))
             .unwrap_or(state_wall);
-        self.put("/control", k, log_time, control_wall, &control)?;
+        self.put("/control", k, log_time, control_wall, &control)
+    }
+
+    /// `/tracking` of a tick: the joint errors and, in a Cartesian run, the wrist centre's.
+    fn write_tracking(
+        &mut self,
+        b: &TickRecord,
+        log_time: u64,
+        state_wall: u64,
+    ) -> Result<(), LogError> {
+        let (t, s) = (&b.tick, &b.state);
+        let k = t.seq;
         let e: [f64; 6] = core::array::from_fn(|i| t.q_d[i] - s.q[i]);
         let ed: [f64; 6] = core::array::from_fn(|i| t.qd_d[i] - s.qd[i]);
         let (x_d, x, distance_mm) = if t.flags & TICK_FLAG_CARTESIAN != 0 {
@@ -373,7 +406,7 @@ impl<W: Write + Seek> McapSink<W> {
             log_time,
             state_wall,
             &TrackingMsg {
-                timestamp: ts,
+                timestamp: Time::of_ns(log_time),
                 seq: k,
                 e,
                 ed,
@@ -381,22 +414,28 @@ impl<W: Write + Seek> McapSink<W> {
                 x,
                 distance_mm,
             },
-        )?;
+        )
+    }
+
+    /// `/plant/disturbance` of a tick.
+    fn write_disturbance(
+        &mut self,
+        b: &TickRecord,
+        log_time: u64,
+        state_wall: u64,
+    ) -> Result<(), LogError> {
+        let k = b.tick.seq;
         self.put(
             "/plant/disturbance",
             k,
             log_time,
             state_wall,
             &DisturbanceMsg {
-                timestamp: ts,
+                timestamp: Time::of_ns(log_time),
                 seq: k,
-                d: s.disturbance,
+                d: b.state.disturbance,
             },
-        )?;
-        if k % TF_DECIMATION == 0 {
-            self.write_tf(k, log_time, state_wall, &s.q)?;
-        }
-        Ok(())
+        )
     }
 
     /// A settled tick's timing verdict, on `/timing` at the simulated time of its tick.
@@ -566,4 +605,20 @@ impl<W: Write + Seek> McapSink<W> {
         self.file = None;
         Ok(self.messages)
     }
+}
+
+/// The six joints of a `foxglove.JointStates` message.
+fn joints(
+    pos: &[f64; 6],
+    vel: &[f64; 6],
+    acc: Option<&[f64; 6]>,
+    eff: Option<&[f64; 6]>,
+) -> [JointMsg; 6] {
+    core::array::from_fn(|i| JointMsg {
+        name: JOINT_NAMES[i],
+        position: pos[i],
+        velocity: vel[i],
+        acceleration: acc.map(|a| a[i]),
+        effort: eff.map(|e| e[i]),
+    })
 }
