@@ -3,7 +3,8 @@
 //! `run.mcap`, every channel of a run: JSON messages with jsonschema schemas, Foxglove's
 //! well-known types under their exact names.
 //!
-//! - [`mcap_log`]: the schemas and topics, the writer ([`mcap_log::McapSink`]), the writer
+//! - [`schemas`]: the topics of `run.mcap`, their schemas and messages;
+//! - [`mcap_log`]: the writer ([`mcap_log::McapSink`]), the writer
 //!   thread of a process run fed through a bounded queue ([`mcap_log::Logger`], whose
 //!   [`mcap_log::LogSender`] is the stack's [`puma_record::log::LogSink`]) and the tick-by-tick
 //!   writer of an in-process run ([`mcap_log::RecordWriter`]);
@@ -15,3 +16,4 @@
 pub mod live;
 pub mod mcap_log;
 pub mod mcap_read;
+pub mod schemas;

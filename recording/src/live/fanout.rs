@@ -4,7 +4,7 @@
 use super::protocol;
 use super::shared::{Client, Feed, Shared};
 use super::CLIENT_QUEUE;
-use crate::mcap_log::TOPIC_SCHEMAS;
+use crate::schemas::TOPIC_SCHEMAS;
 use puma_record::log::Level;
 use std::sync::atomic::Ordering;
 use std::sync::mpsc::{Receiver, RecvTimeoutError};

@@ -16,7 +16,7 @@
 //! In lock-step and in-process runs (many times faster than real time) the stream is decimated
 //! to at most `--live-rate-hz` ticks per second of wall-clock time (default
 //! [`DEFAULT_DECIMATED_RATE_HZ`]), taken among the ticks that carry `/tf` (every
-//! [`TF_DECIMATION`](crate::mcap_log::TF_DECIMATION)-th), so the 3D panel moves with every tick
+//! [`TF_DECIMATION`](crate::schemas::TF_DECIMATION)-th), so the 3D panel moves with every tick
 //! it gets; `/log` is never decimated. A realtime run serves every tick (unless
 //! `--live-rate-hz` asks otherwise). The recording always has every tick.
 //!

@@ -2,7 +2,7 @@
 //! go live ([`Decimation`]).
 
 use super::{DEFAULT_ADDR, DEFAULT_DECIMATED_RATE_HZ};
-use crate::mcap_log::TF_DECIMATION;
+use crate::schemas::TF_DECIMATION;
 use puma_scenario::BadInput;
 use std::net::{SocketAddr, ToSocketAddrs};
 

@@ -4,7 +4,7 @@
 
 use super::shared::Client;
 use super::SUBPROTOCOL;
-use crate::mcap_log::{SCHEMAS, TOPIC_SCHEMAS};
+use crate::schemas::{SCHEMAS, TOPIC_SCHEMAS};
 use std::collections::BTreeMap;
 use tungstenite::handshake::server::{ErrorResponse, Request, Response};
 

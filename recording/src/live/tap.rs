@@ -5,7 +5,7 @@
 use super::options::Decimation;
 use super::shared::{Feed, Shared};
 use super::FEED_QUEUE;
-use crate::mcap_log::{TF_DECIMATION, TOPIC_SCHEMAS};
+use crate::schemas::{TF_DECIMATION, TOPIC_SCHEMAS};
 use puma_record::log::Level;
 use std::sync::atomic::Ordering;
 use std::sync::mpsc::SyncSender;

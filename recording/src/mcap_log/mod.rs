@@ -22,12 +22,12 @@
 
 mod error;
 mod inprocess;
-mod schemas;
+
 mod sink;
 mod thread;
 
+pub use crate::schemas::*;
 pub use error::{Durable, LogError, RecorderFailure, RecordingStatus};
 pub use inprocess::{write_record, RecordWriter};
-pub use schemas::*;
 pub use sink::{wall_offset_ns, LogInfo, McapSink, CHUNK_BYTES};
 pub use thread::{LogSender, LogStats, Logger, Recorded, QUEUE_CAPACITY};

@@ -2,7 +2,7 @@
 //! in the file, the messages of each tick.
 
 use super::error::{Durable, LogError};
-use super::schemas::*;
+use crate::schemas::*;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions, Writer};
 use puma_messages::{ControllerKind, Voltage, TICK_FLAG_CARTESIAN};

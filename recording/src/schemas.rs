@@ -28,36 +28,24 @@ pub const TF_DECIMATION: u64 = 10;
 pub const SCHEMAS: [(&str, &str); 8] = [
     (
         "foxglove.JointStates",
-        include_str!("../../schemas/foxglove/JointStates.json"),
+        include_str!("../schemas/foxglove/JointStates.json"),
     ),
     (
         "foxglove.FrameTransforms",
-        include_str!("../../schemas/foxglove/FrameTransforms.json"),
+        include_str!("../schemas/foxglove/FrameTransforms.json"),
     ),
-    (
-        "foxglove.Log",
-        include_str!("../../schemas/foxglove/Log.json"),
-    ),
-    (
-        "puma.Control",
-        include_str!("../../schemas/puma.Control.json"),
-    ),
+    ("foxglove.Log", include_str!("../schemas/foxglove/Log.json")),
+    ("puma.Control", include_str!("../schemas/puma.Control.json")),
     (
         "puma.Tracking",
-        include_str!("../../schemas/puma.Tracking.json"),
+        include_str!("../schemas/puma.Tracking.json"),
     ),
     (
         "puma.Disturbance",
-        include_str!("../../schemas/puma.Disturbance.json"),
+        include_str!("../schemas/puma.Disturbance.json"),
     ),
-    (
-        "puma.Timing",
-        include_str!("../../schemas/puma.Timing.json"),
-    ),
-    (
-        "puma.Voltage",
-        include_str!("../../schemas/puma.Voltage.json"),
-    ),
+    ("puma.Timing", include_str!("../schemas/puma.Timing.json")),
+    ("puma.Voltage", include_str!("../schemas/puma.Voltage.json")),
 ];
 
 /// Topic -> schema name.
