@@ -8,7 +8,7 @@ use crate::metrics::RunSummary;
 use puma_record::coverage::{total, Coverage, TickSpan};
 use puma_record::log::INCOMPLETE_LINE;
 use puma_record::stats::Percentiles;
-use puma_record::timing::{HopsSummary, TimingRow, TimingTally};
+use puma_record::timing::{HopsLost, HopsSummary, TimingRow, TimingTally};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -57,6 +57,8 @@ pub struct ReviewTiming {
     pub loop_latency_us: Percentiles,
     /// The loop hop by hop.
     pub hops_us: HopsSummary,
+    /// Released ticks without a sample of each hop.
+    pub hops_lost: HopsLost,
     /// Plant compute.
     pub plant_compute_us: Percentiles,
     /// Controller compute.
@@ -93,6 +95,7 @@ impl ReviewTiming {
             state_latency_us: t.state.percentiles(),
             loop_latency_us: t.loop_latency.percentiles(),
             hops_us: t.hops.percentiles(),
+            hops_lost: t.hops_lost(),
             plant_compute_us: t.plant_compute.percentiles(),
             controller_compute_us: t.controller_compute.percentiles(),
             deadline_misses: coverage.deadline_misses,

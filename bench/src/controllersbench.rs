@@ -14,7 +14,8 @@
 //! inside the controller process), loop latency (release -> voltage at the plant), and the
 //! controller's hop (state received -> voltage published); misses and ticks summed.
 
-use crate::livebench::{median, temp_scenario};
+use crate::livebench::temp_scenario;
+use crate::rounds::middle;
 use puma_runtime::rt::{RtOverrides, RtPlan};
 use puma_scenario::{ControllerChoice, Handoff, Scenario};
 use puma_stack::accounting::{Percentiles, TimingSummary};
@@ -201,7 +202,7 @@ pub fn run(
         .iter()
         .map(|&c| {
             let rs: Vec<&ControllerRun> = runs.iter().filter(|r| r.controller == c).collect();
-            let m = |f: &dyn Fn(&ControllerRun) -> f64| median(rs.iter().map(|r| f(r)).collect());
+            let m = |f: &dyn Fn(&ControllerRun) -> f64| middle(rs.iter().map(|r| f(r)).collect());
             ControllerCost {
                 controller: c,
                 compute_p50_us: m(&|r| r.controller_compute_us.p50),
@@ -237,8 +238,10 @@ pub fn run(
 pub fn table(r: &ControllersReport) -> String {
     use std::fmt::Write;
     let mut s = format!(
-        "controllers on the realtime tick (event hand-off), {}, {} s per run, {} round(s), medians over the rounds\n",
-        r.scenario, r.seconds, r.rounds
+        "controllers on the realtime tick (event hand-off), {}, {} s per run: {}\n",
+        r.scenario,
+        r.seconds,
+        crate::rounds::middle_words(r.rounds, "round")
     );
     let _ = writeln!(
         s,

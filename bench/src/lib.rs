@@ -11,6 +11,7 @@ pub mod dynamics;
 pub mod ipc;
 pub mod livebench;
 pub mod record;
+pub mod rounds;
 pub mod stackbench;
 pub mod sweepbench;
 pub mod timer;

@@ -10,10 +10,11 @@
 //! - `live-client`: `--live` with a client of the protocol (`puma_recording::live::client`)
 //!   subscribed to every topic, every tick (the heaviest stream a viewer can ask for).
 //!
-//! Per condition: the median over the rounds of each run's loop-latency p50, p99, p99.9 and max
+//! Per condition: the median over the rounds (the mean under three) of each run's loop-latency p50, p99 and p99.9, and the largest max of all
 //! (release -> voltage at the plant, as `summary.json` reports it), deadline misses, and for the
 //! client the messages it received and the server's counts (sent, dropped).
 
+use crate::rounds::{largest, middle};
 use puma_recording::live::client::Received;
 use puma_recording::live::{self, LiveServer, LiveSummary};
 use puma_recording::mcap_log::{LogInfo, Logger};
@@ -119,20 +120,6 @@ pub fn temp_scenario(
     let file = dir.join("scenario.toml");
     std::fs::write(&file, &scenario.source)?;
     Ok((scenario, file, dir))
-}
-
-/// The median (the mean of the middle two for an even count; 0 for none).
-pub fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 /// The stack of one run: realtime, ANSMC, the scenario's RT plan with `opts`'s overrides.
@@ -307,14 +294,14 @@ pub fn run(
         .map(|&c| {
             let rs: Vec<&LiveRun> = runs.iter().filter(|r| r.condition == c).collect();
             let m = |f: fn(&Percentiles) -> f64| {
-                median(rs.iter().map(|r| f(&r.loop_latency_us)).collect())
+                middle(rs.iter().map(|r| f(&r.loop_latency_us)).collect())
             };
             LiveCondition {
                 condition: c,
                 p50_us: m(|p| p.p50),
                 p99_us: m(|p| p.p99),
                 p999_us: m(|p| p.p999),
-                max_us: m(|p| p.max),
+                max_us: largest(rs.iter().map(|r| r.loop_latency_us.max)),
                 deadline_misses: rs.iter().map(|r| r.deadline_misses).sum(),
                 ticks: rs.iter().map(|r| r.ticks).sum(),
             }
@@ -337,8 +324,10 @@ pub fn run(
 pub fn table(r: &LiveBenchReport) -> String {
     use std::fmt::Write;
     let mut s = format!(
-        "loop latency (release -> voltage at the plant), realtime {}, {} s per run, {} round(s), medians over the rounds\n",
-        r.scenario, r.seconds, r.rounds
+        "loop latency (release -> voltage at the plant), realtime {}, {} s per run: {} (max: the largest of all)\n",
+        r.scenario,
+        r.seconds,
+        crate::rounds::middle_words(r.rounds, "round")
     );
     let _ = writeln!(
         s,

@@ -44,6 +44,8 @@ pub struct StackReport {
     /// The loop hop by hop: release -> plant, plant step, state -> controller, controller step,
     /// voltage -> plant.
     pub hops_us: puma_stack::accounting::HopsSummary,
+    /// Released ticks without a sample of each hop (an end never came).
+    pub hops_lost: puma_record::timing::HopsLost,
     /// Release -> state published.
     pub state_latency_us: Percentiles,
     /// Release -> voltage received at the plant.
@@ -202,6 +204,7 @@ pub fn run_loop(
         over_1ms: timing.wake_over_1ms,
         release_error_us: timing.release_error_us,
         hops_us: timing.hops_us.clone(),
+        hops_lost: timing.hops_lost,
         state_latency_us: timing.state_latency_us,
         loop_latency_us: timing.loop_latency_us,
         deadline_misses: timing.deadline_misses,
@@ -316,7 +319,8 @@ pub struct SimReport {
     pub rt: puma_stack::accounting::RtSummary,
 }
 
-/// In-process and lock-step throughput on a scenario (median of `repeats` in-process runs).
+/// In-process and lock-step throughput on a scenario (the in-process wall time of `repeats`
+/// runs: their median from three on, [`crate::rounds::middle`]).
 pub fn run_sim(
     opts: &StackOptions,
     repeats: usize,
@@ -332,8 +336,7 @@ pub fn run_sim(
             r.map(|_| t.elapsed().as_secs_f64())
         })
         .collect::<Result<_, _>>()?;
-    walls.sort_by(|a, b| a.total_cmp(b));
-    let inproc = walls[walls.len() / 2];
+    let inproc = crate::rounds::middle(std::mem::take(&mut walls));
     let cfg = config(&scenario, file, ProcessMode::Lockstep, opts)?;
     // On its own thread: the supervisor's RT knobs (priority, pinning) stay there, they must not
     // leak into the benchmarks that follow.

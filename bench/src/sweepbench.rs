@@ -27,11 +27,6 @@ pub struct SweepReport {
     pub ms_per_run_1: f64,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 /// Measure.
 pub fn run(campaign: &Path, runs: u64, repeats: usize) -> Result<SweepReport, String> {
     let c = Campaign::load(campaign).map_err(|e| e.to_string())?;
@@ -45,7 +40,7 @@ pub fn run(campaign: &Path, runs: u64, repeats: usize) -> Result<SweepReport, St
             out.push(n as f64 / s.wall_s.max(1e-9));
         }
     }
-    let (r1, ra) = (median(one), median(all));
+    let (r1, ra) = (crate::rounds::middle(one), crate::rounds::middle(all));
     Ok(SweepReport {
         campaign: campaign.display().to_string(),
         runs: n,
@@ -61,7 +56,7 @@ pub fn run(campaign: &Path, runs: u64, repeats: usize) -> Result<SweepReport, St
 /// The table.
 pub fn table(r: &SweepReport) -> String {
     format!(
-        "sweep of {} ({} runs, median of {}):\n  1 thread      {:>8.1} runs/s ({:.1} ms per run)\n  {} threads     {:>8.1} runs/s\n  speed-up      {:>8.2}x\n",
-        r.campaign, r.runs, r.repeats, r.runs_per_s_1, r.ms_per_run_1, r.jobs, r.runs_per_s_all, r.speedup
+        "sweep of {} ({} runs, {}):\n  1 thread      {:>8.1} runs/s ({:.1} ms per run)\n  {} threads     {:>8.1} runs/s\n  speed-up      {:>8.2}x\n",
+        r.campaign, r.runs, crate::rounds::middle_words(r.repeats, "repeat"), r.runs_per_s_1, r.ms_per_run_1, r.jobs, r.runs_per_s_all, r.speedup
     )
 }

@@ -37,8 +37,9 @@ pub enum VoltageVerdict {
 struct Pending {
     seq: u64,
     v: Vec6,
+    /// When the plant received it, CLOCK_MONOTONIC ns (its own clock: the deadline is decided
+    /// on it).
     received_ns: u64,
-    sent_ns: u64,
 }
 
 /// Why a tick could not be integrated.
@@ -318,7 +319,6 @@ impl Plant {
             seq: v.seq,
             v: Vec6::from(v.v),
             received_ns,
-            sent_ns: v.t_sent_ns,
         });
         VoltageVerdict::Accepted
     }
@@ -367,10 +367,12 @@ impl Plant {
             // The first tick (normally the start-up hello): the initial state, no integration.
             None => {}
             Some(p) if k > p => {
-                // The voltage computed from state p is the one to hold from p on, if it was
-                // sent before this tick's release (the deadline; no clock: no deadline).
+                // The voltage computed from state p is the one to hold from p on, if it was at
+                // the plant before this tick's release: the deadline, on the plant's own clock
+                // (when it received the sample), never on a stamp the controller wrote. No
+                // clock: no deadline.
                 let on_time =
-                    |v: &Pending| tick.t_release_ns == 0 || v.sent_ns <= tick.t_release_ns;
+                    |v: &Pending| tick.t_release_ns == 0 || v.received_ns <= tick.t_release_ns;
                 match self.pending {
                     Some(v) if v.seq == p && on_time(&v) => {
                         let (applied, saturated) = self.dynamics.saturate(&v.v);

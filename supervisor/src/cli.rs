@@ -208,6 +208,11 @@ pub struct CommonArgs {
     /// Inject a fault, `KIND:key=value,...` (repeatable); `puma-supervisor faults` lists them.
     #[arg(long, value_name = "KIND:key=value,...")]
     pub inject: Vec<String>,
+    /// Set one key of the scenario, as its file would (repeatable), e.g.
+    /// `--set realtime.max_consecutive_misses=100` or `--set controller.ansmc.eta=0.02`; the
+    /// result is validated like a file.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Real-time knobs.
     #[command(flatten)]
     pub rt: RtArgs,

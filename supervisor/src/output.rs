@@ -47,7 +47,42 @@ pub fn run_dir(out: Option<&Path>, scenario: &str, label: &str) -> Result<PathBu
         ),
     };
     ensure_writable(&dir, origin)?;
+    // What a killed run left beside this one: its summary's reservation.
+    if let Some(parent) = dir.parent() {
+        remove_stale_reserves(parent);
+    }
     Ok(dir)
+}
+
+/// The name of the reservation of `summary.json` beside it.
+const RESERVE_NAME: &str = ".summary.json.reserve";
+
+/// Remove the reservations that killed runs left in the run folders of `parent` (its
+/// folders, one level down): a `.summary.json.reserve` whose owner (the pid it begins with)
+/// is no longer running. Returns how many. A run that ends normally removes its own; a
+/// SIGKILL leaves it for the next run to remove.
+pub fn remove_stale_reserves(parent: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let reserve = e.path().join(RESERVE_NAME);
+        let Ok(mut f) = std::fs::File::open(&reserve) else {
+            continue;
+        };
+        let mut head = [0u8; 24];
+        let n = std::io::Read::read(&mut f, &mut head).unwrap_or(0);
+        let owner = String::from_utf8_lossy(&head[..n])
+            .split_whitespace()
+            .next()
+            .and_then(|p| p.parse::<u32>().ok());
+        let alive = owner.is_some_and(|pid| Path::new(&format!("/proc/{pid}")).exists());
+        if !alive && std::fs::remove_file(&reserve).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
 }
 
 /// Create `dir` and check that a file can be written in it.
@@ -125,7 +160,12 @@ impl ReservedJson {
         let reserve = path.with_file_name(format!(".{name}.reserve"));
         let made = (|| {
             let mut f = std::fs::File::create(&reserve)?;
-            f.write_all(&[b' '; Self::RESERVE_BYTES])?;
+            // Spaces, after the owner's pid: a run that finds it with its owner gone (a SIGKILL)
+            // removes it (`remove_stale_reserves`).
+            let mut bytes = vec![b' '; Self::RESERVE_BYTES];
+            let owner = format!("{}\n", std::process::id());
+            bytes[..owner.len()].copy_from_slice(owner.as_bytes());
+            f.write_all(&bytes)?;
             f.sync_all()
         })();
         if made.is_err() {
@@ -253,5 +293,30 @@ mod tests {
     fn unwritable_folder_is_bad_input() {
         let e = run_dir(Some(Path::new("/proc/puma-no-such/run")), "s", "c").unwrap_err();
         assert!(e.0.contains("--out"), "{}", e.0);
+    }
+
+    #[test]
+    fn a_reservation_whose_owner_is_gone_is_removed_by_the_next_run() {
+        let runs = std::env::temp_dir().join(format!("puma-stale-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&runs);
+        for (name, owner) in [("killed", u32::MAX - 1), ("going", std::process::id())] {
+            let dir = runs.join(name);
+            std::fs::create_dir_all(&dir).unwrap();
+            std::fs::write(dir.join(RESERVE_NAME), format!("{owner}\n    ")).unwrap();
+        }
+        // A file of our own, made by `reserve`, names its owner (this process: alive).
+        let ours = ReservedJson::reserve(&runs.join("going").join("summary.json"));
+        let next = run_dir(Some(&runs.join("next")), "s", "c").unwrap();
+        assert!(
+            !runs.join("killed").join(RESERVE_NAME).exists(),
+            "a killed run's is gone"
+        );
+        assert!(
+            runs.join("going").join(RESERVE_NAME).exists(),
+            "a living run's stays"
+        );
+        assert!(next.exists());
+        ours.release();
+        let _ = std::fs::remove_dir_all(&runs);
     }
 }

@@ -310,10 +310,7 @@ fn a_realtime_stall_is_counted_as_deadline_misses() {
     let t = &s["timing"];
     let n = |k: &str| t[k].as_u64().unwrap();
     assert!(n("deadline_misses") >= 1, "{t}");
-    assert_eq!(
-        n("voltages_received") + n("deadline_misses"),
-        n("ticks_released")
-    );
+    common::assert_accounted_by_the_recording(&dir);
     let log = log_lines(&dir.join("run.mcap"));
     assert!(
         log.iter().any(|l| l.starts_with("deadline miss")),
@@ -402,7 +399,7 @@ fn bad_input_is_refused_with_exit_status_2_and_a_clear_message() {
         ),
         (
             vec!["run", &zero_step],
-            vec!["step.toml", "dt_s", "accepted > 0"],
+            vec!["step.toml", "dt_s", "accepted 0.0001 to 0.01 s"],
         ),
         (
             vec!["run", &nan_gain],

@@ -145,10 +145,12 @@ fn full_disk_run(mode: &str) {
     if mode != "inprocess" {
         assert!(out.contains("timing (us)"), "{out}");
     }
-    let line = all
+    let stopped: Vec<&str> = all
         .lines()
-        .find(|l| l.starts_with("recording stopped at t = "))
-        .unwrap_or_else(|| panic!("no recording-stopped line: {all}"));
+        .filter(|l| l.contains("recording stopped at t = "))
+        .collect();
+    assert_eq!(stopped.len(), 1, "one recording-stopped line: {all}");
+    let line = stopped[0];
     assert!(
         line.contains("No space left on device") && line.contains("recover"),
         "{line}"

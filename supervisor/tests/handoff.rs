@@ -3,7 +3,7 @@
 //! bad modes and layouts are bad input. No timing assertions.
 
 mod common;
-use common::{run_metadata, serial, summary, supervisor, tmp};
+use common::{assert_accounted_by_the_recording, run_metadata, serial, summary, supervisor, tmp};
 
 #[test]
 fn a_timed_poll_run_says_so_polls_and_replays_identically() {
@@ -18,32 +18,28 @@ fn a_timed_poll_run_says_so_polls_and_replays_identically() {
         "--duration",
         "2",
         "--no-plots",
+        // A host stall of this shared VM must not end the run: this test is about the mode.
+        "--set",
+        "realtime.max_consecutive_misses=100000",
         "--out",
         out,
     ]);
-    // A host stall may end a realtime run in a safe stop (exit 1); the accounting holds anyway.
-    assert!(code == 0 || code == 1, "{stdout}\n{stderr}");
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
     let s = summary(&dir);
+    assert_eq!(s["status"], "completed", "{s}");
     let t = &s["timing"];
     assert_eq!(t["handoff"], "timed-poll", "{t}");
     let plant = t["poll_us_per_tick"]["plant"].as_f64().unwrap();
     let controller = t["poll_us_per_tick"]["controller"].as_f64().unwrap();
     assert!(plant > 0.0, "the plant polled: {t}");
-    assert!(controller >= 0.0, "{t}");
-    let released = t["ticks_released"].as_u64().unwrap();
-    assert_eq!(
-        t["voltages_received"].as_u64().unwrap() + t["deadline_misses"].as_u64().unwrap(),
-        released,
-        "{t}"
-    );
+    assert!(controller > 0.0, "the controller polled for its state: {t}");
+    assert_accounted_by_the_recording(&dir);
     // The recording names the mode, and replays: the same commands from the same states.
     let mcap = dir.join("run.mcap");
     let meta = run_metadata(&mcap);
     assert_eq!(meta.get("handoff").map(String::as_str), Some("timed-poll"));
-    if code == 0 {
-        let (rc, so, se) = supervisor(&["replay", mcap.to_str().unwrap(), "--no-plots"]);
-        assert_eq!(rc, 0, "replay of a timed-poll recording: {so}\n{se}");
-    }
+    let (rc, so, se) = supervisor(&["replay", mcap.to_str().unwrap(), "--no-plots"]);
+    assert_eq!(rc, 0, "replay of a timed-poll recording: {so}\n{se}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -59,34 +55,28 @@ fn an_event_semaphore_run_says_so_accounts_every_tick_and_replays_identically() 
         "--duration",
         "2",
         "--no-plots",
+        "--set",
+        "realtime.max_consecutive_misses=100000",
         "--out",
         dir.to_str().unwrap(),
     ]);
-    // A host stall may end a realtime run in a safe stop (exit 1); the accounting holds anyway.
-    assert!(code == 0 || code == 1, "{stdout}\n{stderr}");
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
     let s = summary(&dir);
+    assert_eq!(s["status"], "completed", "{s}");
     let t = &s["timing"];
     assert_eq!(t["handoff"], "event-semaphore", "{t}");
     // Waits on a semaphore, polls nothing.
     assert_eq!(t["poll_us_per_tick"]["plant"].as_f64(), Some(0.0), "{t}");
-    let released = t["ticks_released"].as_u64().unwrap();
-    assert!(released > 0, "{t}");
-    assert_eq!(
-        t["voltages_received"].as_u64().unwrap() + t["deadline_misses"].as_u64().unwrap(),
-        released,
-        "{t}"
-    );
+    assert!(t["ticks_released"].as_u64().unwrap() > 0, "{t}");
+    assert_accounted_by_the_recording(&dir);
     let mcap = dir.join("run.mcap");
     let meta = run_metadata(&mcap);
     assert_eq!(
         meta.get("handoff").map(String::as_str),
         Some("event-semaphore")
     );
-    if code == 0 {
-        assert_eq!(s["status"], "completed", "{s}");
-        let (rc, so, se) = supervisor(&["replay", mcap.to_str().unwrap(), "--no-plots"]);
-        assert_eq!(rc, 0, "replay of an event-semaphore recording: {so}\n{se}");
-    }
+    let (rc, so, se) = supervisor(&["replay", mcap.to_str().unwrap(), "--no-plots"]);
+    assert_eq!(rc, 0, "replay of an event-semaphore recording: {so}\n{se}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -101,10 +91,12 @@ fn a_default_run_waits_on_semaphore_events_says_so_and_does_not_poll() {
         "--duration",
         "1",
         "--no-plots",
+        "--set",
+        "realtime.max_consecutive_misses=100000",
         "--out",
         dir.to_str().unwrap(),
     ]);
-    assert!(code == 0 || code == 1, "{stdout}\n{stderr}");
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
     let t = &summary(&dir)["timing"];
     assert_eq!(t["handoff"], "event-semaphore", "{t}");
     assert_eq!(t["poll_us_per_tick"]["plant"].as_f64(), Some(0.0), "{t}");

@@ -37,6 +37,7 @@ fn assert_same_timing(s: &Value, r: &Value, what: &str) {
         "loop_latency_us",
         "state_latency_us",
         "hops_us",
+        "hops_lost",
         "deadline_misses",
         "skipped_ticks",
         "voltages_lost",

@@ -41,16 +41,11 @@ fn fault<'a>(s: &'a Value, kind: &str) -> &'a Value {
         .unwrap_or_else(|| panic!("no {kind} in {}", s["faults"]))
 }
 
-/// `voltages_received + deadline_misses = ticks_released`: every released tick decided once.
-fn assert_every_tick_decided(s: &Value) {
-    let t = &s["timing"];
-    let n = |k: &str| t[k].as_u64().unwrap();
-    assert_eq!(
-        n("voltages_received") + n("deadline_misses"),
-        n("ticks_released"),
-        "{t}"
-    );
-    assert_eq!(t["reordered_states"], 0, "{t}");
+/// Every released tick decided once, by the recording's own count of its verdicts (not by the
+/// accountant's totals), and no state out of order.
+fn assert_every_tick_decided(s: &Value, dir: &Path) {
+    assert_eq!(s["timing"]["reordered_states"], 0, "{}", s["timing"]);
+    common::assert_accounted_by_the_recording(dir);
 }
 
 /// Run the supervisor; `(exit status, stdout, stderr)`.
@@ -131,7 +126,7 @@ fn a_killed_plant_leads_to_a_safe_stop_that_claims_no_brakes() {
             "{mode}: {reason}"
         );
         assert_eq!(s["brakes_engaged"], false, "{mode}");
-        assert_every_tick_decided(&s);
+        assert_every_tick_decided(&s, &dir);
         let kill = fault(&s, "plant-kill");
         assert_eq!(kill["origin"], origin, "{mode}");
         assert_eq!(kill["start_tick"], 1000, "{mode}");
@@ -201,7 +196,7 @@ fn a_short_plant_stall_is_counted_as_misses_and_recovers() {
     let s = summary(&dir);
     assert_eq!(s["status"], "completed");
     assert_eq!(s["brakes_engaged"], false);
-    assert_every_tick_decided(&s);
+    assert_every_tick_decided(&s, &dir);
     let t = &s["timing"];
     assert!(t["deadline_misses"].as_u64().unwrap() >= 1, "{t}");
     let stall = fault(&s, "plant-stall");
@@ -263,7 +258,7 @@ fn a_long_plant_stall_goes_to_a_safe_stop_the_waking_plant_confirms() {
         err.contains("the plant set V = 0 and engaged its brakes"),
         "{err}"
     );
-    assert_every_tick_decided(&s);
+    assert_every_tick_decided(&s, &dir);
     let limit = 20; // realtime.max_consecutive_misses of the shipped scenarios
     let t = &s["timing"];
     assert!(
@@ -311,7 +306,7 @@ fn a_lockstep_plant_stall_longer_than_the_watchdog_completes() {
     assert_eq!(code, 0, "{out}\n{err}");
     let s = summary(&dir);
     assert_eq!(s["status"], "completed");
-    assert_every_tick_decided(&s);
+    assert_every_tick_decided(&s, &dir);
     assert_eq!(s["timing"]["ticks_released"], 2000);
     assert_eq!(fault(&s, "plant-stall")["effect"]["deadline_misses"], 0);
     let log = log_lines(&dir.join("run.mcap"));

@@ -333,13 +333,8 @@ fn killing_the_controller_ends_in_a_safe_stop_naming_it() {
     );
     assert_eq!(s["brakes_engaged"], true);
     let t = &s["timing"];
-    let n = |k: &str| t[k].as_u64().unwrap();
-    assert_eq!(
-        n("voltages_received") + n("deadline_misses"),
-        n("ticks_released"),
-        "{t}"
-    );
-    assert!(n("deadline_misses") >= 1);
+    assert!(t["deadline_misses"].as_u64().unwrap() >= 1, "{t}");
+    common::assert_accounted_by_the_recording(&dir);
     assert!(!alive(plant), "the plant must be stopped and reaped");
 }
 

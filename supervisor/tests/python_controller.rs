@@ -341,11 +341,13 @@ fn the_python_pd_runs_on_the_realtime_tick_and_is_accounted_like_the_built_in_on
         "--duration",
         "3",
         "--no-plots",
+        // A host stall (or a Python GC pause) must not end the run: it is about the accounting.
+        "--set",
+        "realtime.max_consecutive_misses=100000",
         "--out",
         dir.to_str().unwrap(),
     ]);
-    // A host stall (or a Python GC pause) may end a realtime run in a safe stop: exit 1.
-    assert!(code == 0 || code == 1, "{so}\n{se}");
+    assert_eq!(code, 0, "{so}\n{se}");
     assert!(
         se.contains("this run uses the hand-off event instead of timed-poll"),
         "the configured hand-off is replaced, and said: {se}"
@@ -357,25 +359,15 @@ fn the_python_pd_runs_on_the_realtime_tick_and_is_accounted_like_the_built_in_on
     assert_eq!(t["handoff"], "event", "{t}");
     let released = t["ticks_released"].as_u64().unwrap();
     assert!(released > 0, "{t}");
-    assert_eq!(
-        t["voltages_received"].as_u64().unwrap() + t["deadline_misses"].as_u64().unwrap(),
-        released,
-        "every released tick is a voltage or a miss: {t}"
-    );
+    // Every released tick is a voltage or a miss, by the recording's count of its verdicts.
+    common::assert_accounted_by_the_recording(&dir);
     // The law's own time, measured by the Python side, and the loop, measured as always.
     assert!(
         t["controller_compute_us"]["count"].as_u64().unwrap() > 0,
         "{t}"
     );
     assert!(t["loop_latency_us"]["count"].as_u64().unwrap() > 0, "{t}");
-    if code == 0 {
-        assert_eq!(s["status"], "completed", "{s}");
-        assert_eq!(
-            released + t["skipped_ticks"].as_u64().unwrap(),
-            t["ticks_scheduled"].as_u64().unwrap(),
-            "{t}"
-        );
-    }
+    assert_eq!(s["status"], "completed", "{s}");
     // The recording says which controller ran.
     let meta = run_metadata(&dir.join("run.mcap"));
     assert_eq!(meta.get("controller").map(String::as_str), Some("external"));

@@ -73,17 +73,8 @@ fn a_controller_stall_is_in_the_loop_latency_tail_and_every_tick_is_counted() {
         pct(t, "loop_latency_us", "p999")
     );
     assert!(pct(t, "loop_latency_us", "max") >= 14.0 * period_us, "{t}");
-    // The invariants of the one deadline rule.
-    assert_eq!(
-        n("voltages_received") + n("deadline_misses"),
-        n("ticks_released"),
-        "{t}"
-    );
-    assert_eq!(
-        n("ticks_released") + n("skipped_ticks"),
-        n("ticks_scheduled"),
-        "{t}"
-    );
+    // The invariants of the one deadline rule, counted from the recording's verdicts.
+    common::assert_accounted_by_the_recording(&dir);
     // The wake-up is the timer's own overshoot (never 0 by construction: a sleep returns after
     // its deadline), and the spin's result is reported apart.
     assert!(pct(t, "wake_latency_us", "p50") > 0.0, "{t}");

@@ -35,6 +35,8 @@ pub struct Schedule {
     pub controller_faults: Vec<ControllerFault>,
     /// The processes the supervisor kills, in the order of their ticks.
     pub kills: Vec<Kill>,
+    /// The supervisor's own stalls (`supervisor-stall`), in the order of their ticks.
+    pub supervisor_stalls: Vec<Stall>,
     /// `/log` lines by tick (start and end of each fault), in tick order.
     pub log: Vec<(u64, LogRecord)>,
 }
@@ -46,6 +48,17 @@ pub struct Kill {
     pub tick: u64,
     /// Which process.
     pub role: Role,
+    /// The fault's index in [`Schedule::faults`].
+    pub fault: usize,
+}
+
+/// A stall of the supervisor itself before the release of a tick (`supervisor-stall`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stall {
+    /// The tick before whose release the supervisor stops.
+    pub tick: u64,
+    /// For how long, ms.
+    pub ms: f64,
     /// The fault's index in [`Schedule::faults`].
     pub fault: usize,
 }
@@ -75,6 +88,7 @@ impl Schedule {
         }
         s.log.sort_by_key(|(t, _)| *t);
         s.kills.sort_by_key(|k| k.tick);
+        s.supervisor_stalls.sort_by_key(|k| k.tick);
         s
     }
 
@@ -98,6 +112,12 @@ impl Schedule {
             FaultSpec::ControllerKill { .. } | FaultSpec::PlantKill { .. } => {
                 self.kills.extend(kill(spec, i, t0))
             }
+            FaultSpec::SupervisorStall { ms, .. } => self.supervisor_stalls.push(Stall {
+                // From the first tick after the start-up hello, as the other stack faults.
+                tick: t0.max(1),
+                ms,
+                fault: i,
+            }),
             FaultSpec::ControllerStall { .. }
             | FaultSpec::VoltageDelay { .. }
             | FaultSpec::VoltageDrop { .. }
@@ -167,15 +187,15 @@ impl Schedule {
             .fold(0.0, f64::max)
     }
 
-    /// The longest stall of either child, ms (0: none): neither child's watchdog may take it
-    /// for a hung supervisor.
+    /// The longest stall of a child or of the supervisor, ms (0: none): neither child's
+    /// watchdog may take it for a hung supervisor.
     pub fn longest_stall_ms(&self) -> f64 {
         self.faults
             .iter()
             .filter_map(|f| match f.spec {
-                FaultSpec::PlantStall { ms, .. } | FaultSpec::ControllerStall { ms, .. } => {
-                    Some(ms)
-                }
+                FaultSpec::PlantStall { ms, .. }
+                | FaultSpec::ControllerStall { ms, .. }
+                | FaultSpec::SupervisorStall { ms, .. } => Some(ms),
                 _ => None,
             })
             .fold(0.0, f64::max)
@@ -188,6 +208,7 @@ impl ScheduledFault {
         match self.spec {
             FaultSpec::ControllerKill { .. } => Some("the controller"),
             FaultSpec::PlantKill { .. } | FaultSpec::PlantStall { .. } => Some("the plant"),
+            FaultSpec::SupervisorStall { .. } => Some("the supervisor"),
             _ => None,
         }
     }

@@ -104,6 +104,9 @@ pub struct TickTiming {
     pub controller_compute_ns: Option<u64>,
     /// One of the run's ticks (counts in `ticks_released`).
     pub counted: bool,
+    /// One of the run's ticks released on the clock: it has a sample of every hop, or that
+    /// hop is lost (an end never came).
+    pub clocked: bool,
     /// The voltage missed its deadline (the plant held the last one over step `k + 1`).
     pub miss: bool,
     /// State `k` came (a tick the plant merged into a later step has none).
@@ -177,6 +180,7 @@ pub fn tick_timing(f: &TickFacts) -> TickTiming {
         plant_compute_ns: f.state.map(|s| s.compute_ns),
         controller_compute_ns: f.voltage.map(|v| v.compute_ns),
         counted: f.counted,
+        clocked,
         miss: f.counted && f.applied == Some(false),
         answered: f.state.is_some(),
         skipped_before: f.skipped_before,
@@ -217,6 +221,43 @@ impl HopsSummary {
     }
 }
 
+/// The released ticks without a sample of each hop (one of its ends never came: a state or a
+/// voltage lost, a controller stamp missing), beside [`HopsSummary`] (`timing.hops_lost`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HopsLost {
+    /// Release -> the plant received the tick.
+    pub release_to_plant: u64,
+    /// The plant received the tick -> state published.
+    pub plant_step: u64,
+    /// State published -> the controller received it.
+    pub state_to_controller: u64,
+    /// The controller received the state -> voltage published.
+    pub controller_step: u64,
+    /// Voltage published -> the plant received it.
+    pub voltage_to_plant: u64,
+}
+
+impl HopsLost {
+    fn of(n: &[u64; 5]) -> Self {
+        HopsLost {
+            release_to_plant: n[0],
+            plant_step: n[1],
+            state_to_controller: n[2],
+            controller_step: n[3],
+            voltage_to_plant: n[4],
+        }
+    }
+
+    /// Ticks without a sample of any hop, over all five.
+    pub fn total(&self) -> u64 {
+        self.release_to_plant
+            + self.plant_step
+            + self.state_to_controller
+            + self.controller_step
+            + self.voltage_to_plant
+    }
+}
+
 impl Hops {
     /// Their percentiles, µs.
     pub fn percentiles(&self) -> HopsSummary {
@@ -241,6 +282,8 @@ pub struct TimingTally {
     pub loop_latency: LatencyHistogram,
     /// The loop hop by hop.
     pub hops: Hops,
+    /// Clocked ticks without a sample of each hop.
+    pub hops_lost_counts: [u64; 5],
     /// The plant's step.
     pub plant_compute: LatencyHistogram,
     /// The control law.
@@ -267,6 +310,11 @@ impl TimingTally {
         Self::default()
     }
 
+    /// The clocked ticks without a sample of each hop.
+    pub fn hops_lost(&self) -> HopsLost {
+        HopsLost::of(&self.hops_lost_counts)
+    }
+
     /// One tick's verdict.
     #[inline]
     pub fn push(&mut self, t: &TickTiming) {
@@ -277,8 +325,9 @@ impl TimingTally {
         };
         rec(&mut self.state, t.state_latency_ns);
         rec(&mut self.loop_latency, t.loop_latency_ns);
-        for (h, v) in self.hops.0.iter_mut().zip(t.hops_ns) {
+        for (i, (h, v)) in self.hops.0.iter_mut().zip(t.hops_ns).enumerate() {
             rec(h, v);
+            self.hops_lost_counts[i] += u64::from(t.clocked && v.is_none());
         }
         rec(&mut self.plant_compute, t.plant_compute_ns);
         rec(&mut self.controller_compute, t.controller_compute_ns);
@@ -338,6 +387,9 @@ pub struct TimingRow {
     /// One of the run's ticks (not a safe-stop tick).
     #[serde(default)]
     pub counted: Option<bool>,
+    /// One of the run's ticks released on the clock (its hops are samples, or lost).
+    #[serde(default)]
+    pub clocked: Option<bool>,
     /// The loop hop by hop, µs.
     #[serde(default)]
     pub hops_us: Option<HopsRow>,
@@ -386,6 +438,7 @@ impl From<&TickTiming> for TimingRow {
             voltage_lost: Some(t.voltage_lost),
             answered: Some(t.answered),
             counted: Some(t.counted),
+            clocked: Some(t.clocked),
             hops_us: Some(HopsRow {
                 release_to_plant: us(h[0]),
                 plant_step: us(h[1]),
@@ -420,6 +473,8 @@ impl TimingRow {
             plant_compute_ns: ns(self.plant_compute_us),
             controller_compute_ns: ns(self.controller_compute_us),
             counted: self.counted.unwrap_or(true),
+            // An older row: its hops were never recorded, none is lost.
+            clocked: self.clocked.unwrap_or(false),
             miss: self.miss,
             answered: self.answered.unwrap_or(true),
             skipped_before: self.skipped_ticks,

@@ -72,6 +72,14 @@ pub enum FaultSpec {
         /// How long, ms.
         ms: f64,
     },
+    /// The supervisor itself stops for `ms` milliseconds before the release at `at`: every
+    /// period the plant then goes without a new command is held.
+    SupervisorStall {
+        /// When, s.
+        at: f64,
+        /// How long, ms.
+        ms: f64,
+    },
     /// Each voltage reaches the plant `ticks` ticks late in `[start, end)` (a transport delay
     /// in the loop: the command applied at tick k is the one computed at tick k - ticks).
     VoltageDelay {
@@ -135,7 +143,7 @@ const fn k(key: &'static str, required: bool, accepts: &'static str) -> KeyDoc {
 }
 
 /// Every kind with its keys.
-pub const KINDS: [KindDoc; 10] = [
+pub const KINDS: [KindDoc; 11] = [
     KindDoc {
         kind: "disturbance",
         what: "a disturbance torque on one joint or all, sent to the plant at run time (overlapping ones add up)",
@@ -186,6 +194,12 @@ pub const KINDS: [KindDoc; 10] = [
         what: "the supervisor kills the plant process (SIGKILL): the run goes to safe stop, with nothing left to apply voltages or brakes (process modes only)",
         keys: &[k("at", true, "s, >= 0")],
         example: "plant-kill:at=2",
+    },
+    KindDoc {
+        kind: "supervisor-stall",
+        what: "the supervisor itself stops for a while before a release (realtime: the releases it finds more than a period late are skipped, and every period the plant goes without a new command is a held tick; realtime.max_consecutive_misses of them in a row: safe stop; process modes only)",
+        keys: &[k("at", true, "s, >= 0"), k("ms", true, "ms, > 0 and <= 10000")],
+        example: "supervisor-stall:at=2,ms=5",
     },
     KindDoc {
         kind: "plant-stall",
@@ -423,6 +437,10 @@ fn build(kind: &str, map: &BTreeMap<String, String>, seed: u64) -> Result<FaultS
             at: k.time("at", None)?,
             ms: stall_ms(&k)?,
         }),
+        "supervisor-stall" => Ok(FaultSpec::SupervisorStall {
+            at: k.time("at", None)?,
+            ms: stall_ms(&k)?,
+        }),
         "voltage-delay" => voltage_delay(&k),
         "voltage-drop" => voltage_drop(&k, seed),
         "voltage-corrupt" => voltage_corrupt(&k),
@@ -563,6 +581,7 @@ impl FaultSpec {
             FaultSpec::ControllerStall { .. } => "controller-stall",
             FaultSpec::PlantKill { .. } => "plant-kill",
             FaultSpec::PlantStall { .. } => "plant-stall",
+            FaultSpec::SupervisorStall { .. } => "supervisor-stall",
             FaultSpec::VoltageDelay { .. } => "voltage-delay",
             FaultSpec::VoltageDrop { .. } => "voltage-drop",
             FaultSpec::VoltageCorrupt { .. } => "voltage-corrupt",
@@ -575,9 +594,9 @@ impl FaultSpec {
             FaultSpec::Disturbance(e) => (e.start_s, e.effective_end()),
             FaultSpec::Payload { at, .. } | FaultSpec::MotorGain { at, .. } => (at, f64::INFINITY),
             FaultSpec::ControllerKill { at } | FaultSpec::PlantKill { at } => (at, f64::INFINITY),
-            FaultSpec::ControllerStall { at, ms } | FaultSpec::PlantStall { at, ms } => {
-                (at, at + ms * 1e-3)
-            }
+            FaultSpec::ControllerStall { at, ms }
+            | FaultSpec::PlantStall { at, ms }
+            | FaultSpec::SupervisorStall { at, ms } => (at, at + ms * 1e-3),
             FaultSpec::VoltageDelay { start, end, .. }
             | FaultSpec::VoltageDrop { start, end, .. } => (start, end),
             FaultSpec::VoltageCorrupt { at, .. } => (at, at),
@@ -608,7 +627,9 @@ impl FaultSpec {
             FaultSpec::ControllerKill { at } | FaultSpec::PlantKill { at } => {
                 m.insert("at", format!("{at}"));
             }
-            FaultSpec::ControllerStall { at, ms } | FaultSpec::PlantStall { at, ms } => {
+            FaultSpec::ControllerStall { at, ms }
+            | FaultSpec::PlantStall { at, ms }
+            | FaultSpec::SupervisorStall { at, ms } => {
                 m.insert("at", format!("{at}"));
                 m.insert("ms", format!("{ms}"));
             }

@@ -53,4 +53,4 @@ pub use plant::{DisturbanceChoice, ModelSpec, PlantSpec};
 pub use realtime::{Handoff, RealtimeSpec};
 pub use reference::ReferenceSpec;
 pub use scenario::Scenario;
-pub use validate::{MAX_DT_S, MAX_DURATION_S, MOTOR_RANGE};
+pub use validate::{MAX_DT_S, MAX_DURATION_S, MIN_DT_S, MOTOR_RANGE};

@@ -179,7 +179,9 @@ mod tests {
             ("''.a = 0\n", "''", "unknown field"),
             ("duration_s = \"long\"\n[reference]\nkind = \"joint-elliptic\"\n", "duration_s", "invalid type"),
             ("duration_s = -1.0\n[reference]\nkind = \"joint-elliptic\"\n", "duration_s", "accepted > 0"),
-            ("duration_s = 1.0\ndt_s = 0\n[reference]\nkind = \"joint-elliptic\"\n", "dt_s", "accepted > 0"),
+            ("duration_s = 1.0\ndt_s = 0\n[reference]\nkind = \"joint-elliptic\"\n", "dt_s", "accepted 0.0001 to 0.01 s"),
+            // A step so small the run would never end (issue #26): refused, naming the range.
+            ("duration_s = 1.0\ndt_s = 5e-324\n[reference]\nkind = \"joint-elliptic\"\n", "dt_s", "accepted 0.0001 to 0.01 s (0.1 to 10 ms)"),
             ("duration_s = 1.0\n[reference]\nkind = \"spiral\"\n", "reference.kind", "unknown variant `spiral`"),
             ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\nalpha = 1.5\n", "reference.alpha", "0 < alpha < 1"),
             ("duration_s = 1.0\n[reference]\nkind = \"joint-elliptic\"\n[controller.ansmc]\neta = [1, 2]\n", "controller.ansmc.eta", "array of 6 numbers"),

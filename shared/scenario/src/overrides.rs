@@ -532,7 +532,7 @@ mod tests {
             (
                 "dt_s=-0.001",
                 "dt_s",
-                "-0.001 is out of range: accepted > 0 and <= 0.01 s",
+                "-0.001 is out of range: accepted 0.0001 to 0.01 s (0.1 to 10 ms)",
             ),
             (
                 "plant.delta_m=-5",

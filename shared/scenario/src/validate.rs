@@ -16,6 +16,8 @@ use puma_model::{Vec6, N_JOINTS};
 pub const MOTOR_RANGE: f64 = 10.0;
 /// Largest step accepted, s.
 pub const MAX_DT_S: f64 = 0.01;
+/// Smallest step accepted, s (0.1 ms: a 10 kHz loop; finer steps only make a run endless).
+pub const MIN_DT_S: f64 = 1e-4;
 /// Longest run accepted, s: none (a run's memory does not grow with its length); `inf` runs
 /// until a signal stops it.
 pub const MAX_DURATION_S: f64 = f64::INFINITY;
@@ -31,16 +33,6 @@ impl Scenario {
 
     /// Check every value against its accepted range.
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        let positive = |key: &str, v: f64, max: f64, unit: &str| {
-            if v.is_finite() && v > 0.0 && v <= max {
-                Ok(())
-            } else {
-                Err(self.error(
-                    key,
-                    format!("{v} is out of range: accepted > 0 and <= {max} {unit}"),
-                ))
-            }
-        };
         // Any positive length; `inf` (`--duration forever`) runs until a signal stops it.
         if self.duration_s.is_nan() || self.duration_s <= 0.0 {
             return Err(self.error(
@@ -51,7 +43,15 @@ impl Scenario {
                 ),
             ));
         }
-        positive("dt_s", self.dt_s, MAX_DT_S, "s")?;
+        if !(self.dt_s.is_finite() && (MIN_DT_S..=MAX_DT_S).contains(&self.dt_s)) {
+            return Err(self.error(
+                "dt_s",
+                format!(
+                    "{} is out of range: accepted {MIN_DT_S} to {MAX_DT_S} s (0.1 to 10 ms)",
+                    self.dt_s
+                ),
+            ));
+        }
         if self.duration_s < self.dt_s {
             return Err(self.error(
                 "duration_s",

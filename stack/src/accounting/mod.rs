@@ -76,6 +76,8 @@ struct Slot {
     applied: Option<bool>,
     /// Releases skipped right before this one.
     skipped_before: u64,
+    /// Of those, the ones not yet counted into the held run (they are, with its decision).
+    skipped_before_unheld: u64,
     /// Released ticks right before this one whose state never came.
     unanswered_before: u64,
 }
@@ -94,6 +96,7 @@ const EMPTY: Slot = Slot {
     voltage_end: End::Open,
     applied: None,
     skipped_before: 0,
+    skipped_before_unheld: 0,
     unanswered_before: 0,
 };
 
@@ -145,6 +148,15 @@ pub struct Accountant<S> {
     pub consecutive_misses: u32,
     /// Longest run of consecutive misses.
     pub max_consecutive_misses: u32,
+    /// Current run of consecutive held periods (the plant held the last voltage over them:
+    /// a miss, or a release the supervisor skipped), in order of `seq`, through the newest
+    /// tick the plant decided.
+    pub consecutive_held: u32,
+    /// Longest run of consecutive held periods.
+    pub max_consecutive_held: u32,
+    /// Skipped releases already counted into the held run (the others are after the newest
+    /// decided tick).
+    skips_consumed: u64,
     /// Seq of the newest state accounted.
     last_state_seq: Option<u64>,
     /// The ordinal (released ticks up to it) of the tick of the newest state.
@@ -214,6 +226,9 @@ impl<S: TickSink> Accountant<S> {
             deadline_misses: 0,
             consecutive_misses: 0,
             max_consecutive_misses: 0,
+            consecutive_held: 0,
+            max_consecutive_held: 0,
+            skips_consumed: 0,
             last_state_seq: None,
             answered_ordinal: 0,
             last_released: None,
@@ -264,6 +279,7 @@ impl<S: TickSink> Accountant<S> {
         slot.ordinal = ordinal;
         slot.wake = wake;
         slot.skipped_before = skipped;
+        slot.skipped_before_unheld = skipped;
         if counted {
             self.skipped_pending = 0;
         }
@@ -413,7 +429,7 @@ impl<S: TickSink> Accountant<S> {
         if self.period_ns == 0 {
             return;
         }
-        let (state, voltage) = (self.has_state(0), self.has_voltage(0, 0));
+        let (state, voltage) = (self.has_state(0), self.has_voltage(0));
         let (sc, lc) = (self.state_cursor, self.loop_cursor);
         if let Some(slot) = self.slot_mut(0) {
             if sc == 1 && state {
@@ -451,13 +467,10 @@ impl<S: TickSink> Accountant<S> {
         }
     }
 
-    /// Whether voltage `seq` was received in time for a release at `deadline_ns` (0: no clock).
+    /// Whether the supervisor received voltage `seq`.
     #[inline]
-    pub fn has_voltage(&self, seq: u64, deadline_ns: u64) -> bool {
-        match self.voltage_of(seq) {
-            Some(v) => deadline_ns == 0 || v.t_sent_ns <= deadline_ns,
-            None => false,
-        }
+    pub fn has_voltage(&self, seq: u64) -> bool {
+        self.voltage_of(seq).is_some()
     }
 
     /// Whether the controller answered tick `seq` at all (a voltage, or a withheld one's marker).
@@ -539,18 +552,34 @@ impl<S: TickSink> Accountant<S> {
         }
     }
 
-    /// A deadline decision of the plant for released tick `seq`.
+    /// `n` more held periods in a row.
+    #[inline]
+    fn held(&mut self, n: u64) {
+        self.consecutive_held = self
+            .consecutive_held
+            .saturating_add(n.min(u32::MAX as u64) as u32);
+        self.max_consecutive_held = self.max_consecutive_held.max(self.consecutive_held);
+    }
+
+    /// A deadline decision of the plant for released tick `seq`. In order of `seq`: the
+    /// releases skipped right before it were held periods, then its own is held or not.
     #[inline]
     fn decided(&mut self, seq: u64, applied: bool, missed: &mut Option<Missed>) {
+        let mut skipped = 0;
         if let Some(s) = self.slot_mut(seq) {
             s.applied = Some(applied);
+            skipped = std::mem::take(&mut s.skipped_before_unheld);
         }
+        self.skips_consumed += skipped;
+        self.held(skipped);
         self.sink.decided(seq, applied);
         if applied {
             self.voltages_applied += 1;
             self.consecutive_misses = 0;
+            self.consecutive_held = 0;
             return;
         }
+        self.held(1);
         self.deadline_misses += 1;
         self.consecutive_misses += 1;
         self.max_consecutive_misses = self.max_consecutive_misses.max(self.consecutive_misses);
@@ -642,21 +671,42 @@ impl<S: TickSink> Accountant<S> {
         missed
     }
 
-    /// At a release, once `due` (the tick released before) should have its state back: the run
-    /// of misses to act on — the plant's consecutive misses plus the released ticks whose state
-    /// is overdue (a stalled or dead plant decides nothing). Records a missing state.
+    /// Skipped releases after the newest tick the plant decided (held periods, not yet in
+    /// [`Accountant::consecutive_held`]).
     #[inline]
-    pub fn miss_streak(&mut self, due: u64) -> u32 {
-        // Released ticks only: a skipped release is no tick the plant could answer.
-        let overdue = match self.last_released {
+    pub fn skips_undecided(&self) -> u64 {
+        self.skipped.saturating_sub(self.skips_consumed)
+    }
+
+    /// Released ticks after the tick of the newest state: their state is overdue once a later
+    /// release is due.
+    #[inline]
+    pub fn states_overdue(&self, due: u64) -> u64 {
+        match self.last_released {
             Some(last) if last == due => self.released.saturating_sub(self.answered_ordinal),
             _ => due.saturating_sub(self.last_state_seq.unwrap_or(0)),
+        }
+    }
+
+    /// At a release, once `due` (the tick released before) should have its state back: the run
+    /// of held periods to act on — every period in a row the plant went without a new command,
+    /// whoever caused it: the plant's held run, the releases the supervisor skipped since, and
+    /// the released ticks whose state is overdue (a stalled or dead plant decides nothing).
+    /// Records a missing state (the start-up hello, answered before the clock started, never
+    /// is one).
+    #[inline]
+    pub fn held_streak(&mut self, due: u64) -> u32 {
+        let overdue = if due == 0 {
+            0
+        } else {
+            self.states_overdue(due)
         };
         if overdue > 0 {
             self.event(Event::StateMissing { seq: due });
         }
-        self.consecutive_misses
-            .saturating_add(overdue.min(u32::MAX as u64) as u32)
+        let pending = overdue.saturating_add(self.skips_undecided());
+        self.consecutive_held
+            .saturating_add(pending.min(u32::MAX as u64) as u32)
     }
 
     /// The run is over at `end_ns`: every released tick still open gets its samples as lost
@@ -676,6 +726,10 @@ impl<S: TickSink> Accountant<S> {
             }
         }
         self.settle_before(last + 1, end_ns);
+        // Releases skipped at the very end (no released tick after them to decide them).
+        let tail = self.skips_undecided();
+        self.skips_consumed += tail;
+        self.held(tail);
         missed
     }
 

@@ -2,7 +2,7 @@
 //! knobs granted, and the readable table the run prints.
 
 use super::{Accountant, Percentiles};
-use puma_record::timing::HopsSummary;
+use puma_record::timing::{HopsLost, HopsSummary};
 use serde::Serialize;
 
 /// The real-time knobs granted, as `summary.json` reports them: each is true when every
@@ -66,9 +66,12 @@ pub struct TimingSummary {
     /// Release -> voltage received at the plant (realtime), one sample per released tick: late
     /// voltages at their real lateness, a voltage that never came as at least one period.
     pub loop_latency_us: Percentiles,
-    /// The loop hop by hop (realtime): the ticks whose hops all happened (a lost sample has no
-    /// hop; the loop latency counts it).
+    /// The loop hop by hop (realtime): one sample per released tick that has both ends of the
+    /// hop (a lost state or voltage has no hop; the loop latency counts it, and
+    /// `hops_lost` says how many ticks each hop lacks).
     pub hops_us: HopsSummary,
+    /// Released ticks without a sample of each hop (one of its ends never came).
+    pub hops_lost: HopsLost,
     /// How plant and controller waited for their inputs (`event`, `timed-poll`; `none`
     /// in-process).
     pub handoff: &'static str,
@@ -85,6 +88,12 @@ pub struct TimingSummary {
     pub skipped_ticks: u64,
     /// Longest run of consecutive misses.
     pub max_consecutive_misses: u32,
+    /// Periods the plant integrated with a held voltage, whoever caused it: the deadline
+    /// misses (the released ticks it merged into a later step included) and the releases the
+    /// supervisor skipped.
+    pub held_ticks: u64,
+    /// Longest run of held periods in a row (what `realtime.max_consecutive_misses` acts on).
+    pub max_consecutive_held: u32,
     /// Released ticks whose voltage never reached the plant (a subset of the misses).
     pub voltages_lost: u64,
     /// Released ticks whose state never came.
@@ -146,6 +155,7 @@ impl TimingSummary {
             state_latency_us: a.timing.state.percentiles(),
             loop_latency_us: a.timing.loop_latency.percentiles(),
             hops_us: a.timing.hops.percentiles(),
+            hops_lost: a.timing.hops_lost(),
             handoff: a.handoff.map_or("none", |h| h.name()),
             poll_us_per_tick: PollSummary::of(a),
             plant_compute_us: a.timing.plant_compute.percentiles(),
@@ -153,6 +163,8 @@ impl TimingSummary {
             deadline_misses: a.deadline_misses,
             skipped_ticks: a.skipped,
             max_consecutive_misses: a.max_consecutive_misses,
+            held_ticks: a.deadline_misses + a.skipped,
+            max_consecutive_held: a.max_consecutive_held,
             voltages_lost: a.timing.voltages_lost,
             states_lost: a.timing.states_lost,
             ticks_scheduled,
@@ -195,8 +207,8 @@ impl TimingSummary {
         row("controller compute", &self.controller_compute_us);
         let _ = writeln!(
             s,
-            "ticks: {} scheduled, {} released, {} skipped; voltages: {} on time, {} deadline misses (longest run {}, {} never reached the plant); {:.0} ticks/s",
-            self.ticks_scheduled, self.ticks_released, self.skipped_ticks, self.voltages_received, self.deadline_misses, self.max_consecutive_misses, self.voltages_lost, self.ticks_per_s
+            "ticks: {} scheduled, {} released, {} skipped; voltages: {} on time, {} deadline misses (longest run {}, {} never reached the plant); {} periods held (longest run {}); {:.0} ticks/s",
+            self.ticks_scheduled, self.ticks_released, self.skipped_ticks, self.voltages_received, self.deadline_misses, self.max_consecutive_misses, self.voltages_lost, self.held_ticks, self.max_consecutive_held, self.ticks_per_s
         );
         let knob = |v: Option<bool>| match v {
             Some(true) => "yes",
@@ -226,6 +238,18 @@ impl TimingSummary {
                 h.controller_step.p50,
                 h.voltage_to_plant.p50
             );
+            let lost = &self.hops_lost;
+            if lost.total() > 0 {
+                let _ = writeln!(
+                    s,
+                    "released ticks without a hop (an end never came): release -> plant {}, plant step {}, state -> controller {}, controller step {}, voltage -> plant {}",
+                    lost.release_to_plant,
+                    lost.plant_step,
+                    lost.state_to_controller,
+                    lost.controller_step,
+                    lost.voltage_to_plant
+                );
+            }
         }
         s
     }

@@ -203,25 +203,69 @@ fn the_loop_is_measured_hop_by_hop_whichever_sample_comes_first() {
 }
 
 #[test]
-fn the_overdue_streak_counts_released_ticks_not_skipped_releases() {
+fn the_held_streak_counts_every_period_without_a_new_command_whoever_caused_it() {
     let mut a = Accountant::new(100, tally());
     for k in 0..3u64 {
         a.released(&tick(k), 0, true, None);
         a.state(&state(k, if k == 0 { NO_SEQ } else { k - 1 }));
     }
-    assert_eq!(a.miss_streak(2), 0);
-    // The plant stalls after state 2: tick 3 released, ticks 4 and 5 skipped, 6 and 7 released.
+    assert_eq!(a.held_streak(2), 0);
+    // The plant stalls after state 2: tick 3 released, ticks 4 and 5 skipped (the supervisor
+    // was late too), 6 and 7 released.
     a.released(&tick(3), 0, true, None);
     a.skip(4, 2);
     a.released(&tick(6), 0, true, None);
     a.released(&tick(7), 0, true, None);
     assert_eq!(
-        a.miss_streak(7),
-        3,
-        "ticks 3, 6 and 7 are overdue; 4 and 5 never existed"
+        a.held_streak(7),
+        5,
+        "ticks 3, 6 and 7 are overdue and 4 and 5 were never released: 5 periods held"
     );
     // It wakes and answers tick 7, merging 3 and 6: the decided run agrees.
     a.state(&state(7, NO_SEQ));
     assert_eq!(a.consecutive_misses, 3, "voltages 2 (due at 3), 3 and 6");
-    assert_eq!(a.miss_streak(7), 3);
+    assert_eq!(
+        a.consecutive_held, 5,
+        "voltage 2, 3, the skipped 4 and 5, and 6"
+    );
+    assert_eq!(a.held_streak(7), 5);
+    // A voltage applied on time ends the run; the longest stays.
+    a.released(&tick(8), 0, true, None);
+    a.state(&state(8, 7));
+    assert_eq!((a.consecutive_held, a.max_consecutive_held), (0, 5));
+}
+
+#[test]
+fn a_supervisor_stall_is_a_held_run_at_once_and_the_hello_is_never_a_missing_state() {
+    let mut a = Accountant::new(100, tally());
+    a.released(&tick(0), 0, true, None);
+    a.state(&state(0, NO_SEQ));
+    assert_eq!(a.held_streak(0), 0);
+    assert!(a.events().is_empty(), "{:?}", a.events());
+    for k in 1..=10u64 {
+        a.released(&tick(k), 0, true, None);
+        a.state(&state(k, k - 1));
+    }
+    // The supervisor stalls: 30 releases skipped, nothing else happened yet.
+    a.skip(11, 30);
+    assert_eq!(
+        a.held_streak(10),
+        30,
+        "every skipped period is held at once"
+    );
+    // It releases tick 41; the plant applies voltage 10 to the first of the steps (it was on
+    // time) and holds it over the other 30.
+    a.released(&tick(41), 0, true, None);
+    a.state(&state(41, 10));
+    assert_eq!(a.deadline_misses, 0, "no released tick missed");
+    a.released(&tick(42), 0, true, None);
+    a.state(&state(42, 41));
+    assert_eq!(a.max_consecutive_held, 30);
+    assert_eq!(a.consecutive_held, 0);
+    a.skip(43, 57);
+    a.finish(0);
+    assert_eq!(
+        a.max_consecutive_held, 58,
+        "voltage 42 (no state after it applied it) and the 57 releases skipped at the end"
+    );
 }

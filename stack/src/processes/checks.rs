@@ -97,6 +97,13 @@ impl<S: TickSink> Loop<'_, S> {
                 self.log.send(r);
             }
         }
+        // The supervisor's own stall (`supervisor-stall`): it stops here, before the release.
+        let stalls = &self.schedule.supervisor_stalls;
+        while self.stalled < stalls.len() && stalls[self.stalled].tick <= k {
+            let ms = stalls[self.stalled].ms;
+            self.stalled += 1;
+            std::thread::sleep(std::time::Duration::from_secs_f64(ms * 1e-3));
+        }
         let kills = &self.schedule.kills;
         while self.killed < kills.len() && kills[self.killed].tick <= k {
             let role = kills[self.killed].role;
@@ -152,13 +159,20 @@ impl<S: TickSink> Loop<'_, S> {
         None
     }
 
-    /// Why `misses` consecutive misses at tick `k` stop the run: who did not answer, and the
-    /// stall fault acting then, if any (once, at the stop: it may allocate).
-    pub(super) fn misses_reason(&self, k: u64, misses: u32) -> String {
+    /// Why `held` periods in a row without a new command stop the run at tick `k`: who did not
+    /// answer (the supervisor that released no tick, the plant that answered none, or the
+    /// voltages that came late), and the stall fault acting then, if any (once, at the stop: it
+    /// may allocate).
+    pub(super) fn misses_reason(&self, k: u64, held: u32) -> String {
         let dt = self.scenario.dt_s;
+        let skipped = self.acc.skips_undecided();
         // The tick whose state is due by now: the one released last.
         let due = self.acc.last_released().unwrap_or(0);
         let who = match self.acc.last_state_seq() {
+            _ if skipped > 0 => format!(
+                "the supervisor released no tick for {skipped} period(s) before tick {k} (t = {:.3} s): it stalled, and the plant held the last voltage",
+                k as f64 * dt
+            ),
             Some(s) if s >= due => "no voltage reached the plant in time".to_string(),
             Some(s) => format!(
                 "the plant has answered no tick since tick {s} (t = {:.3} s)",
@@ -166,8 +180,22 @@ impl<S: TickSink> Loop<'_, S> {
             ),
             None => "the plant has answered no tick".to_string(),
         };
-        let stall = self
-            .schedule
+        let what = if skipped > 0 {
+            "periods in a row without a new command"
+        } else {
+            "consecutive deadline misses"
+        };
+        format!(
+            "{held} {what} (limit realtime.max_consecutive_misses = {}): {who}{}",
+            self.max_misses,
+            self.stall_acting(k)
+        )
+    }
+
+    /// The stall fault whose effect reaches tick `k`, if any: " (fault N: ...)".
+    fn stall_acting(&self, k: u64) -> String {
+        let dt = self.scenario.dt_s;
+        self.schedule
             .faults
             .iter()
             .enumerate()
@@ -175,17 +203,15 @@ impl<S: TickSink> Loop<'_, S> {
                 let (start, end) = f.spec.interval();
                 let stall = matches!(
                     f.spec,
-                    FaultSpec::PlantStall { .. } | FaultSpec::ControllerStall { .. }
+                    FaultSpec::PlantStall { .. }
+                        | FaultSpec::ControllerStall { .. }
+                        | FaultSpec::SupervisorStall { .. }
                 );
                 // Its misses come after it, up to the limit's worth of ticks.
                 let t = k as f64 * dt;
                 stall && start <= t && t < end + (self.max_misses as f64 + 2.0) * dt
             })
             .map(|(i, f)| format!(" (fault {}: {})", i + 1, f.spec.describe()))
-            .unwrap_or_default();
-        format!(
-            "{misses} consecutive deadline misses (limit realtime.max_consecutive_misses = {}): {who}{stall}",
-            self.max_misses
-        )
+            .unwrap_or_default()
     }
 }

@@ -46,7 +46,7 @@ impl Handshake<'_> {
             std::thread::sleep(Duration::from_millis(10));
             self.ports.drain(acc, &mut latest, self.log)?;
             // Both children are connected once state 0 and voltage 0 are back.
-            if !commands_sent && acc.has_state(0) && acc.has_voltage(0, 0) {
+            if !commands_sent && acc.has_state(0) && acc.has_voltage(0) {
                 self.same_build(&latest, acc)?;
                 self.send_schedule()?;
                 commands_sent = true;
@@ -143,7 +143,7 @@ impl Handshake<'_> {
             None => "the controller".to_string(),
         };
         let state = acc.has_state(0);
-        let voltage = acc.has_voltage(0, 0);
+        let voltage = acc.has_voltage(0);
         let missing = match (state, voltage, self.plant_acked(latest)) {
             (false, _, _) => "the plant never answered the hello tick".to_string(),
             (true, false, _) => format!("{controller} never answered the first state"),

@@ -281,6 +281,7 @@ fn run_here<S: TickSink>(
         fault_log: handshake::fault_log(schedule, &pids).into(),
         schedule,
         killed: 0,
+        stalled: 0,
         // A stalled plant confirms its brakes when it wakes: wait for it that long.
         brake_wait: Duration::from_millis(100)
             + Duration::from_secs_f64(schedule.longest_plant_stall_ms() * 1e-3),

@@ -44,6 +44,8 @@ pub(super) struct Loop<'a, S> {
     pub(super) progress: Option<&'a std::sync::atomic::AtomicU64>,
     /// Kills done.
     pub(super) killed: usize,
+    /// Stalls of the supervisor done.
+    pub(super) stalled: usize,
     /// How long a safe stop waits for the plant to confirm its brakes.
     pub(super) brake_wait: Duration,
     /// Release time of the shutdown tick after a full realtime run (0: none).
@@ -83,7 +85,7 @@ impl<S: TickSink> Loop<'_, S> {
                 // overdue, and the schedule's actions due at this tick.
                 self.ports
                     .drain(&mut self.acc, &mut self.latest, self.log)?;
-                let misses = self.acc.miss_streak(prev);
+                let misses = self.acc.held_streak(prev);
                 if let Some(o) = self.check(k, misses) {
                     return Ok(Some(o));
                 }

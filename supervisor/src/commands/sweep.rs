@@ -228,6 +228,7 @@ fn record_failures(
             duration: None,
             no_plots: true,
             inject: Vec::new(),
+            set: Vec::new(),
             rt: Default::default(),
             attach: None,
             connect_timeout: None,

@@ -51,3 +51,50 @@ pub fn run_metadata(path: &Path) -> std::collections::BTreeMap<String, String> {
     }
     panic!("no run metadata in {}", path.display());
 }
+
+/// The accounting of a process run checked against its recording, not against the
+/// accountant's own totals: every released tick has one `/timing` row (its verdict), and the
+/// summary's counts are the rows' — released ticks, voltages applied on time, deadline misses,
+/// skipped releases. The recording must be complete for that (it says so in the summary).
+pub fn assert_accounted_by_the_recording(dir: &Path) {
+    let s = summary(dir);
+    let t = &s["timing"];
+    assert_eq!(s["recording"]["complete"], true, "{}", s["recording"]);
+    let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
+    let (mut released, mut missed, mut skipped) = (0u64, 0u64, 0u64);
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let msg: Value = serde_json::from_slice(&m.data).unwrap();
+        match m.channel.topic.as_str() {
+            "/timing" if msg["counted"] == true => {
+                released += 1;
+                missed += u64::from(msg["miss"] == true);
+            }
+            // "release more than a period late: N tick(s) skipped from tick F"
+            "/log" => {
+                let text = msg["message"].as_str().unwrap_or("");
+                if let Some(rest) = text.strip_prefix("release more than a period late: ") {
+                    skipped += rest
+                        .split_whitespace()
+                        .next()
+                        .unwrap()
+                        .parse::<u64>()
+                        .unwrap();
+                }
+            }
+            _ => {}
+        }
+    }
+    let n = |k: &str| t[k].as_u64().unwrap();
+    assert_eq!(n("ticks_released"), released, "released ticks: {t}");
+    assert_eq!(n("deadline_misses"), missed, "misses: {t}");
+    assert_eq!(n("voltages_received"), released - missed, "on time: {t}");
+    assert_eq!(n("skipped_ticks"), skipped, "skipped releases: {t}");
+    if s["status"] == "completed" {
+        assert_eq!(
+            n("ticks_released") + n("skipped_ticks"),
+            n("ticks_scheduled"),
+            "{t}"
+        );
+    }
+}

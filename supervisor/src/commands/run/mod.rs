@@ -158,9 +158,6 @@ fn print_run(out: &RunOutput, dt_s: f64) {
     if let Some(line) = out.stop_line(dt_s) {
         println!("{line}");
     }
-    if let Some(line) = out.recording_line() {
-        println!("{line}");
-    }
 }
 
 /// `puma-supervisor run`.
@@ -208,8 +205,9 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     if let Some(line) = out.stop_line(scenario.dt_s) {
         eprintln!("{line}");
     }
+    // Once, on stderr: the run is whole, its recording is not.
     if let Some(line) = out.recording_line() {
-        eprintln!("{line}");
+        eprintln!("warning: {line}");
     }
     Ok(out.exit_code())
 }

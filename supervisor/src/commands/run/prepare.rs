@@ -22,6 +22,15 @@ pub struct Prepared {
 
 pub(crate) fn prepare(arg: Option<&str>, common: &CommonArgs) -> Result<Prepared> {
     let mut scenario = scenarios::resolve(arg)?;
+    if !common.set.is_empty() {
+        let sets = common
+            .set
+            .iter()
+            .map(|s| puma_scenario::parse_set(s, "--set"))
+            .collect::<Result<Vec<_>, _>>()?;
+        scenario = scenario.with_overrides(&sets, "--set")?;
+        puma_controller::stability::check(&scenario)?;
+    }
     if let Some(d) = common.duration {
         scenario = scenario.with_duration(d, "--duration")?;
     }
