@@ -1,7 +1,7 @@
 //! `puma-supervisor compare`: the ANSMC and the SMC (and an ANSMC variant) on one scenario,
 //! side by side, as the paper compares them.
 
-use super::run::{execute, prepare, Prepared, EXIT_RECORDING_INCOMPLETE};
+use super::run::{execute, prepare, Prepared, RunOutput, EXIT_RECORDING_INCOMPLETE};
 use crate::cli::CompareArgs;
 use crate::output::{ensure_writable, run_dir, write_atomic, BadInput};
 use anyhow::{Context, Result};
@@ -10,6 +10,8 @@ use puma_analysis::plots;
 use puma_scenario::{ControllerChoice, Scenario};
 use puma_stack::processes::StopFlag;
 use serde::Serialize;
+use std::ops::ControlFlow;
+use std::path::Path;
 use std::process::ExitCode;
 
 /// `compare.json`: both summaries and the ratios SMC / ANSMC; with an ANSMC variant, its
@@ -98,51 +100,17 @@ pub fn compare(args: &CompareArgs) -> Result<ExitCode> {
     let stop = StopFlag::install().context("installing the signal handlers")?;
     let prepared = prepare(Some(&args.scenario), &args.common)?;
     let scenario = &prepared.scenario;
-    // The variant: the scenario with the --variant overrides, or the scenario itself when it
-    // goes beyond the paper's law; the ANSMC and SMC columns then run the paper's law.
-    let sets = variant_sets(&args.variant)?;
-    let variant = if !sets.is_empty() || !scenario.controller.ansmc.is_paper_law() {
-        let s = scenario.with_overrides(&sets, "--variant")?;
-        let mut warnings = prepared.warnings.clone();
-        if !sets.is_empty() {
-            for w in puma_controller::stability::check(&s)? {
-                eprintln!("warning: variant: {w}");
-                warnings.push(w);
-            }
-        }
-        Some(Prepared {
-            scenario: s,
-            schedule: prepared.schedule.clone(),
-            warnings,
-        })
-    } else {
-        None
-    };
+    let variant = variant_run(&prepared, &args.variant)?;
     let paper = Prepared {
         scenario: paper_law(scenario)?,
         schedule: prepared.schedule.clone(),
         warnings: prepared.warnings.clone(),
     };
     let dir = run_dir(args.common.out.as_deref(), &scenario.name, "compare")?;
-    let mut plan = vec![(&paper, ControllerChoice::Ansmc, "ansmc")];
-    if let Some(v) = &variant {
-        plan.push((v, ControllerChoice::Ansmc, "ansmc-variant"));
-    }
-    plan.push((&paper, ControllerChoice::Smc, "smc"));
-    let mut results = Vec::new();
-    for (p, c, name) in plan {
-        let sub = dir.join(name);
-        ensure_writable(&sub, "--out")?;
-        let out = execute(p, c, &args.common, &sub, &stop)?;
-        if let Some(line) = out.recording_line() {
-            eprintln!("{name}: {line}");
-        }
-        if let Some(line) = out.stop_line(scenario.dt_s) {
-            eprintln!("{name}: {line}");
-            return Ok(out.exit_code());
-        }
-        results.push(out);
-    }
+    let results = match run_all(&paper, variant.as_ref(), args, &dir, &stop, scenario.dt_s)? {
+        ControlFlow::Continue(results) => results,
+        ControlFlow::Break(code) => return Ok(code),
+    };
     // A run whose recording or summary is incomplete makes the comparison's status 3 too.
     let mut incomplete = results
         .iter()
@@ -162,14 +130,7 @@ pub fn compare(args: &CompareArgs) -> Result<ExitCode> {
             ratios_smc_over_variant: Ratios::of(&o.summary, &b.summary),
         }),
     };
-    let compare_json = serde_json::to_vec_pretty(&file)?;
-    let compare_path = dir.join("compare.json");
-    if let Err(e) = write_atomic(&compare_path, &compare_json) {
-        eprintln!(
-            "error: {} cannot be written ({e}); its content follows on stderr:",
-            compare_path.display()
-        );
-        eprintln!("{}", String::from_utf8_lossy(&compare_json));
+    if !write_compare_json(&dir, &file)? {
         incomplete = true;
     }
     if !args.common.no_plots {
@@ -177,6 +138,94 @@ pub fn compare(args: &CompareArgs) -> Result<ExitCode> {
             eprintln!("warning: {e}; the comparison goes on without it");
         }
     }
+    print_tables(a, b, v);
+    println!(
+        "wrote {} (ansmc/, {}smc/, compare.json, compare-*.png)",
+        dir.display(),
+        if v.is_some() { "ansmc-variant/, " } else { "" }
+    );
+    Ok(if incomplete {
+        ExitCode::from(EXIT_RECORDING_INCOMPLETE)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// The variant of a comparison: the scenario with the `--variant` overrides `texts`, or the
+/// scenario itself when it goes beyond the paper's law (the ANSMC and SMC columns then run the
+/// paper's law); `None` for neither. The stability warnings of the overridden law are printed.
+fn variant_run(prepared: &Prepared, texts: &[String]) -> Result<Option<Prepared>> {
+    let scenario = &prepared.scenario;
+    let sets = variant_sets(texts)?;
+    if sets.is_empty() && scenario.controller.ansmc.is_paper_law() {
+        return Ok(None);
+    }
+    let s = scenario.with_overrides(&sets, "--variant")?;
+    let mut warnings = prepared.warnings.clone();
+    if !sets.is_empty() {
+        for w in puma_controller::stability::check(&s)? {
+            eprintln!("warning: variant: {w}");
+            warnings.push(w);
+        }
+    }
+    Ok(Some(Prepared {
+        scenario: s,
+        schedule: prepared.schedule.clone(),
+        warnings,
+    }))
+}
+
+/// Run the comparison's runs into `dir`, each into its own folder: the paper's ANSMC, the
+/// variant (if any), the SMC. A run that was stopped ends the comparison with its exit status.
+fn run_all(
+    paper: &Prepared,
+    variant: Option<&Prepared>,
+    args: &CompareArgs,
+    dir: &Path,
+    stop: &StopFlag,
+    dt_s: f64,
+) -> Result<ControlFlow<ExitCode, Vec<RunOutput>>> {
+    let mut plan = vec![(paper, ControllerChoice::Ansmc, "ansmc")];
+    if let Some(v) = variant {
+        plan.push((v, ControllerChoice::Ansmc, "ansmc-variant"));
+    }
+    plan.push((paper, ControllerChoice::Smc, "smc"));
+    let mut results = Vec::new();
+    for (p, c, name) in plan {
+        let sub = dir.join(name);
+        ensure_writable(&sub, "--out")?;
+        let out = execute(p, c, &args.common, &sub, stop)?;
+        if let Some(line) = out.recording_line() {
+            eprintln!("{name}: {line}");
+        }
+        if let Some(line) = out.stop_line(dt_s) {
+            eprintln!("{name}: {line}");
+            return Ok(ControlFlow::Break(out.exit_code()));
+        }
+        results.push(out);
+    }
+    Ok(ControlFlow::Continue(results))
+}
+
+/// Write `compare.json` into `dir`; `false` if it could not be (its content then goes to
+/// stderr).
+fn write_compare_json(dir: &Path, file: &CompareFile) -> Result<bool> {
+    let compare_json = serde_json::to_vec_pretty(file)?;
+    let compare_path = dir.join("compare.json");
+    if let Err(e) = write_atomic(&compare_path, &compare_json) {
+        eprintln!(
+            "error: {} cannot be written ({e}); its content follows on stderr:",
+            compare_path.display()
+        );
+        eprintln!("{}", String::from_utf8_lossy(&compare_json));
+        return Ok(false);
+    }
+    Ok(true)
+}
+
+/// Print the comparison: ANSMC against SMC, the per-joint table (with the variant `v`, if
+/// any), and each run's timing.
+fn print_tables(a: &RunOutput, b: &RunOutput, v: Option<(&RunOutput, &Prepared)>) {
     print!("{}", comparison_table(&a.summary, &b.summary));
     let mut columns = vec![("ANSMC", &a.summary)];
     if let Some((o, p)) = v {
@@ -196,16 +245,6 @@ pub fn compare(args: &CompareArgs) -> Result<ExitCode> {
             print!("{}", t.table(&o.summary.mode));
         }
     }
-    println!(
-        "wrote {} (ansmc/, {}smc/, compare.json, compare-*.png)",
-        dir.display(),
-        if v.is_some() { "ansmc-variant/, " } else { "" }
-    );
-    Ok(if incomplete {
-        ExitCode::from(EXIT_RECORDING_INCOMPLETE)
-    } else {
-        ExitCode::SUCCESS
-    })
 }
 
 /// What an ANSMC variant is, in the words of its scenario keys: its `[controller.ansmc]` keys

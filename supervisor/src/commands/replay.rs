@@ -160,8 +160,37 @@ pub fn resim(a: &crate::cli::ResimArgs) -> Result<ExitCode> {
     let (src, dir) = replay_source(&a.file, a.controller, &a.set, a.out.as_deref(), default_dir)?;
     let r = crate::replay::resim(&src, a.ignore_timing, &a.set).map_err(replay_error)?;
     let mut f = r.file.clone();
+    print_resim(&src, &f, a.ignore_timing);
+    // The re-run's own recording: replayable and re-simulatable in its turn.
+    let mcap = dir.join("run.mcap");
+    if write_resim_mcap(&src, &r, a.ignore_timing, &mcap)? {
+        f.resim_mcap = Some(mcap.display().to_string());
+    }
+    let json = dir.join("resim.json");
+    write_atomic(&json, &serde_json::to_vec_pretty(&f)?)
+        .with_context(|| format!("writing {}", json.display()))?;
+    let mut wrote = vec![json.display().to_string(), mcap.display().to_string()];
+    if !a.no_plots && r.record.ticks.len() > 1 {
+        match resim_figure(&src, &r, a.ignore_timing, &dir) {
+            Ok(p) => wrote.push(p.display().to_string()),
+            Err(e) => eprintln!("warning: {e}; the re-simulation goes on without it"),
+        }
+    }
+    println!("wrote {}", wrote.join(", "));
+    Ok(
+        if f.identical || a.ignore_timing || changes_something(&src, &a.set) {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(1)
+        },
+    )
+}
+
+/// Print what a re-simulation did and found: the timing it imposed, whether the states are
+/// identical, the tracking of both runs.
+fn print_resim(src: &crate::replay::Source, f: &crate::replay::ResimFile, ignore_timing: bool) {
     let i = &f.imposed;
-    if a.ignore_timing {
+    if ignore_timing {
         println!(
             "re-simulated ticks 0 to {} in lock-step without the recorded timing (every voltage on time)",
             f.source.last_tick
@@ -192,16 +221,23 @@ pub fn resim(a: &crate::cli::ResimArgs) -> Result<ExitCode> {
     println!(
         "tracking, worst joint: recorded RMS {rr:.4} mrad, max {rm:.4} mrad; re-run RMS {sr:.4} mrad, max {sm:.4} mrad"
     );
-    // The re-run's own recording: replayable and re-simulatable in its turn.
-    let mcap = dir.join("run.mcap");
+}
+
+/// Write the re-run's recording `mcap`; `false` (with a warning) if it is incomplete.
+fn write_resim_mcap(
+    src: &crate::replay::Source,
+    r: &crate::replay::Resimulated,
+    ignore_timing: bool,
+    mcap: &Path,
+) -> Result<bool> {
     let info = LogInfo {
-        metadata: crate::replay::resim_metadata(&src, a.ignore_timing),
+        metadata: crate::replay::resim_metadata(src, ignore_timing),
         dt_s: src.scenario.dt_s,
         controller: src.controller.kind(),
         wall_offset_ns: mcap_log::wall_offset_ns(),
     };
     let lines = r.log_lines(&src.schedule);
-    let mut writer = mcap_log::RecordWriter::create(&mcap, &info, &r.record.meta, &lines)
+    let mut writer = mcap_log::RecordWriter::create(mcap, &info, &r.record.meta, &lines)
         .with_context(|| format!("creating {}", mcap.display()))?;
     for t in &r.record.ticks {
         writer.push(t);
@@ -209,64 +245,57 @@ pub fn resim(a: &crate::cli::ResimArgs) -> Result<ExitCode> {
     let stats = writer.finish("run stop: re-simulated", std::collections::BTreeMap::new());
     if let Some(line) = recording_line(&stats.status(), &mcap.display().to_string()) {
         eprintln!("warning: {line}");
-    } else {
-        f.resim_mcap = Some(mcap.display().to_string());
+        return Ok(false);
     }
-    let json = dir.join("resim.json");
-    write_atomic(&json, &serde_json::to_vec_pretty(&f)?)
-        .with_context(|| format!("writing {}", json.display()))?;
-    let mut wrote = vec![json.display().to_string(), mcap.display().to_string()];
-    if !a.no_plots && r.record.ticks.len() > 1 {
-        let keep: std::collections::BTreeSet<u64> = src.ticks().map(|t| t.tick.seq).collect();
-        // The tracking error e = q_d - q, mrad: what the timing cost.
-        let e = |t: &puma_record::record::TickRecord| -> [f64; 6] {
-            core::array::from_fn(|j| (t.tick.q_d[j] - t.state.q[j]) * 1e3)
-        };
-        let rec: Vec<(f64, [f64; 6])> = src
-            .ticks()
-            .map(|t| (src.run.record.time_of(t), e(t)))
-            .collect();
-        let sim: Vec<(f64, [f64; 6])> = r
-            .record
-            .ticks
-            .iter()
-            .filter(|t| keep.contains(&t.tick.seq))
-            .map(|t| (t.tick.seq as f64 * src.scenario.dt_s, e(t)))
-            .collect();
-        let title = format!(
-            "resim · {} · tracking error e = q_d − q, recorded vs re-run{}",
-            src.run.record.meta.scenario,
-            if a.ignore_timing {
-                " without the recorded timing"
-            } else {
-                ""
-            }
-        );
-        match plots::plot_comparison(
-            &title,
-            "e (mrad)",
-            plots::JointSeries {
-                label: "recorded",
-                points: &rec,
-            },
-            plots::JointSeries {
-                label: "re-run",
-                points: &sim,
-            },
-            true,
-            &dir,
-            "resim_errors.png",
-        ) {
-            Ok(p) => wrote.push(p.display().to_string()),
-            Err(e) => eprintln!("warning: {e}; the re-simulation goes on without it"),
-        }
-    }
-    println!("wrote {}", wrote.join(", "));
-    Ok(
-        if f.identical || a.ignore_timing || changes_something(&src, &a.set) {
-            ExitCode::SUCCESS
+    Ok(true)
+}
+
+/// `resim_errors.png`: the tracking error of the recorded run and of its re-run, over the
+/// recorded ticks.
+fn resim_figure(
+    src: &crate::replay::Source,
+    r: &crate::replay::Resimulated,
+    ignore_timing: bool,
+    dir: &Path,
+) -> Result<std::path::PathBuf, plots::PlotError> {
+    let keep: std::collections::BTreeSet<u64> = src.ticks().map(|t| t.tick.seq).collect();
+    // The tracking error e = q_d - q, mrad: what the timing cost.
+    let e = |t: &puma_record::record::TickRecord| -> [f64; 6] {
+        core::array::from_fn(|j| (t.tick.q_d[j] - t.state.q[j]) * 1e3)
+    };
+    let rec: Vec<(f64, [f64; 6])> = src
+        .ticks()
+        .map(|t| (src.run.record.time_of(t), e(t)))
+        .collect();
+    let sim: Vec<(f64, [f64; 6])> = r
+        .record
+        .ticks
+        .iter()
+        .filter(|t| keep.contains(&t.tick.seq))
+        .map(|t| (t.tick.seq as f64 * src.scenario.dt_s, e(t)))
+        .collect();
+    let title = format!(
+        "resim · {} · tracking error e = q_d − q, recorded vs re-run{}",
+        src.run.record.meta.scenario,
+        if ignore_timing {
+            " without the recorded timing"
         } else {
-            ExitCode::from(1)
+            ""
+        }
+    );
+    plots::plot_comparison(
+        &title,
+        "e (mrad)",
+        plots::JointSeries {
+            label: "recorded",
+            points: &rec,
         },
+        plots::JointSeries {
+            label: "re-run",
+            points: &sim,
+        },
+        true,
+        dir,
+        "resim_errors.png",
     )
 }

@@ -5,11 +5,13 @@ use super::run::log_info;
 use crate::cli::{CommonArgs, Mode};
 use crate::output::{ensure_writable, write_atomic, BadInput};
 use anyhow::{Context, Result};
+use puma_campaign::campaign::Campaign;
+use puma_campaign::sweep::{read_csv, Row, Shard, Status, SweepFile, Swept};
 use puma_record::record::RunMeta;
 use puma_record::schedule::Schedule;
 use puma_recording::mcap_log::{self};
 use puma_stack::inprocess;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -54,12 +56,7 @@ fn sweep_progress(quiet: bool) -> impl Fn(u64, u64) + Sync {
 
 /// Write `results.csv`, `sweep.json` and the figures of a sweep (or a merge) into `dir`, and
 /// print the summary.
-fn write_sweep(
-    dir: &Path,
-    file: &puma_campaign::sweep::SweepFile,
-    rows: &[puma_campaign::sweep::Row],
-    no_plots: bool,
-) -> Result<Vec<String>> {
+fn write_sweep(dir: &Path, file: &SweepFile, rows: &[Row], no_plots: bool) -> Result<Vec<String>> {
     let csv = dir.join("results.csv");
     write_atomic(
         &csv,
@@ -90,32 +87,9 @@ fn write_sweep(
 
 /// `puma-supervisor sweep`.
 pub fn sweep(a: &crate::cli::SweepArgs) -> Result<ExitCode> {
-    use puma_campaign::campaign::Campaign;
-    use puma_campaign::sweep::{Shard, SweepFile};
     let c = Campaign::load(&a.campaign).map_err(|e| BadInput(e.to_string()))?;
     if let Some(i) = a.print_scenario {
-        if i >= c.runs() {
-            return Err(BadInput(format!(
-                "--print-scenario {i}: the campaign has runs 0 to {}",
-                c.runs() - 1
-            ))
-            .into());
-        }
-        let spec = c.run_spec(i);
-        // The run's controller as the scenario's own: `run` of this file is the row.
-        let s = c.scenario(&spec)?.with_overrides(
-            &[(
-                "controller.kind".into(),
-                toml::Value::String(spec.controller.kind().name().into()),
-            )],
-            "--print-scenario",
-        )?;
-        let text = s.effective_toml();
-        println!(
-            "# run {i} of {}: puma-supervisor run THIS_FILE --mode inprocess gives its row\n{text}",
-            a.campaign.display()
-        );
-        return Ok(ExitCode::SUCCESS);
+        return print_scenario(&c, i, &a.campaign);
     }
     let shard = a
         .shard
@@ -128,54 +102,14 @@ pub fn sweep(a: &crate::cli::SweepArgs) -> Result<ExitCode> {
         Some(n) => n,
         None => std::thread::available_parallelism().map_or(1, |n| n.get()),
     };
-    let stem = a
-        .campaign
-        .file_stem()
-        .map_or("campaign".into(), |s| s.to_string_lossy().into_owned());
-    let dir = match &a.out {
-        Some(d) => {
-            ensure_writable(d, "--out")?;
-            d.clone()
-        }
-        None => {
-            let d = Path::new("sweeps").join(format!("{}-{stem}", crate::output::utc_stamp()));
-            ensure_writable(&d, "the default output folder")?;
-            d
-        }
-    };
-    let n = match shard {
-        Some(s) => (c.runs() + s.n - 1 - s.i) / s.n,
-        None => c.runs(),
-    };
+    let dir = sweep_dir(a)?;
     if !a.quiet {
-        eprintln!(
-            "sweep {}: {} runs{} ({} grid point(s) x {} sample(s) x {} controller(s)) on {jobs} thread(s)",
-            a.campaign.display(),
-            n,
-            shard.map_or(String::new(), |s| format!(" of {} (shard {}/{})", c.runs(), s.i, s.n)),
-            c.points(),
-            c.samples,
-            c.controllers.len()
-        );
+        announce(a, &c, shard, jobs);
     }
     let progress = sweep_progress(a.quiet);
     let swept =
         puma_campaign::sweep::sweep(&c, jobs, shard, &progress).map_err(anyhow::Error::msg)?;
-    let columns: Vec<String> = c.columns.iter().map(|k| k.name.clone()).collect();
-    let file = SweepFile {
-        campaign: a.campaign.display().to_string(),
-        campaign_fingerprint: c.fingerprint(),
-        campaign_text: c.text.clone(),
-        campaign_runs: c.runs(),
-        shard,
-        merged_shards: Vec::new(),
-        columns,
-        tracking_rms_rad: c.tracking_rms_rad,
-        counts: puma_campaign::sweep::counts(&swept.rows, c.tracking_rms_rad),
-        wall_s: swept.wall_s,
-        runs_per_s: swept.rows.len() as f64 / swept.wall_s.max(1e-9),
-        jobs: swept.jobs,
-    };
+    let file = sweep_file(a, &c, shard, &swept);
     let mut wrote = write_sweep(&dir, &file, &swept.rows, a.no_plots)?;
     if a.record_failures {
         wrote.extend(record_failures(&c, &swept.rows, &dir)?);
@@ -191,15 +125,96 @@ pub fn sweep(a: &crate::cli::SweepArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `--print-scenario i`: the effective scenario of run `i` of campaign `c` (file `campaign`).
+fn print_scenario(c: &Campaign, i: u64, campaign: &Path) -> Result<ExitCode> {
+    if i >= c.runs() {
+        return Err(BadInput(format!(
+            "--print-scenario {i}: the campaign has runs 0 to {}",
+            c.runs() - 1
+        ))
+        .into());
+    }
+    let spec = c.run_spec(i);
+    // The run's controller as the scenario's own: `run` of this file is the row.
+    let s = c.scenario(&spec)?.with_overrides(
+        &[(
+            "controller.kind".into(),
+            toml::Value::String(spec.controller.kind().name().into()),
+        )],
+        "--print-scenario",
+    )?;
+    let text = s.effective_toml();
+    println!(
+        "# run {i} of {}: puma-supervisor run THIS_FILE --mode inprocess gives its row\n{text}",
+        campaign.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The output folder of a sweep: `--out`, or `sweeps/<UTC time>-<campaign stem>`.
+fn sweep_dir(a: &crate::cli::SweepArgs) -> Result<PathBuf> {
+    let stem = a
+        .campaign
+        .file_stem()
+        .map_or("campaign".into(), |s| s.to_string_lossy().into_owned());
+    Ok(match &a.out {
+        Some(d) => {
+            ensure_writable(d, "--out")?;
+            d.clone()
+        }
+        None => {
+            let d = Path::new("sweeps").join(format!("{}-{stem}", crate::output::utc_stamp()));
+            ensure_writable(&d, "the default output folder")?;
+            d
+        }
+    })
+}
+
+/// The line on stderr that says what a sweep runs.
+fn announce(a: &crate::cli::SweepArgs, c: &Campaign, shard: Option<Shard>, jobs: usize) {
+    let n = match shard {
+        Some(s) => (c.runs() + s.n - 1 - s.i) / s.n,
+        None => c.runs(),
+    };
+    eprintln!(
+        "sweep {}: {} runs{} ({} grid point(s) x {} sample(s) x {} controller(s)) on {jobs} thread(s)",
+        a.campaign.display(),
+        n,
+        shard.map_or(String::new(), |s| format!(" of {} (shard {}/{})", c.runs(), s.i, s.n)),
+        c.points(),
+        c.samples,
+        c.controllers.len()
+    );
+}
+
+/// `sweep.json` of a sweep of campaign `c`.
+fn sweep_file(
+    a: &crate::cli::SweepArgs,
+    c: &Campaign,
+    shard: Option<Shard>,
+    swept: &Swept,
+) -> SweepFile {
+    let columns: Vec<String> = c.columns.iter().map(|k| k.name.clone()).collect();
+    SweepFile {
+        campaign: a.campaign.display().to_string(),
+        campaign_fingerprint: c.fingerprint(),
+        campaign_text: c.text.clone(),
+        campaign_runs: c.runs(),
+        shard,
+        merged_shards: Vec::new(),
+        columns,
+        tracking_rms_rad: c.tracking_rms_rad,
+        counts: puma_campaign::sweep::counts(&swept.rows, c.tracking_rms_rad),
+        wall_s: swept.wall_s,
+        runs_per_s: swept.rows.len() as f64 / swept.wall_s.max(1e-9),
+        jobs: swept.jobs,
+    }
+}
+
 /// Re-run the rows that diverged or saturated with a recording (deterministic: the same run).
-fn record_failures(
-    c: &puma_campaign::campaign::Campaign,
-    rows: &[puma_campaign::sweep::Row],
-    dir: &Path,
-) -> Result<Vec<String>> {
-    use puma_campaign::sweep::Status;
+fn record_failures(c: &Campaign, rows: &[Row], dir: &Path) -> Result<Vec<String>> {
     const MAX: usize = 100;
-    let failed: Vec<&puma_campaign::sweep::Row> = rows
+    let failed: Vec<&Row> = rows
         .iter()
         .filter(|r| matches!(r.status, Status::Diverged | Status::Saturated))
         .collect();
@@ -253,76 +268,14 @@ fn record_failures(
 
 /// `puma-supervisor sweep-merge`.
 pub fn sweep_merge(a: &crate::cli::SweepMergeArgs) -> Result<ExitCode> {
-    use puma_campaign::sweep::{read_csv, Shard, SweepFile};
     let mut first: Option<SweepFile> = None;
     let mut rows = Vec::new();
     let mut shards: Vec<Shard> = Vec::new();
     let mut wall: f64 = 0.0;
     for d in &a.dirs {
-        let jf = d.join("sweep.json");
-        let text = std::fs::read_to_string(&jf)
-            .map_err(|e| BadInput(format!("{}: {e} (not a sweep output folder)", jf.display())))?;
-        let f: SweepFile = serde_json::from_str(&text).map_err(|e| {
-            BadInput(format!(
-                "{}: not a sweep.json of puma-supervisor sweep: {e}",
-                jf.display()
-            ))
-        })?;
-        let Some(shard) = f.shard else {
-            return Err(BadInput(format!(
-                "{}: not a shard (sweep without --shard); accepted: folders of `sweep --shard I/N`",
-                d.display()
-            ))
-            .into());
-        };
-        if let Some(f0) = &first {
-            if f0.campaign_fingerprint != f.campaign_fingerprint {
-                return Err(BadInput(format!(
-                    "{}: a shard of another campaign ({}) than {} ({})",
-                    d.display(),
-                    f.campaign,
-                    a.dirs[0].display(),
-                    f0.campaign
-                ))
-                .into());
-            }
-            if shard.n != f0.shard.map_or(0, |s| s.n) {
-                return Err(BadInput(format!(
-                    "{}: shard {}/{}, but {} is of {} shards",
-                    d.display(),
-                    shard.i,
-                    shard.n,
-                    a.dirs[0].display(),
-                    f0.shard.map_or(0, |s| s.n)
-                ))
-                .into());
-            }
-        }
-        if shards.contains(&shard) {
-            return Err(BadInput(format!(
-                "{}: shard {}/{} is given twice",
-                d.display(),
-                shard.i,
-                shard.n
-            ))
-            .into());
-        }
+        let (f, shard) = read_shard_file(d, &a.dirs[0], first.as_ref(), &shards)?;
         shards.push(shard);
-        let cf = d.join("results.csv");
-        let ct =
-            std::fs::read_to_string(&cf).map_err(|e| BadInput(format!("{}: {e}", cf.display())))?;
-        let (_, r) = read_csv(&ct, &cf).map_err(BadInput)?;
-        if let Some(bad) = r.iter().find(|r| r.index % shard.n != shard.i) {
-            return Err(BadInput(format!(
-                "{}: row {} is not of shard {}/{}",
-                cf.display(),
-                bad.index,
-                shard.i,
-                shard.n
-            ))
-            .into());
-        }
-        rows.extend(r);
+        rows.extend(read_shard_rows(d, shard)?);
         wall = wall.max(f.wall_s);
         first.get_or_insert(f);
     }
@@ -330,6 +283,104 @@ pub fn sweep_merge(a: &crate::cli::SweepMergeArgs) -> Result<ExitCode> {
         return Err(BadInput("sweep-merge: no folder given".into()).into());
     };
     let n = f0.shard.map_or(1, |s| s.n);
+    check_whole(&f0, n, &shards, &mut rows)?;
+    ensure_writable(&a.out, "--out")?;
+    shards.sort_by_key(|s| s.i);
+    let file = SweepFile {
+        shard: None,
+        merged_shards: shards,
+        counts: puma_campaign::sweep::counts(&rows, f0.tracking_rms_rad),
+        wall_s: wall,
+        runs_per_s: rows.len() as f64 / wall.max(1e-9),
+        ..f0
+    };
+    let wrote = write_sweep(&a.out, &file, &rows, a.no_plots)?;
+    println!("merged {} shards: {} runs", n, rows.len());
+    println!("wrote {}", wrote.join(", "));
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `sweep.json` of shard folder `d`, and its shard: a shard (`sweep --shard`), of the campaign
+/// and shard count of the first folder `d0` (`f0`, once read), and none of the `seen` ones.
+fn read_shard_file(
+    d: &Path,
+    d0: &Path,
+    f0: Option<&SweepFile>,
+    seen: &[Shard],
+) -> Result<(SweepFile, Shard)> {
+    let jf = d.join("sweep.json");
+    let text = std::fs::read_to_string(&jf)
+        .map_err(|e| BadInput(format!("{}: {e} (not a sweep output folder)", jf.display())))?;
+    let f: SweepFile = serde_json::from_str(&text).map_err(|e| {
+        BadInput(format!(
+            "{}: not a sweep.json of puma-supervisor sweep: {e}",
+            jf.display()
+        ))
+    })?;
+    let Some(shard) = f.shard else {
+        return Err(BadInput(format!(
+            "{}: not a shard (sweep without --shard); accepted: folders of `sweep --shard I/N`",
+            d.display()
+        ))
+        .into());
+    };
+    if let Some(f0) = f0 {
+        if f0.campaign_fingerprint != f.campaign_fingerprint {
+            return Err(BadInput(format!(
+                "{}: a shard of another campaign ({}) than {} ({})",
+                d.display(),
+                f.campaign,
+                d0.display(),
+                f0.campaign
+            ))
+            .into());
+        }
+        if shard.n != f0.shard.map_or(0, |s| s.n) {
+            return Err(BadInput(format!(
+                "{}: shard {}/{}, but {} is of {} shards",
+                d.display(),
+                shard.i,
+                shard.n,
+                d0.display(),
+                f0.shard.map_or(0, |s| s.n)
+            ))
+            .into());
+        }
+    }
+    if seen.contains(&shard) {
+        return Err(BadInput(format!(
+            "{}: shard {}/{} is given twice",
+            d.display(),
+            shard.i,
+            shard.n
+        ))
+        .into());
+    }
+    Ok((f, shard))
+}
+
+/// The rows of `results.csv` of shard folder `d`, every one of `shard`.
+fn read_shard_rows(d: &Path, shard: Shard) -> Result<Vec<Row>> {
+    let cf = d.join("results.csv");
+    let ct =
+        std::fs::read_to_string(&cf).map_err(|e| BadInput(format!("{}: {e}", cf.display())))?;
+    let (_, r) = read_csv(&ct, &cf).map_err(BadInput)?;
+    if let Some(bad) = r.iter().find(|r| r.index % shard.n != shard.i) {
+        return Err(BadInput(format!(
+            "{}: row {} is not of shard {}/{}",
+            cf.display(),
+            bad.index,
+            shard.i,
+            shard.n
+        ))
+        .into());
+    }
+    Ok(r)
+}
+
+/// The merged `shards` (of `n`) are the whole campaign of `f0`: none missing, and `rows`
+/// (sorted here by index) one per run.
+fn check_whole(f0: &SweepFile, n: u64, shards: &[Shard], rows: &mut [Row]) -> Result<()> {
     let missing: Vec<String> = (0..n)
         .filter(|i| !shards.iter().any(|s| s.i == *i))
         .map(|i| format!("{i}/{n}"))
@@ -350,18 +401,5 @@ pub fn sweep_merge(a: &crate::cli::SweepMergeArgs) -> Result<ExitCode> {
         ))
         .into());
     }
-    ensure_writable(&a.out, "--out")?;
-    shards.sort_by_key(|s| s.i);
-    let file = SweepFile {
-        shard: None,
-        merged_shards: shards,
-        counts: puma_campaign::sweep::counts(&rows, f0.tracking_rms_rad),
-        wall_s: wall,
-        runs_per_s: rows.len() as f64 / wall.max(1e-9),
-        ..f0
-    };
-    let wrote = write_sweep(&a.out, &file, &rows, a.no_plots)?;
-    println!("merged {} shards: {} runs", n, rows.len());
-    println!("wrote {}", wrote.join(", "));
-    Ok(ExitCode::SUCCESS)
+    Ok(())
 }

@@ -1,0 +1,69 @@
+//! Reproducing a run from its recording alone (`docs/architecture.md`, "Replay and
+//! re-simulation").
+//!
+//! - [`replay`] (open loop): the recorded ticks and plant states, in order, into a fresh
+//!   [`ControllerNode`] (the `on_state` the controller process runs), on exactly the states the
+//!   recorded controller ran its law on (`/voltage`), and its commands compared with the
+//!   recorded ones, bit for bit.
+//! - [`resim`] (closed loop): a fresh [`puma_plant::Plant`] and controller, in lock-step in this process
+//!   (the code the processes run), with the recorded timing pattern imposed: the plant answers
+//!   the ticks the recorded plant answered (skipped and merged ones are integrated over, as it
+//!   did), applies a voltage exactly where the recorded plant applied one and holds the last
+//!   one where it held, and the law runs on the states the recorded law ran on. The joint states
+//!   are compared with the recorded ones, bit for bit. `ignore_timing` drops the pattern: every
+//!   tick, every voltage on time (an in-process run over the same ticks).
+//!
+//! Everything comes from the file: the effective configuration, the `--inject` faults, the
+//! controller, the build that recorded it (`run` metadata), per tick the mode, the state and
+//! the plant's decision (`/control`: `tick_mode`, `applied_voltage_seq`), and every sample
+//! the controller published (`/voltage`). Only the ticks before the first gap of the recording
+//! (records lost on the way) can be reproduced; a truncated file up to its last complete tick.
+//!
+//! Its files: `source` (reading a recording for a re-run: [`load`], [`Source`]),
+//! `open_loop` ([`replay`], `replay.json`), `closed_loop` ([`resim`], `resim.json`, the
+//! recording of the re-run) and `lockstep` (the re-simulation, tick by tick).
+//!
+//! [`ControllerNode`]: puma_controller::ControllerNode
+
+mod closed_loop;
+mod lockstep;
+mod open_loop;
+mod source;
+
+pub use closed_loop::{
+    plant_model, resim, resim_metadata, Imposed, ResimFile, Resimulated, TrackingPair,
+};
+pub use open_loop::{replay, ReplayFile, Replayed};
+pub use source::{load, RerunOf, Source};
+
+use puma_recording::mcap_read::ReadError;
+use puma_scenario::ScenarioError;
+use puma_stack::inprocess::InprocessError;
+use std::path::PathBuf;
+
+/// Why a recording cannot be replayed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// The file could not be read as a run's recording.
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    /// A recording without what a re-run needs.
+    #[error("{}: {detail}", path.display())]
+    NotReplayable {
+        /// The file.
+        path: PathBuf,
+        /// What is missing, and what to do.
+        detail: String,
+    },
+    /// The recorded configuration, or an override of it, is not a valid scenario.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The re-run could not be set up or stopped (a fault command, the reference, the plant).
+    #[error("re-running {}: {source}", path.display())]
+    Run {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: InprocessError,
+    },
+}
