@@ -45,7 +45,7 @@ fn a_short_supervisor_stall_is_counted_in_held_ticks_and_the_run_completes() {
         (5..20).contains(&run),
         "the stall's run of held periods: {t}"
     );
-    assert!(run as u64 >= n("max_consecutive_misses"), "{t}");
+    assert!(run >= n("max_consecutive_misses"), "{t}");
     assert!(all.contains("periods held (longest run"), "{all}");
 }
 

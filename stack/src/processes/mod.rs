@@ -195,14 +195,23 @@ fn effective_handoff(cfg: &StackConfig) -> Handoff {
     }
 }
 
-fn run_here<S: TickSink>(
-    scenario: &Scenario,
-    cfg: &StackConfig,
-    stop: &StopFlag,
-    log: &dyn LogSink,
-    schedule: &Schedule,
-    sink: S,
-) -> Result<StackRun<S>, StackError> {
+/// A run started: its services and children, the supervisor's knobs applied.
+struct Launched {
+    run_id: String,
+    handoff: Handoff,
+    ports: ports::Ports,
+    bins: PathBuf,
+    children: Vec<crate::children::ChildProcess>,
+    pids: Pids,
+    dead_nodes: DeadNodeWatch,
+    loop_sched: ThreadSched,
+    rt_by: RtByProcess,
+    warnings: Vec<String>,
+}
+
+/// Create the run's services, start plant and controller (children first: they must not
+/// inherit the supervisor's RT policy), then take the supervisor's own knobs.
+fn launch(cfg: &StackConfig, schedule: &Schedule) -> Result<Launched, StackError> {
     quiet_iceoryx_logs();
     let mut warnings = Vec::new();
     // Resources left by an earlier run that was killed: iceoryx2's own dead-node cleanup.
@@ -223,17 +232,49 @@ fn run_here<S: TickSink>(
             source,
         })?,
     };
-    let (mut children, pids) = launch::spawn_children(cfg, &run_id, handoff, schedule, &bins)?;
+    let (children, pids) = launch::spawn_children(cfg, &run_id, handoff, schedule, &bins)?;
     // Born before the knobs: an ordinary thread.
     let dead_nodes = DeadNodeWatch::start(&run_id)
         .map_err(|e| StackError::Startup(format!("starting the dead-node watcher: {e}")))?;
     let (granted, _pm_qos, w) = rt::apply(&cfg.rt.supervisor, Role::Supervisor.name());
     warnings.extend(w);
-    let loop_sched = ThreadSched::current();
-    let mut rt_by = RtByProcess {
-        supervisor: granted,
-        ..Default::default()
-    };
+    Ok(Launched {
+        run_id,
+        handoff,
+        ports,
+        bins,
+        children,
+        pids,
+        dead_nodes,
+        loop_sched: ThreadSched::current(),
+        rt_by: RtByProcess {
+            supervisor: granted,
+            ..Default::default()
+        },
+        warnings,
+    })
+}
+
+fn run_here<S: TickSink>(
+    scenario: &Scenario,
+    cfg: &StackConfig,
+    stop: &StopFlag,
+    log: &dyn LogSink,
+    schedule: &Schedule,
+    sink: S,
+) -> Result<StackRun<S>, StackError> {
+    let Launched {
+        run_id,
+        handoff,
+        ports,
+        bins,
+        mut children,
+        pids,
+        dead_nodes,
+        loop_sched,
+        mut rt_by,
+        mut warnings,
+    } = launch(cfg, schedule)?;
     let ticks = Ticks::new(scenario, cfg.mode);
     let period_ns = match cfg.mode {
         ProcessMode::Realtime => puma_messages::dt_ns(scenario.dt_s),
@@ -297,19 +338,9 @@ fn run_here<S: TickSink>(
     let loop_wall_s = loop_start.elapsed().as_secs_f64();
     ctx.shutdown(&mut stopped)?;
     let Loop { acc, latest, .. } = ctx;
-    // The children's knobs travel in their samples.
-    if let Some(s) = latest {
-        rt_by.plant = RtGranted::from_bits(s.rt_granted);
-    }
-    if let Some(bits) = acc.controller_rt_bits {
-        rt_by.controller = RtGranted::from_bits(bits);
-    }
+    children_knobs(&acc, latest.as_ref(), &mut rt_by);
     if cfg.verbose {
-        for (name, p) in acc.timing.hops.percentiles().named() {
-            if p.count > 0 {
-                eprintln!("{name:<32} p50 {:8.1} us  p99 {:8.1} us", p.p50, p.p99);
-            }
-        }
+        print_hops(&acc);
     }
     Ok(StackRun {
         accountant: acc,
@@ -322,6 +353,29 @@ fn run_here<S: TickSink>(
         warnings,
         loop_sched,
     })
+}
+
+/// What the children were granted, from their newest samples.
+fn children_knobs<S>(
+    acc: &Accountant<S>,
+    latest: Option<&puma_messages::State>,
+    rt: &mut RtByProcess,
+) {
+    if let Some(s) = latest {
+        rt.plant = RtGranted::from_bits(s.rt_granted);
+    }
+    if let Some(bits) = acc.controller_rt_bits {
+        rt.controller = RtGranted::from_bits(bits);
+    }
+}
+
+/// `--verbose`: the loop hop by hop.
+fn print_hops<S>(acc: &Accountant<S>) {
+    for (name, p) in acc.timing.hops.percentiles().named() {
+        if p.count > 0 {
+            eprintln!("{name:<32} p50 {:8.1} us  p99 {:8.1} us", p.p50, p.p99);
+        }
+    }
 }
 
 /// Text for the events of a run (printed after it, never from the loop).
