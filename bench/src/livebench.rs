@@ -18,6 +18,7 @@ use crate::rounds::{largest, middle};
 use puma_recording::live::client::Received;
 use puma_recording::live::{self, LiveServer, LiveSummary};
 use puma_recording::mcap_log::{LogInfo, Logger};
+use puma_runtime::placement;
 use puma_runtime::rt::{RtOverrides, RtPlan};
 use puma_scenario::{ControllerChoice, Scenario};
 use puma_stack::accounting::{Percentiles, TimingSummary};
@@ -219,9 +220,15 @@ fn one(
     let mcap = dir.join(format!("{condition}-{round}.mcap"));
     let (metadata, info) = log_info(scenario);
     let mut server = live_server(condition)?;
+    // The side threads off the loop's cores, as the supervisor places them.
+    let side = placement::side_cores(&cfg.rt, &placement::available_cores());
+    let _placed = placement::SidePlacement::enter(side.as_deref());
     let tap = server.as_mut().map(|s| {
-        let core = live::off_control_core(scenario);
-        s.start(&metadata, &format!("bench-{condition}-{round}"), core)
+        s.start(
+            &metadata,
+            &format!("bench-{condition}-{round}"),
+            side.as_deref(),
+        )
     });
     let stop_client = Arc::new(AtomicBool::new(false));
     let client = spawn_client(condition, server.as_ref(), &stop_client);

@@ -29,8 +29,7 @@
 //!
 //! - `options.rs`: `--live` and `--live-rate-hz` checked ([`options()`], [`LiveOptions`]),
 //!   which ticks go live ([`Decimation`]);
-//! - `server.rs`: the [`LiveServer`] (bind, start its threads, finish) and the core its threads
-//!   run on ([`off_control_core`]);
+//! - `server.rs`: the [`LiveServer`] (bind, start its threads on the run's side cores, finish);
 //! - `tap.rs`: the recorder's end of the stream ([`LiveTap`]: decimation, the copy into the
 //!   feed, the `/log` lines for the recording);
 //! - `shared.rs`: what the server's threads share (the counts, the clients, the notes);
@@ -53,7 +52,7 @@ mod tap;
 pub mod client;
 
 pub use options::{options, Decimation, LiveOptions};
-pub use server::{off_control_core, LiveServer};
+pub use server::LiveServer;
 pub use summary::LiveSummary;
 pub use tap::LiveTap;
 

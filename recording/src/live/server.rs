@@ -1,6 +1,6 @@
 //! The live server ([`LiveServer`]): it listens from `bind`, starts its threads (the fan-out
-//! and the accept thread) from `start`, and ends them and counts from `finish`; and the core
-//! those threads run on ([`off_control_core`]).
+//! and the accept thread) from `start` (on the run's side cores), and ends them and counts from
+//! `finish`.
 
 use super::connection::accept;
 use super::fanout::fanout;
@@ -11,6 +11,7 @@ use super::summary::LiveSummary;
 use super::tap::LiveTap;
 use super::{DEFAULT_ADDR, FEED_QUEUE};
 use puma_record::log::Level;
+use puma_runtime::placement::{self, SchedCell};
 use puma_scenario::BadInput;
 use std::collections::BTreeMap;
 use std::net::{SocketAddr, TcpListener};
@@ -29,6 +30,7 @@ pub struct LiveServer {
     shared: Option<Arc<Shared>>,
     fanout: Option<JoinHandle<()>>,
     accept: Option<JoinHandle<()>>,
+    sched: Arc<SchedCell>,
 }
 
 impl LiveServer {
@@ -50,7 +52,13 @@ impl LiveServer {
             shared: None,
             fanout: None,
             accept: None,
+            sched: Arc::default(),
         })
+    }
+
+    /// How the server's fan-out thread runs (once started): `timing.rt.threads.live`.
+    pub fn thread_sched(&self) -> Option<puma_runtime::rt::ThreadSched> {
+        self.sched.get()
     }
 
     /// The address it listens on (the real port when asked for port 0).
@@ -79,14 +87,14 @@ impl LiveServer {
     }
 
     /// Start serving: `metadata` (the recording's `run` metadata) becomes the session info,
-    /// `session` its id; the server's threads run on `core` (see [`off_control_core`]) if
-    /// given. Returns the tap the recorder feeds. (Once; later calls return a tap that feeds
+    /// `session` its id; the server's threads run on `cpus` (the run's side cores,
+    /// [`puma_runtime::placement::side_cores`]) if given. Returns the tap the recorder feeds. (Once; later calls return a tap that feeds
     /// nothing.)
     pub fn start(
         &mut self,
         metadata: &BTreeMap<String, String>,
         session: &str,
-        core: Option<usize>,
+        cpus: Option<&[usize]>,
     ) -> LiveTap {
         let (tx, rx) = sync_channel::<Feed>(FEED_QUEUE);
         let Some(listener) = self.listener.take() else {
@@ -101,25 +109,29 @@ impl LiveServer {
             Level::Info,
             format!("live: Foxglove WebSocket server on {} ({rate})", self.url()),
         );
-        self.spawn_threads(listener, rx, &shared, core);
+        self.spawn_threads(listener, rx, &shared, cpus.map(<[usize]>::to_vec));
         self.shared = Some(shared.clone());
         LiveTap::new(Some(tx), Some(shared), self.opts.decimation)
     }
 
-    /// The fan-out thread and the accept thread (which starts a thread per client), on `core`
+    /// The fan-out thread and the accept thread (which starts a thread per client), on `cpus`
     /// if given.
     fn spawn_threads(
         &mut self,
         listener: TcpListener,
         rx: Receiver<Feed>,
         shared: &Arc<Shared>,
-        core: Option<usize>,
+        cpus: Option<Vec<usize>>,
     ) {
         let sh = shared.clone();
+        let (fan_cpus, sched) = (cpus.clone(), self.sched.clone());
         self.fanout = std::thread::Builder::new()
             .name("live-fanout".into())
             .spawn(move || {
-                pin_to(core);
+                if let Some(c) = &fan_cpus {
+                    placement::set_cpus(c);
+                }
+                sched.record();
                 fanout(rx, &sh)
             })
             .ok();
@@ -129,7 +141,9 @@ impl LiveServer {
             .name("live-accept".into())
             .spawn(move || {
                 // The client threads it starts inherit the placement.
-                pin_to(core);
+                if let Some(c) = &cpus {
+                    placement::set_cpus(c);
+                }
                 accept(listener, &sh)
             })
             .ok();
@@ -191,33 +205,6 @@ impl Drop for LiveServer {
         if let Some(s) = &self.shared {
             s.stopping.store(true, Ordering::Relaxed);
         }
-    }
-}
-
-/// The first core the run's control processes do not use (the one an in-process run and the
-/// OS get), for the server's threads: they never compete with the 1 ms loop for its core.
-pub fn off_control_core(scenario: &puma_scenario::Scenario) -> Option<usize> {
-    // Found by pinning a short-lived thread (the caller's placement stays as it is).
-    std::thread::scope(|s| {
-        s.spawn(|| puma_runtime::rt::pin_off_control_cores(scenario))
-            .join()
-            .ok()
-            .flatten()
-    })
-}
-
-/// Pin the calling thread to `core` (nothing if `None` or refused: placement is a preference).
-fn pin_to(core: Option<usize>) {
-    let Some(core) = core else { return };
-    // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET stays within it for any core
-    // below CPU_SETSIZE (checked); sched_setaffinity(0) only changes the calling thread.
-    unsafe {
-        if core >= libc::CPU_SETSIZE as usize {
-            return;
-        }
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(core, &mut set);
-        let _ = libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
     }
 }
 

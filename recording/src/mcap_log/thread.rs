@@ -205,7 +205,7 @@ pub struct Logger {
     sender: LogSender,
     path: PathBuf,
     thread: Option<JoinHandle<LogStats>>,
-    sched: Arc<std::sync::Mutex<Option<puma_runtime::rt::ThreadSched>>>,
+    sched: Arc<puma_runtime::placement::SchedCell>,
 }
 
 /// Queue capacity, records (about two seconds of a 1 ms run).
@@ -213,7 +213,7 @@ pub const QUEUE_CAPACITY: usize = 8192;
 
 impl Logger {
     /// Create the file and start the writer thread (call before raising the calling thread's
-    /// scheduling policy: threads inherit it).
+    /// scheduling policy, and after placing it on the run's side cores: threads inherit both).
     pub fn spawn(path: &Path, info: LogInfo, lockstep: bool) -> Result<Self, LogError> {
         Self::start(McapSink::create(path, &info)?, lockstep)
     }
@@ -241,14 +241,12 @@ impl Logger {
         let (tx, rx) = sync_channel(QUEUE_CAPACITY);
         let shared = Arc::new(Shared::default());
         let sh = shared.clone();
-        let sched = Arc::new(std::sync::Mutex::new(None));
+        let sched = Arc::new(puma_runtime::placement::SchedCell::default());
         let sc = sched.clone();
         let thread = std::thread::Builder::new()
             .name("mcap-writer".into())
             .spawn(move || {
-                if let Ok(mut g) = sc.lock() {
-                    *g = Some(puma_runtime::rt::ThreadSched::current());
-                }
+                sc.record();
                 writer_thread(sink, rx, sh)
             })
             .map_err(|source| LogError::Io {
@@ -270,7 +268,7 @@ impl Logger {
 
     /// How the writer thread runs (once it has started).
     pub fn thread_sched(&self) -> Option<puma_runtime::rt::ThreadSched> {
-        self.sched.lock().ok().and_then(|g| g.clone())
+        self.sched.get()
     }
 
     /// A sender for the supervisor's loop.

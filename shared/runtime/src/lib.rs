@@ -3,7 +3,7 @@
 //! How the processes of a puma-rt run talk and keep time: the one place that names every
 //! iceoryx2 service ([`topology`], with the POSIX-semaphore trigger of [`semaphore_service`] and
 //! the per-user iceoryx2 root of [`ipc_root`]), the reactive node loop plant and controller both
-//! run ([`node`]), the real-time knobs ([`rt`]), the clock ([`clock`]), the command line and
+//! run ([`node`]), the real-time knobs ([`rt`]) and where the other threads go ([`placement`]), the clock ([`clock`]), the command line and
 //! watchdog of the child processes ([`child`]) and what a run says about its machine
 //! ([`system`]). The samples themselves are [`puma_messages`]; the scenario is
 //! [`puma_scenario`].
@@ -18,6 +18,7 @@ pub mod child;
 pub mod clock;
 pub mod ipc_root;
 pub mod node;
+pub mod placement;
 pub mod rt;
 pub mod semaphore_service;
 pub mod system;

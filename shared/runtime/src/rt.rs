@@ -50,10 +50,7 @@ impl ThreadSched {
             libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set)
         } == 0;
         let cpus = if ok {
-            // SAFETY: `set` was filled by the kernel.
-            (0..libc::CPU_SETSIZE as usize)
-                .filter(|c| unsafe { libc::CPU_ISSET(*c, &set) })
-                .collect()
+            crate::placement::cpus_of(&set)
         } else {
             Vec::new()
         };
@@ -98,15 +95,16 @@ pub fn apply(req: &RtRequest, who: &str) -> (RtGranted, Option<PmQosGuard>, Vec<
         granted.timer_slack = Some(ok);
     }
     if let Some(core) = req.core {
-        let available = core_affinity::get_core_ids().unwrap_or_default();
-        let ok = available.iter().any(|c| c.id == core)
-            && core_affinity::set_for_current(core_affinity::CoreId { id: core });
+        // Pinned on the machine's cores, not on the mask this thread inherited (a run's side
+        // threads keep off the loop's cores, and the processes it starts inherit that mask).
+        let ok = core_affinity::set_for_current(core_affinity::CoreId { id: core });
         if !ok {
             warnings.push(format!(
-                "{who}: pinning to core {core} refused (cores available: {}); continuing unpinned",
-                available
+                "{who}: pinning to core {core} refused ({}; cores online: {}); continuing unpinned",
+                os_error(),
+                crate::placement::online_cores()
                     .iter()
-                    .map(|c| c.id.to_string())
+                    .map(|c| c.to_string())
                     .collect::<Vec<_>>()
                     .join(",")
             ));
@@ -238,7 +236,7 @@ impl RtPlan {
         // No clock, nothing due: the event wait.
         plan.handoff = Handoff::Event;
         if o.pin.is_none() {
-            let control = control_cores(s);
+            let control = s.realtime.cores(o.handoff(s));
             let off_control = (0..cores).find(|c| !control.contains(c));
             for r in [&mut plan.supervisor, &mut plan.plant, &mut plan.controller] {
                 r.core = off_control;
@@ -246,22 +244,6 @@ impl RtPlan {
         }
         plan
     }
-}
-
-/// The cores of the scenario's realtime loop (supervisor, plant, controller), in the
-/// scenario's hand-off mode.
-fn control_cores(s: &Scenario) -> [usize; 3] {
-    s.realtime.cores(s.realtime.handoff)
-}
-
-/// Pin the calling thread (and the threads it starts later) to the first core the scenario's
-/// realtime loop does not use, as a run without deadlines does (in-process); the core, or `None`
-/// if there is no such core or pinning was refused.
-pub fn pin_off_control_cores(s: &Scenario) -> Option<usize> {
-    let control = control_cores(s);
-    let cores = core_affinity::get_core_ids()?;
-    let core = cores.into_iter().find(|c| !control.contains(&c.id))?;
-    core_affinity::set_for_current(core).then_some(core.id)
 }
 
 /// Command-line overrides of the scenario's RT knobs (`None`: the scenario's value).

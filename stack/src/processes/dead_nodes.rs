@@ -19,6 +19,7 @@ pub(super) struct DeadNodeWatch {
     found: Arc<std::sync::atomic::AtomicU32>,
     stop: Arc<std::sync::atomic::AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
+    sched: Arc<puma_runtime::placement::SchedCell>,
 }
 
 impl DeadNodeWatch {
@@ -33,9 +34,12 @@ impl DeadNodeWatch {
             stop.clone(),
             run_id.to_string(),
         );
+        let sched = Arc::new(puma_runtime::placement::SchedCell::default());
+        let sc = sched.clone();
         let thread = std::thread::Builder::new()
             .name("dead-node-scan".into())
             .spawn(move || {
+                sc.record();
                 while !st.load(Ordering::Relaxed) {
                     std::thread::park_timeout(Duration::from_millis(50));
                     if !rq.swap(false, Ordering::AcqRel) {
@@ -57,6 +61,7 @@ impl DeadNodeWatch {
             found,
             stop,
             thread: Some(thread),
+            sched,
         })
     }
 
@@ -73,6 +78,13 @@ impl DeadNodeWatch {
     #[inline]
     pub(super) fn found(&self) -> u32 {
         self.found.load(Ordering::Acquire)
+    }
+}
+
+impl DeadNodeWatch {
+    /// How the scan's thread runs (once started).
+    pub(super) fn sched(&self) -> Option<puma_runtime::rt::ThreadSched> {
+        self.sched.get()
     }
 }
 

@@ -130,6 +130,8 @@ pub struct StackRun<S> {
     pub warnings: Vec<String>,
     /// How the loop thread ran.
     pub loop_sched: ThreadSched,
+    /// How the dead-node scan's thread ran (`None` if it never started).
+    pub dead_node_sched: Option<ThreadSched>,
 }
 
 /// Why a process run could not be carried out at all.
@@ -352,6 +354,7 @@ fn run_here<S: TickSink>(
         run_id,
         warnings,
         loop_sched,
+        dead_node_sched: dead_nodes.sched(),
     })
 }
 

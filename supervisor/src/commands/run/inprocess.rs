@@ -22,8 +22,8 @@ pub(crate) fn run(
     stop: &StopFlag,
 ) -> Result<Ran> {
     let (scenario, schedule) = (&prepared.scenario, &prepared.schedule);
-    // No deadline: never in the way of a realtime run on the same machine.
-    let _ = puma_runtime::rt::pin_off_control_cores(scenario);
+    // No deadline: never in the way of a realtime run on the same machine (the caller placed
+    // this thread off the realtime loop's cores).
     let meta = RunMeta::of(scenario, controller.kind(), "inprocess");
     let mut tally = RunTally::new(meta.clone(), scenario.nominal_model(), schedule);
     // The recording is written as the run goes: nothing is dropped, nothing piles up.

@@ -22,6 +22,7 @@ use puma_messages::ControllerKind;
 use puma_record::outcome::{Outcome, Pids};
 use puma_recording::live::LiveTap;
 use puma_recording::mcap_log::{LogInfo, LogStats};
+use puma_runtime::placement;
 use puma_scenario::ControllerChoice;
 use puma_stack::accounting::TimingSummary;
 use puma_stack::processes::StopFlag;
@@ -124,18 +125,27 @@ pub fn execute_with(
     };
     let files = RunFiles::create(prepared, kind, external, common, dir)?;
     let _release = ReleaseOnDrop(&files.summary_file);
+    // Every thread of the run born from here on (recorder, live server, dead-node scan,
+    // progress, running summary; an in-process run itself) keeps off the cores the effective
+    // plan gives the loop; the loop's own thread and the children then take their cores.
+    let plan = metadata::rt_plan(&prepared.scenario, common, external.is_some());
+    let side = placement::side_cores(&plan, &placement::available_cores());
+    let _placed = placement::SidePlacement::enter(side.as_deref());
     // The live server's threads start here: before any RT policy is raised (they inherit it),
     // off the control path, fed by the recorder.
-    let tap: Option<LiveTap> = live.as_mut().map(|l| {
-        let core = puma_recording::live::off_control_core(&prepared.scenario);
-        l.start(&files.info.metadata, &files.run_id, core)
-    });
-    let ran = match common.mode {
+    let tap: Option<LiveTap> = live
+        .as_mut()
+        .map(|l| l.start(&files.info.metadata, &files.run_id, side.as_deref()));
+    let mut ran = match common.mode {
         Mode::Inprocess => inprocess::run(prepared, controller, &files, tap, stop)?,
         Mode::Realtime | Mode::Lockstep => {
             processes::run(prepared, controller, common, &files, tap, stop, external)?
         }
     };
+    let live_sched = live.as_ref().and_then(|l| l.thread_sched());
+    if let (Some(t), Some(s)) = (ran.timing.as_mut(), live_sched) {
+        t.rt.threads.insert("live".into(), s);
+    }
     // The recorder is done, so is the stream: the final counts.
     let live = live.map(|l| l.finish());
     summary::finish(prepared, common, dir, &files, ran, live, external)

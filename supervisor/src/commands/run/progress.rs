@@ -8,7 +8,7 @@ pub(crate) struct Progress {
     pub(crate) tick: std::sync::Arc<std::sync::atomic::AtomicU64>,
     done: std::sync::Arc<std::sync::atomic::AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
-    sched: std::sync::Arc<std::sync::Mutex<Option<puma_runtime::rt::ThreadSched>>>,
+    sched: std::sync::Arc<puma_runtime::placement::SchedCell>,
 }
 
 impl Progress {
@@ -21,14 +21,12 @@ impl Progress {
         let tick = std::sync::Arc::new(AtomicU64::new(0));
         let done = std::sync::Arc::new(AtomicBool::new(false));
         let (t, d) = (tick.clone(), done.clone());
-        let sched = std::sync::Arc::new(std::sync::Mutex::new(None));
+        let sched = std::sync::Arc::new(puma_runtime::placement::SchedCell::default());
         let sc = sched.clone();
         let thread = std::thread::Builder::new()
             .name("progress".into())
             .spawn(move || {
-                if let Ok(mut g) = sc.lock() {
-                    *g = Some(puma_runtime::rt::ThreadSched::current());
-                }
+                sc.record();
                 let pb = indicatif::ProgressBar::new(ticks);
                 pb.set_style(
                     indicatif::ProgressStyle::with_template(
@@ -52,7 +50,7 @@ impl Progress {
     }
 
     pub(crate) fn sched(&self) -> Option<puma_runtime::rt::ThreadSched> {
-        self.sched.lock().ok().and_then(|g| g.clone())
+        self.sched.get()
     }
 }
 

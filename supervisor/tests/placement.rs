@@ -1,0 +1,107 @@
+//! Placement (issue #26, point 5): every thread of a run that is not the loop — the recorder,
+//! the live server, the dead-node scan — runs on the cores the *effective* hand-off leaves free,
+//! and `summary.json` says where each one ran (`timing.rt.threads`).
+
+mod common;
+use common::{serial, summary, supervisor, tmp};
+use serde_json::Value;
+
+/// The cores this test may run on (the supervisor it starts inherits them).
+fn available() -> Vec<usize> {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let line = status
+        .lines()
+        .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+        .unwrap()
+        .trim()
+        .to_string();
+    let mut cpus = Vec::new();
+    for part in line.split(',') {
+        match part.split_once('-') {
+            Some((a, b)) => cpus.extend(a.parse::<usize>().unwrap()..=b.parse().unwrap()),
+            None => cpus.push(part.parse().unwrap()),
+        }
+    }
+    cpus
+}
+
+/// A 1 s realtime run served live, with `extra` arguments; its `timing.rt.threads`.
+fn threads_of(name: &str, extra: &[&str]) -> Value {
+    let dir = tmp("placement", name);
+    let mut args = vec![
+        "run",
+        "joint-nominal",
+        "--duration",
+        "1",
+        "--no-plots",
+        "--live",
+        "127.0.0.1:0",
+        "--set",
+        "realtime.max_consecutive_misses=100000",
+        "--out",
+        dir.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let (code, out, err) = supervisor(&args);
+    assert_eq!(code, 0, "{out}\n{err}");
+    let s = summary(&dir);
+    let _ = std::fs::remove_dir_all(&dir);
+    s["timing"]["rt"]["threads"].clone()
+}
+
+fn cpus(threads: &Value, name: &str) -> Vec<usize> {
+    threads[name]["cpus"]
+        .as_array()
+        .unwrap_or_else(|| panic!("timing.rt.threads.{name} missing: {threads}"))
+        .iter()
+        .map(|c| c.as_u64().unwrap() as usize)
+        .collect()
+}
+
+/// The cores the side threads must be on when the loop takes `control`: the others, or all of
+/// them when the loop takes every one (never the loop's cores alone).
+fn expected_side(control: &[usize]) -> Vec<usize> {
+    let all = available();
+    let side: Vec<usize> = all
+        .iter()
+        .copied()
+        .filter(|c| !control.contains(c))
+        .collect();
+    if side.is_empty() {
+        all
+    } else {
+        side
+    }
+}
+
+fn assert_side_threads(threads: &Value, control: &[usize]) {
+    let side = expected_side(control);
+    for name in ["recorder", "live", "dead-node-scan"] {
+        assert_eq!(cpus(threads, name), side, "{name}: {threads}");
+    }
+}
+
+#[test]
+fn side_threads_leave_the_loop_its_core() {
+    let _g = serial();
+    assert!(
+        available().contains(&1),
+        "this test needs core 1 (the default control core): {:?}",
+        available()
+    );
+    let t = threads_of("default", &[]);
+    // The default hand-off: supervisor, plant and controller on core 1.
+    assert_eq!(cpus(&t, "loop"), vec![1], "{t}");
+    assert_side_threads(&t, &[1]);
+}
+
+#[test]
+fn side_threads_follow_the_hand_off_given_on_the_command_line() {
+    let _g = serial();
+    // `timed-poll`: the plant polls on core 0, supervisor and controller on core 1. The
+    // scenario says `event-semaphore` (core 1 only): the side threads must not land on the
+    // plant's polling core on the strength of the scenario's hand-off.
+    let t = threads_of("timed-poll", &["--handoff", "timed-poll"]);
+    assert_eq!(cpus(&t, "loop"), vec![1], "{t}");
+    assert_side_threads(&t, &[0, 1]);
+}
