@@ -131,6 +131,13 @@ class Controller:
         start-up tick 0 (mode Hello); an exception ends the process (status 1)."""
         raise NotImplementedError("override Controller.on_state")
 
+    def sent_stamp(self, seq: int, now_ns: int) -> int:
+        """The send stamp (``t_sent_ns``, CLOCK_MONOTONIC ns) the voltage of tick ``seq`` carries:
+        ``now_ns`` unless overridden. It is a reported figure only: whether the voltage was in
+        time is decided by the stack on its own clocks, so a wrong stamp (a law that writes 0
+        on its late ticks, say) changes no verdict."""
+        return now_ns
+
     def run(self, argv: Optional[Sequence[str]] = None) -> int:
         """Join the run and control it until its shutdown tick; returns 0 then. Exits with
         status 3 when the supervisor is gone or stops ticking (the watchdog), with status 1
@@ -423,6 +430,12 @@ class _Runner:
     def _loop(self, iox, ticks, states, faults, publisher, listener, wake_plant, wake_sup) -> int:
         # Everything the tick path touches is a local: this runs every millisecond.
         on_state = self.law.on_state
+        # The stamp hook costs a call only when a law overrides it.
+        stamp = (
+            self.law.sent_stamp
+            if type(self.law).sent_stamp is not Controller.sent_stamp
+            else None
+        )
         watchdog = self.watchdog
         memmove = ctypes.memmove
         addressof = ctypes.addressof
@@ -584,7 +597,7 @@ class _Runner:
                 handled = seq
             # A new command, or the same one again for a repeated tick (start-up).
             out.faults_applied = faults_applied
-            out.t_sent_ns = now_ns(mono)
+            out.t_sent_ns = now_ns(mono) if stamp is None else stamp(handled, now_ns(mono))
             # A failed send or wake-up (the plant died) is the supervisor's to handle.
             try:
                 u = loan()

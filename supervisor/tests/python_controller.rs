@@ -10,6 +10,7 @@
 
 use puma_messages::{ControllerFault, State, Tick, Voltage};
 use serde_json::Value;
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -543,4 +544,88 @@ fn bad_controller_commands_are_bad_input() {
         assert!(se.contains(want), "{a:?}: {se}");
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// From the recording's `/timing` rows: the ticks missed (counted and late), and those whose
+/// release was more than 250 us late (the supervisor stalled: the next voltage may be in time).
+fn missed_ticks(dir: &Path) -> (BTreeSet<u64>, BTreeSet<u64>) {
+    let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
+    let (mut missed, mut late_release) = (BTreeSet::new(), BTreeSet::new());
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == "/timing" {
+            let row: Value = serde_json::from_slice(&m.data).unwrap();
+            let seq = row["seq"].as_u64().unwrap();
+            if row["counted"] == true && row["miss"] == true {
+                missed.insert(seq);
+            }
+            if row["release_error_us"].as_f64().is_some_and(|e| e > 250.0) {
+                late_release.insert(seq);
+            }
+        }
+    }
+    (missed, late_release)
+}
+
+#[test]
+fn a_controller_stamping_its_late_voltages_zero_is_missed_all_the_same() {
+    if !python_ready() {
+        return;
+    }
+    let _g = serial();
+    // `late_liar.py` holds the voltage of every 50th tick until after the next release, so the
+    // plant finds it waiting when it takes that release; with `--lie` those voltages carry the
+    // send stamp 0. A plant that trusted the stamp would apply them as on time.
+    let run = |lie: bool| {
+        let name = if lie { "liar" } else { "honest" };
+        let dir = tmp("python", name);
+        let cmd = format!(
+            "{}{}",
+            example("late_liar.py"),
+            if lie { " --lie" } else { "" }
+        );
+        let (code, so, se) = supervisor_py(&[
+            "run",
+            "joint-nominal",
+            "--controller-cmd",
+            &cmd,
+            "--duration",
+            "2",
+            "--no-plots",
+            "--set",
+            "realtime.max_consecutive_misses=100000",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{name}: {so}\n{se}");
+        common::assert_accounted_by_the_recording(&dir);
+        let (missed, late_release) = missed_ticks(&dir);
+        let released = summary(&dir)["timing"]["ticks_released"].as_u64().unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        // The held-back ticks whose next release came on time.
+        let late: Vec<u64> = (50..released.saturating_sub(1))
+            .step_by(50)
+            .filter(|k| !late_release.contains(&(k + 1)))
+            .collect();
+        assert!(late.len() >= 20, "{name}: {late:?} of {released} ticks");
+        let verdicts: Vec<(u64, bool)> = late.iter().map(|k| (*k, missed.contains(k))).collect();
+        let on_time: Vec<u64> = late
+            .iter()
+            .copied()
+            .filter(|k| !missed.contains(k))
+            .collect();
+        assert!(
+            on_time.is_empty(),
+            "{name}: late voltages counted on time: {on_time:?} (missed: {missed:?})"
+        );
+        verdicts
+    };
+    let honest = run(false);
+    let liar = run(true);
+    // Tick for tick the same verdicts, whatever the stamp said.
+    let common: Vec<_> = liar
+        .iter()
+        .filter(|v| honest.iter().any(|h| h.0 == v.0))
+        .collect();
+    assert!(common.iter().all(|(_, missed)| *missed), "{liar:?}");
 }
