@@ -3,8 +3,9 @@
 
 use crate::timer::{self, TimerOptions, TimerReport};
 use puma_record::outcome::Outcome;
+use puma_runtime::keep_awake::{KeepAwakeReport, Spinners};
 use puma_runtime::rt::{RtOverrides, RtPlan};
-use puma_scenario::{ControllerChoice, Handoff, Scenario};
+use puma_scenario::{ControllerChoice, Handoff, KeepAwake, Scenario};
 use puma_stack::accounting::{Percentiles, PollSummary, TimingSummary};
 use puma_stack::processes::{self as stack, ProcessMode, StackConfig, StopFlag};
 use puma_stack::{inprocess, scenarios};
@@ -27,6 +28,8 @@ pub struct StackOptions {
     pub rate_hz: Option<f64>,
     /// Hand-off mode (None: the scenario's `realtime.handoff`).
     pub handoff: Option<Handoff>,
+    /// Keep-awake (None: the scenario's `realtime.keep_awake`).
+    pub keep_awake: Option<KeepAwake>,
 }
 
 /// The stack's part of `loop`.
@@ -86,6 +89,9 @@ pub struct LoopReport {
     pub loop_to_floor: f64,
     /// Stack wake p99 / bare timer wake p99, both timer-sleep overshoots of the same run.
     pub wake_p99_ratio: f64,
+    /// Whether the stack kept its control cores out of halt (and the bare timer its core: a
+    /// spinner on the timer's core while it ran, when the stack had one).
+    pub keep_awake: KeepAwakeReport,
 }
 
 fn prepare(opts: &StackOptions) -> anyhow::Result<(Scenario, PathBuf)> {
@@ -113,6 +119,7 @@ fn config(
 ) -> anyhow::Result<StackConfig> {
     let mut overrides = opts.rt.map(RtOverrides::all).unwrap_or_default();
     overrides.handoff = opts.handoff;
+    overrides.keep_awake = opts.keep_awake.or(overrides.keep_awake);
     let lead = opts.wake_lead_us.unwrap_or(if opts.rt == Some(false) {
         0
     } else {
@@ -152,7 +159,18 @@ pub fn run_loop(
     if cfg.rt.handoff == Handoff::TimedPoll {
         scenario.validate_poll()?;
     }
-    // The timer gets exactly the supervisor's knobs.
+    // The timer gets exactly the supervisor's knobs, and its core kept awake as the stack's
+    // will be.
+    let awake =
+        puma_runtime::keep_awake::decide(&cfg.rt, &puma_runtime::keep_awake::IdleFacts::probe());
+    let timer_core: Vec<usize> = cfg
+        .rt
+        .supervisor
+        .core
+        .filter(|c| awake.cpus.contains(c))
+        .into_iter()
+        .collect();
+    let (spinners, _) = Spinners::start(&timer_core);
     let timer = timer::run(
         &TimerOptions {
             seconds: opts.seconds,
@@ -161,6 +179,7 @@ pub fn run_loop(
         },
         &|f| progress(0.5 * f),
     );
+    spinners.stop();
     let stop = StopFlag::install()?;
     let done = std::sync::atomic::AtomicBool::new(false);
     let start = Instant::now();
@@ -236,7 +255,37 @@ pub fn run_loop(
         floor_us,
         floor,
         wake_p99_ratio: ratio,
+        keep_awake: run.keep_awake,
     })
+}
+
+/// The loop in each of `handoffs` with keep-awake off and on, alternated (off, on, off, on …
+/// `rounds` times per mode), every row with its own bare timer: what keeping the control cores
+/// out of halt changes, measured in one invocation.
+pub fn run_keep_awake_pairs(
+    opts: &StackOptions,
+    handoffs: &[Handoff],
+    rounds: usize,
+    progress: &(dyn Fn(f64) + Sync),
+) -> anyhow::Result<Vec<LoopReport>> {
+    let plan: Vec<(Handoff, KeepAwake)> = handoffs
+        .iter()
+        .flat_map(|&h| (0..rounds).flat_map(move |_| [(h, KeepAwake::Off), (h, KeepAwake::On)]))
+        .collect();
+    let n = plan.len() as f64;
+    let mut rows = Vec::with_capacity(plan.len());
+    for (i, &(h, k)) in plan.iter().enumerate() {
+        let row = run_loop(
+            &StackOptions {
+                handoff: Some(h),
+                keep_awake: Some(k),
+                ..opts.clone()
+            },
+            &|f| progress((i as f64 + f) / n),
+        )?;
+        rows.push(row);
+    }
+    Ok(rows)
 }
 
 /// The parts of a loop's floor.

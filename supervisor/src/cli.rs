@@ -136,6 +136,20 @@ pub struct RtArgs {
     /// scenario's realtime.handoff): event, event-semaphore or timed-poll.
     #[arg(long, value_parser = puma_runtime::child::parse_handoff, value_name = "MODE")]
     pub handoff: Option<puma_scenario::Handoff>,
+    /// Keep each control core out of halt with a SCHED_IDLE spinner while a realtime run is on
+    /// (default: the scenario's realtime.keep_awake, `auto`; `--rt off` makes it off): auto, on
+    /// or off.
+    #[arg(long, value_parser = parse_keep_awake, value_name = "WHEN")]
+    pub keep_awake: Option<puma_scenario::KeepAwake>,
+}
+
+fn parse_keep_awake(s: &str) -> Result<puma_scenario::KeepAwake, String> {
+    puma_scenario::KeepAwake::from_name(s).ok_or_else(|| {
+        format!(
+            "{s:?} is not a keep-awake setting; accepted: {}",
+            puma_scenario::KeepAwake::NAMES
+        )
+    })
 }
 
 impl RtArgs {
@@ -150,6 +164,9 @@ impl RtArgs {
             timer_slack: pick(self.timer_slack),
             pm_qos: pick(self.pm_qos),
             handoff: self.handoff,
+            keep_awake: self
+                .keep_awake
+                .or((base == Some(false)).then_some(puma_scenario::KeepAwake::Off)),
         }
     }
 }

@@ -105,3 +105,82 @@ fn side_threads_follow_the_hand_off_given_on_the_command_line() {
     assert_eq!(cpus(&t, "loop"), vec![1], "{t}");
     assert_side_threads(&t, &[0, 1]);
 }
+
+/// A 1 s run with `extra` arguments: its `timing.rt` and the `rt:` line it printed.
+fn rt_of(name: &str, extra: &[&str]) -> (Value, String) {
+    let dir = tmp("placement", name);
+    let mut args = vec![
+        "run",
+        "joint-nominal",
+        "--duration",
+        "1",
+        "--no-plots",
+        "--set",
+        "realtime.max_consecutive_misses=100000",
+        "--out",
+        dir.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let (code, out, err) = supervisor(&args);
+    assert_eq!(code, 0, "{out}\n{err}");
+    let s = summary(&dir);
+    let _ = std::fs::remove_dir_all(&dir);
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("rt: "))
+        .unwrap_or_else(|| panic!("no rt: line in {out}"))
+        .to_string();
+    (s["timing"]["rt"].clone(), line)
+}
+
+#[test]
+fn keep_awake_spins_at_sched_idle_on_the_control_core_only_when_asked_or_useful() {
+    let _g = serial();
+    // On: a SCHED_IDLE thread on the control core (core 1), said in summary.json and the line.
+    let (rt, line) = rt_of("keep-awake-on", &["--keep-awake", "on"]);
+    let k = &rt["keep_awake"];
+    assert_eq!(k["on"], true, "{rt}");
+    assert_eq!(k["cpus"], serde_json::json!([1]), "{rt}");
+    assert!(line.contains("keep_awake on (cpu 1"), "{line}");
+    let t = &rt["threads"]["keep-awake-1"];
+    assert_eq!(t["policy"], "SCHED_IDLE", "{rt}");
+    assert_eq!(t["cpus"], serde_json::json!([1]), "{rt}");
+    // Off: none.
+    let (rt, line) = rt_of("keep-awake-off", &["--keep-awake", "off"]);
+    assert_eq!(rt["keep_awake"]["on"], false, "{rt}");
+    assert!(rt["threads"].get("keep-awake-1").is_none(), "{rt}");
+    assert!(line.contains("keep_awake off"), "{line}");
+    // Auto: on exactly where idle is a halt the stack cannot switch off another way.
+    let (rt, _) = rt_of("keep-awake-auto", &[]);
+    let halt = std::fs::read_to_string("/sys/devices/system/cpu/cpuidle/current_driver")
+        .map_or(true, |d| d.trim().is_empty() || d.trim() == "none")
+        || std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/cpu_dma_latency")
+            .is_err();
+    assert_eq!(rt["keep_awake"]["on"], halt, "{rt}");
+    // Lock-step never: no deadline.
+    let (rt, _) = rt_of(
+        "keep-awake-lockstep",
+        &["--mode", "lockstep", "--keep-awake", "on"],
+    );
+    assert_eq!(rt["keep_awake"]["on"], false, "{rt}");
+    assert!(
+        rt["keep_awake"]["why"]
+            .as_str()
+            .unwrap()
+            .contains("lock-step"),
+        "{rt}"
+    );
+}
+
+#[test]
+fn a_lock_step_run_keeps_every_thread_off_the_realtime_core() {
+    let _g = serial();
+    // Lock-step pins its processes to the first core the realtime loop leaves (core 0 on the
+    // default layout); its recorder, live server and scan go there too, never onto core 1.
+    let t = threads_of("lockstep", &["--mode", "lockstep"]);
+    for name in ["loop", "recorder", "live", "dead-node-scan"] {
+        assert_eq!(cpus(&t, name), vec![0], "{name}: {t}");
+    }
+}

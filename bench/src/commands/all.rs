@@ -25,6 +25,8 @@ pub(super) struct All {
     pub(super) loop_: stackbench::LoopReport,
     /// The loop at every rate in every hand-off mode.
     pub(super) loops: Vec<stackbench::LoopReport>,
+    /// The loop at 1 kHz in every hand-off mode with keep-awake off and on, alternated.
+    pub(super) keep_awake: Vec<stackbench::LoopReport>,
 }
 
 /// The hand-off modes `all` measures.
@@ -47,6 +49,7 @@ pub(crate) fn run(cli: &Cli, machine: &Machine, seconds: f64, iterations: usize)
         wake_lead_us: None,
         rate_hz: None,
         handoff: None,
+        keep_awake: None,
     };
     let sim = stackbench::run_sim(
         &StackOptions {
@@ -67,6 +70,8 @@ pub(crate) fn run(cli: &Cli, machine: &Machine, seconds: f64, iterations: usize)
     let entries = every_ipc_entry(iterations, cli.rt == Rt::On, &set)?;
     let loops = every_loop(&opts, &set)?;
     let lp = scenario_loop(&opts, &loops)?;
+    let keep_awake =
+        stackbench::run_keep_awake_pairs(&opts, &ALL_HANDOFFS, 1, &|f| set(0.95 + 0.05 * f))?;
     if let Some(pb) = pb {
         pb.finish_and_clear();
     }
@@ -78,6 +83,7 @@ pub(crate) fn run(cli: &Cli, machine: &Machine, seconds: f64, iterations: usize)
         ipc_rt_granted: ipc::last_rt_granted(),
         loop_: lp,
         loops,
+        keep_awake,
     };
     emit(cli.json, "all", cli.rt, all, |a| {
         performance_table(a, machine, seconds)

@@ -16,6 +16,7 @@ pub(super) fn performance_table(a: &All, machine: &Machine, seconds: f64) -> Str
     write_ipc_rows(&mut s, &a.ipc);
     write_throughput_rows(&mut s, &a.sim, &a.record, &a.dynamics);
     write_loops(&mut s, &a.loops, seconds);
+    s.push_str(&super::loop_::keep_awake_table(&a.keep_awake, seconds));
     s
 }
 

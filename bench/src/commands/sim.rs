@@ -14,6 +14,7 @@ pub(crate) fn run(cli: &Cli, seconds: f64, scenario: &str) -> Result<()> {
         wake_lead_us: None,
         rate_hz: None,
         handoff: None,
+        keep_awake: None,
     };
     let pb = progress_bar(1.5);
     let r = stackbench::run_sim(&opts, 5, &|f| {

@@ -3,8 +3,9 @@
 //! How the processes of a puma-rt run talk and keep time: the one place that names every
 //! iceoryx2 service ([`topology`], with the POSIX-semaphore trigger of [`semaphore_service`] and
 //! the per-user iceoryx2 root of [`ipc_root`]), the reactive node loop plant and controller both
-//! run ([`node`]), the real-time knobs ([`rt`]) and where the other threads go ([`placement`]), the clock ([`clock`]), the command line and
-//! watchdog of the child processes ([`child`]) and what a run says about its machine
+//! run ([`node`]), the real-time knobs ([`rt`]), where the other threads go ([`placement`])
+//! and the threads that keep the control cores out of halt ([`keep_awake`]), the clock
+//! ([`clock`]), the command line and watchdog of the child processes ([`child`]) and what a run says about its machine
 //! ([`system`]). The samples themselves are [`puma_messages`]; the scenario is
 //! [`puma_scenario`].
 //!
@@ -17,6 +18,7 @@
 pub mod child;
 pub mod clock;
 pub mod ipc_root;
+pub mod keep_awake;
 pub mod node;
 pub mod placement;
 pub mod rt;

@@ -27,6 +27,20 @@ pub fn side_cores(plan: &RtPlan, available: &[usize]) -> Option<Vec<usize>> {
     (!side.is_empty()).then_some(side)
 }
 
+/// The cores the other threads of a run without deadline (lock-step) use: those its own
+/// processes are pinned to, off the realtime loop's cores ([`RtPlan::without_deadline`]), so
+/// that a lock-step run beside a realtime one takes nothing of the realtime core. `None` when
+/// its processes are not pinned.
+pub fn deadline_free_cores(plan: &RtPlan) -> Option<Vec<usize>> {
+    let mut cores: Vec<usize> = [plan.supervisor, plan.plant, plan.controller]
+        .iter()
+        .filter_map(|r| r.core)
+        .collect();
+    cores.sort_unstable();
+    cores.dedup();
+    (!cores.is_empty()).then_some(cores)
+}
+
 /// The cores this process may run on (its affinity mask; empty if the kernel refuses to say).
 pub fn available_cores() -> Vec<usize> {
     current_mask().map(|set| cpus_of(&set)).unwrap_or_default()
@@ -138,7 +152,7 @@ mod tests {
             supervisor: r(cores[0]),
             plant: r(cores[1]),
             controller: r(cores[2]),
-            handoff: Default::default(),
+            ..Default::default()
         }
     }
 
@@ -152,6 +166,9 @@ mod tests {
         // Two cores, both the loop's: left to the kernel, never onto the polling core alone.
         assert_eq!(side_cores(&poll, &[0, 1]), None);
         assert_eq!(side_cores(&plan([None; 3]), &all), None);
+        // Lock-step: where its own processes are, off the realtime core.
+        assert_eq!(deadline_free_cores(&plan([Some(0); 3])), Some(vec![0]));
+        assert_eq!(deadline_free_cores(&plan([None; 3])), None);
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! and holding `/dev/cpu_dma_latency` at 0 (PM QoS). Each is optional; a refused knob gives one
 //! warning naming it and how to grant it, and the run goes on. What was granted is reported.
 
-use puma_scenario::{Handoff, Scenario};
+use puma_scenario::{Handoff, KeepAwake, Scenario};
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::Write;
@@ -188,6 +188,8 @@ pub struct RtPlan {
     pub controller: RtRequest,
     /// How plant and controller wait for their inputs.
     pub handoff: Handoff,
+    /// Whether the control cores are kept out of halt ([`crate::keep_awake`]).
+    pub keep_awake: KeepAwake,
 }
 
 impl RtPlan {
@@ -213,6 +215,7 @@ impl RtPlan {
             plant: req(r.priority_plant, core_plant, false),
             controller: req(r.priority_controller, core_controller, false),
             handoff: o.handoff(s),
+            keep_awake: o.keep_awake.unwrap_or(r.keep_awake),
         }
     }
 }
@@ -233,8 +236,9 @@ impl RtPlan {
                 ..*o
             },
         );
-        // No clock, nothing due: the event wait.
+        // No clock, nothing due: the event wait, and no core kept awake for it.
         plan.handoff = Handoff::Event;
+        plan.keep_awake = KeepAwake::Off;
         if o.pin.is_none() {
             let control = s.realtime.cores(o.handoff(s));
             let off_control = (0..cores).find(|c| !control.contains(c));
@@ -261,6 +265,8 @@ pub struct RtOverrides {
     pub pm_qos: Option<bool>,
     /// The hand-off mode (`--handoff`), instead of the scenario's `realtime.handoff`.
     pub handoff: Option<Handoff>,
+    /// `--keep-awake`, instead of the scenario's `realtime.keep_awake`.
+    pub keep_awake: Option<KeepAwake>,
 }
 
 impl RtOverrides {
@@ -273,6 +279,7 @@ impl RtOverrides {
             timer_slack: Some(on),
             pm_qos: Some(on),
             handoff: None,
+            keep_awake: (!on).then_some(KeepAwake::Off),
         }
     }
 

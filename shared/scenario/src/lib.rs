@@ -18,7 +18,7 @@
 //! - `plant`: `[plant]` ([`PlantSpec`], [`DisturbanceChoice`]) and `[model]` ([`ModelSpec`]);
 //! - `controller`: `[controller]` ([`ControllerSpec`], [`ControllerChoice`]) and its gains
 //!   ([`JointGains`], [`AnsmcGains`], [`SmcGains`], [`PdGains`]);
-//! - `realtime`: `[realtime]` ([`RealtimeSpec`], [`Handoff`]);
+//! - `realtime`: `[realtime]` ([`RealtimeSpec`], [`Handoff`], [`KeepAwake`]);
 //! - [`faults`]: the `[[fault]]` tables and `--inject`;
 //! - `scenario`: [`Scenario`] and what a run derives from it, the effective configuration;
 //! - `load`: [`Scenario::load`], [`Scenario::from_toml`];
@@ -50,7 +50,7 @@ pub use controller::{
 pub use error::{BadInput, ScenarioError};
 pub use overrides::parse_set;
 pub use plant::{DisturbanceChoice, ModelSpec, PlantSpec};
-pub use realtime::{Handoff, RealtimeSpec};
+pub use realtime::{Handoff, KeepAwake, RealtimeSpec};
 pub use reference::ReferenceSpec;
 pub use scenario::Scenario;
 pub use validate::{MAX_DT_S, MAX_DURATION_S, MIN_DT_S, MOTOR_RANGE};

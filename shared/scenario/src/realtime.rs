@@ -63,6 +63,49 @@ pub struct RealtimeSpec {
     /// to the release). The only busy-wait of the stack, bounded by this lead.
     #[serde(default = "d_lead")]
     pub wake_lead_us: u64,
+    /// Keep each control core out of halt while a realtime run is on: a `SCHED_IDLE` thread
+    /// per core that spins (`auto`: where idle is a halt nothing else can switch off).
+    #[serde(default)]
+    pub keep_awake: KeepAwake,
+}
+
+/// `realtime.keep_awake` (`--keep-awake`): whether each control core of a realtime run gets a
+/// `SCHED_IDLE` thread that spins, so the core never halts between ticks and a wake-up costs
+/// no halted vCPU's exit. It runs only when no other thread wants the core (any SCHED_FIFO or
+/// normal thread preempts it) and costs that core at 100 % (power, a shared host's CPU quota).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum KeepAwake {
+    /// On where it helps: the control core is not core 0, the machine has two CPUs or more,
+    /// and idle is a halt the stack cannot switch off another way (no cpuidle driver, or
+    /// `/dev/cpu_dma_latency` not writable).
+    #[default]
+    Auto,
+    /// On every control core of the run, whatever the machine.
+    On,
+    /// Never.
+    Off,
+}
+
+impl KeepAwake {
+    /// Every setting.
+    pub const ALL: [KeepAwake; 3] = [KeepAwake::Auto, KeepAwake::On, KeepAwake::Off];
+    /// The accepted names, for error messages.
+    pub const NAMES: &'static str = "auto, on, off";
+
+    /// The name in scenario files, on the command line and in the outputs.
+    pub fn name(self) -> &'static str {
+        match self {
+            KeepAwake::Auto => "auto",
+            KeepAwake::On => "on",
+            KeepAwake::Off => "off",
+        }
+    }
+
+    /// The setting of a name, if it is one.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
 }
 
 fn d_misses() -> u32 {
@@ -194,6 +237,7 @@ impl Default for RealtimeSpec {
             timer_slack: true,
             pm_qos: true,
             wake_lead_us: d_lead(),
+            keep_awake: KeepAwake::Auto,
         }
     }
 }

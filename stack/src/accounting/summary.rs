@@ -21,9 +21,12 @@ pub struct RtSummary {
     pub timer_slack: Option<bool>,
     /// Per process.
     pub per_process: puma_record::outcome::RtByProcess,
-    /// How each thread of the supervisor ran: `loop`, `recorder`, `progress` (absent when the
-    /// thread did not exist).
+    /// How each thread of the supervisor ran: `loop`, `recorder`, `live`, `dead-node-scan`,
+    /// `progress`, `keep-awake-<core>` (absent when the thread did not exist).
     pub threads: std::collections::BTreeMap<String, puma_runtime::rt::ThreadSched>,
+    /// Whether, where and why the control cores were kept out of halt (`None`: not a process
+    /// run).
+    pub keep_awake: Option<puma_runtime::keep_awake::KeepAwakeReport>,
 }
 
 impl RtSummary {
@@ -45,6 +48,7 @@ impl RtSummary {
             timer_slack: all(|g| g.timer_slack),
             per_process: *rt,
             threads: Default::default(),
+            keep_awake: None,
         }
     }
 }
@@ -224,6 +228,11 @@ impl TimingSummary {
             knob(self.rt.timer_slack),
             knob(self.rt.pm_qos)
         );
+        if let Some(k) = &self.rt.keep_awake {
+            // The same line: `rt: ..., keep_awake on (cpu 1: why)`.
+            s.pop();
+            let _ = writeln!(s, ", {}", k.line());
+        }
         if mode == "realtime" {
             let h = &self.hops_us;
             let _ = writeln!(

@@ -36,6 +36,7 @@ use puma_record::log::LogSink;
 use puma_record::outcome::{Outcome, Pids, RtByProcess};
 use puma_record::record::TickSink;
 use puma_record::schedule::Schedule;
+use puma_runtime::keep_awake::{self, IdleFacts, KeepAwakeReport, Spinners};
 use puma_runtime::rt::{self, RtPlan, ThreadSched};
 use puma_runtime::topology::{quiet_iceoryx_logs, scan_dead_nodes, Topology, TopologyError};
 use puma_scenario::{ControllerChoice, Handoff, Scenario};
@@ -132,6 +133,10 @@ pub struct StackRun<S> {
     pub loop_sched: ThreadSched,
     /// How the dead-node scan's thread ran (`None` if it never started).
     pub dead_node_sched: Option<ThreadSched>,
+    /// Whether, where and why the control cores were kept out of halt.
+    pub keep_awake: KeepAwakeReport,
+    /// How each keep-awake thread ran (`keep-awake-<core>`).
+    pub keep_awake_sched: Vec<(String, ThreadSched)>,
 }
 
 /// Why a process run could not be carried out at all.
@@ -332,12 +337,17 @@ fn run_here<S: TickSink>(
         final_release_ns: 0,
         dead_nodes: &dead_nodes,
     };
+    // Every process placed: the control cores kept out of halt while the loop runs.
+    let (keep_awake, spinners) = keep_awake(cfg, &mut warnings);
     let loop_start = Instant::now();
-    let mut stopped = match cfg.mode {
-        ProcessMode::Realtime => ctx.realtime()?,
-        ProcessMode::Lockstep => ctx.lockstep()?,
+    let stopped = match cfg.mode {
+        ProcessMode::Realtime => ctx.realtime(),
+        ProcessMode::Lockstep => ctx.lockstep(),
     };
     let loop_wall_s = loop_start.elapsed().as_secs_f64();
+    let keep_awake_sched = spinners.scheds();
+    spinners.stop();
+    let mut stopped = stopped?;
     ctx.shutdown(&mut stopped)?;
     let Loop { acc, latest, .. } = ctx;
     children_knobs(&acc, latest.as_ref(), &mut rt_by);
@@ -355,7 +365,28 @@ fn run_here<S: TickSink>(
         warnings,
         loop_sched,
         dead_node_sched: dead_nodes.sched(),
+        keep_awake,
+        keep_awake_sched,
     })
+}
+
+/// The keep-awake threads of a realtime run (none in lock-step: no deadline), and the report
+/// of where they run; a core whose spinner could not start is named in `warnings`.
+fn keep_awake(cfg: &StackConfig, warnings: &mut Vec<String>) -> (KeepAwakeReport, Spinners) {
+    if cfg.mode != ProcessMode::Realtime {
+        let report = KeepAwakeReport {
+            on: false,
+            cpus: Vec::new(),
+            why: "lock-step: no deadline".into(),
+        };
+        return (report, Spinners::default());
+    }
+    let mut report = keep_awake::decide(&cfg.rt, &IdleFacts::probe());
+    let (spinners, w) = Spinners::start(&report.cpus);
+    warnings.extend(w);
+    report.cpus = spinners.cpus();
+    report.on = !report.cpus.is_empty();
+    (report, spinners)
 }
 
 /// What the children were granted, from their newest samples.

@@ -129,7 +129,11 @@ pub fn execute_with(
     // progress, running summary; an in-process run itself) keeps off the cores the effective
     // plan gives the loop; the loop's own thread and the children then take their cores.
     let plan = metadata::rt_plan(&prepared.scenario, common, external.is_some());
-    let side = placement::side_cores(&plan, &placement::available_cores());
+    let side = if common.mode == Mode::Lockstep {
+        placement::deadline_free_cores(&plan)
+    } else {
+        placement::side_cores(&plan, &placement::available_cores())
+    };
     let _placed = placement::SidePlacement::enter(side.as_deref());
     // The live server's threads start here: before any RT policy is raised (they inherit it),
     // off the control path, fed by the recorder.

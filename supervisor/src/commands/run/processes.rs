@@ -129,6 +129,8 @@ pub(crate) fn run(
     if let Some(s) = run.dead_node_sched.clone() {
         threads.insert("dead-node-scan".into(), s);
     }
+    threads.extend(run.keep_awake_sched.iter().cloned());
+    timing.rt.keep_awake = Some(run.keep_awake.clone());
     let warnings = end_of_recording(scenario, &run, &timing, &log)?;
     let events = processes::describe_events(run.accountant.events(), scenario.dt_s, 200);
     // Every sender dropped (the loop's and the sink's): the writer thread ends.
