@@ -3,8 +3,9 @@
 //! test signals gives what `lfilter` gives. The reference values are in
 //! `tests/data/butterworth_scipy.json` (made by `tests/data/butterworth_scipy.py`); scipy is not
 //! needed to run these tests. A record with skipped ticks is measured on a uniformly sampled
-//! series, and a real run's summary, its `review` and (when Python has scipy and mcap) scipy on
-//! the recorded `/control` voltages agree. No timing assertions.
+//! series, and a real run's summary, its `review` and scipy on the recorded `/control` voltages
+//! agree (the scipy test is ignored with `SKIPPED: …` when Python lacks scipy, NumPy or mcap,
+//! unless `PUMA_REQUIRE_SCIPY` is set). No timing assertions.
 
 use puma_analysis::chatter::{butterworth_highpass, ChatterFilter, HF_CUTOFF_HZ};
 use puma_analysis::metrics::RunSummary;
@@ -17,8 +18,10 @@ use serde_json::Value;
 use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::OnceLock;
 
 mod common;
+use common::optional::SCIPY;
 use common::supervisor;
 
 fn reference() -> Value {
@@ -236,9 +239,8 @@ fn hf(v: &Value) -> Vec<f64> {
     floats(&v["control"]["hf_rms_v"])
 }
 
-/// scipy on the `/control` `v_applied` of `run.mcap` (one message per tick), or `None` when
-/// Python lacks scipy or mcap.
-fn scipy_hf_rms(mcap: &Path, dt: f64) -> Option<Vec<f64>> {
+/// scipy on the `/control` `v_applied` of `run.mcap` (one message per tick).
+fn scipy_hf_rms(mcap: &Path, dt: f64) -> Vec<f64> {
     let script = r#"
 import sys, json
 import numpy as np
@@ -256,14 +258,6 @@ b, a = scipy.signal.butter(4, 50, "highpass", fs=1 / float(sys.argv[2]))
 y = scipy.signal.lfilter(b, a, v, axis=0)
 print(json.dumps(np.sqrt(np.mean(y * y, axis=0)).tolist()))
 "#;
-    let have = Command::new("python3")
-        .args(["-c", "import scipy.signal, mcap"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !have {
-        eprintln!("note: Python scipy/mcap not installed: the scipy check of run.mcap did not run");
-        return None;
-    }
     let out = Command::new("python3")
         .args(["-c", script, mcap.to_str().unwrap(), &dt.to_string()])
         .output()
@@ -273,28 +267,36 @@ print(json.dumps(np.sqrt(np.mean(y * y, axis=0)).tolist()))
         "python: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    Some(floats(&serde_json::from_slice(&out.stdout).unwrap()))
+    floats(&serde_json::from_slice(&out.stdout).unwrap())
+}
+
+/// A real run of 1 s in-process, made once: its folder and its `hf_rms_v`.
+fn real_run() -> &'static (PathBuf, Vec<f64>) {
+    static RUN: OnceLock<(PathBuf, Vec<f64>)> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let dir = tmp("run");
+        let (code, out, err) = supervisor(&[
+            "run",
+            "joint-nominal",
+            "--mode",
+            "inprocess",
+            "--duration",
+            "1",
+            "--no-plots",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 0, "{out}\n{err}");
+        let got = hf(&common::summary(&dir));
+        assert_eq!(got.len(), N_JOINTS);
+        assert!(got.iter().all(|x| x.is_finite() && *x >= 0.0), "{got:?}");
+        (dir, got)
+    })
 }
 
 #[test]
-fn a_run_its_review_and_scipy_agree() {
-    let dir = tmp("run");
-    let (code, out, err) = supervisor(&[
-        "run",
-        "joint-nominal",
-        "--mode",
-        "inprocess",
-        "--duration",
-        "1",
-        "--no-plots",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{out}\n{err}");
-    let summary = common::summary(&dir);
-    let got = hf(&summary);
-    assert_eq!(got.len(), N_JOINTS);
-    assert!(got.iter().all(|x| x.is_finite() && *x >= 0.0), "{got:?}");
+fn a_run_and_its_review_agree() {
+    let (dir, got) = real_run();
     let review = dir.join("review");
     let (code, out, err) = supervisor(&[
         "review",
@@ -306,15 +308,23 @@ fn a_run_its_review_and_scipy_agree() {
     let reviewed: Value =
         serde_json::from_str(&std::fs::read_to_string(review.join("review.json")).unwrap())
             .unwrap();
-    assert_eq!(hf(&reviewed), got);
-    let dt = summary["dt_s"].as_f64().unwrap();
-    if let Some(want) = scipy_hf_rms(&dir.join("run.mcap"), dt) {
-        for i in 0..N_JOINTS {
-            assert!(
-                close(got[i], want[i], 1e-9, 1e-9),
-                "joint {i}: {got:?}, scipy {want:?}"
-            );
-        }
+    assert_eq!(&hf(&reviewed), got);
+}
+
+#[test]
+#[cfg_attr(
+    no_scipy,
+    ignore = "SKIPPED: needs python3 with scipy, NumPy and mcap: python3 -m pip install -r tools/requirements.txt; PUMA_REQUIRE_SCIPY=1 makes it fail instead"
+)]
+fn a_run_and_scipy_agree() {
+    SCIPY.require();
+    let (dir, got) = real_run();
+    let dt = common::summary(dir)["dt_s"].as_f64().unwrap();
+    let want = scipy_hf_rms(&dir.join("run.mcap"), dt);
+    for i in 0..N_JOINTS {
+        assert!(
+            close(got[i], want[i], 1e-9, 1e-9),
+            "joint {i}: {got:?}, scipy {want:?}"
+        );
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }

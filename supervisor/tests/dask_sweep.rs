@@ -1,8 +1,9 @@
 //! `tools/dask_sweep.py` against the real binary: a small campaign swept once unsharded with
 //! `puma-supervisor sweep`, and once as 3 shards on a 2-worker Dask `LocalCluster` merged with
 //! `sweep-merge`, give byte-identical `results.csv`. Needs Python's `dask.distributed`
-//! (`pip install -r tools/requirements.txt`): without it the test is skipped, unless
-//! `PUMA_REQUIRE_DASK` is set. No timing assertions (a generous guard only stops a hung driver).
+//! (`pip install -r tools/requirements.txt`): without it the test is ignored (`ignored,
+//! SKIPPED: …`, `common::optional`), unless `PUMA_REQUIRE_DASK` is set. No timing assertions (a
+//! generous guard only stops a hung driver).
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -36,25 +37,6 @@ fn repo_root() -> PathBuf {
         .to_path_buf()
 }
 
-/// Whether `python3` can import `dask.distributed`, and if not why.
-fn dask_missing() -> Option<String> {
-    match Command::new("python3")
-        .args(["-c", "import dask.distributed"])
-        .stdin(Stdio::null())
-        .output()
-    {
-        Ok(o) if o.status.success() => None,
-        Ok(o) => Some(
-            String::from_utf8_lossy(&o.stderr)
-                .lines()
-                .last()
-                .unwrap_or("import failed")
-                .to_string(),
-        ),
-        Err(e) => Some(format!("cannot run python3: {e}")),
-    }
-}
-
 fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
 }
@@ -78,35 +60,13 @@ fn first_difference(a: &str, b: &str) -> String {
     "same lines, different bytes (line endings or a final newline)".to_string()
 }
 
-#[test]
-fn dask_shards_merge_to_the_unsharded_results() {
-    if let Some(why) = dask_missing() {
-        assert!(
-            std::env::var_os("PUMA_REQUIRE_DASK").is_none(),
-            "PUMA_REQUIRE_DASK is set but Python cannot import dask.distributed ({why}): \
-             pip install -r tools/requirements.txt"
-        );
-        eprintln!(
-            "note: dask_sweep test skipped: Python cannot import dask.distributed ({why}); \
-             pip install -r tools/requirements.txt to run it"
-        );
-        return;
-    }
-
-    let root = repo_root();
-    let work = tmp("dask-sweep", "work");
-    std::fs::create_dir_all(&work).unwrap();
-    let campaign = work.join("campaign.toml");
-    std::fs::write(&campaign, CAMPAIGN).unwrap();
-    let whole = work.join("whole");
-    let dask = work.join("dask");
-
-    // One unsharded sweep.
+/// `puma-supervisor sweep CAMPAIGN --out OUT`, unsharded.
+fn sweep_unsharded(campaign: &Path, out_dir: &Path) {
     let out = Command::new(EXE)
         .arg("sweep")
-        .arg(&campaign)
+        .arg(campaign)
         .arg("--out")
-        .arg(&whole)
+        .arg(out_dir)
         .arg("--quiet")
         .stdin(Stdio::null())
         .output()
@@ -118,17 +78,21 @@ fn dask_shards_merge_to_the_unsharded_results() {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
+}
 
-    // The same campaign as shards on a local Dask cluster, then merged.
+/// `tools/dask_sweep.py`: the campaign as [`SHARDS`] shards on a local 2-worker Dask cluster,
+/// merged into `out_dir`; its output logged under `work`.
+fn sweep_on_dask(campaign: &Path, out_dir: &Path, work: &Path) {
+    let root = repo_root();
     let log_out = work.join("driver.stdout");
     let log_err = work.join("driver.stderr");
     let mut child = Command::new("python3")
         .arg(root.join("tools/dask_sweep.py"))
-        .arg(&campaign)
+        .arg(campaign)
         .args(["--scheduler", "local", "--workers", "2"])
         .args(["--shards", &SHARDS.to_string()])
         .arg("--out")
-        .arg(&dask)
+        .arg(out_dir)
         .arg("--exe")
         .arg(EXE)
         .current_dir(&root)
@@ -161,27 +125,12 @@ fn dask_shards_merge_to_the_unsharded_results() {
         read(&log_out),
         read(&log_err)
     );
+}
 
-    for i in 0..SHARDS {
-        let shard = dask.join("shards").join(i.to_string()).join("results.csv");
-        assert!(shard.is_file(), "no {}", shard.display());
-    }
-    assert!(
-        dask.join("sweep.json").is_file(),
-        "the merge wrote no sweep.json"
-    );
-
-    let a = read(&whole.join("results.csv"));
-    let b = read(&dask.join("results.csv"));
-    assert!(
-        a == b,
-        "the merged results.csv differs from the unsharded one: {}",
-        first_difference(&a, &b)
-    );
-
-    // Non-trivial: a header whose first column is `index`, then rows sorted by index, with
-    // rows from every shard (index % 3 takes every value).
-    let mut lines = a.lines();
+/// Non-trivial results: a header whose first column is `index`, then rows sorted by index,
+/// with rows from every shard (index % 3 takes every value).
+fn check_rows(results: &str) {
+    let mut lines = results.lines();
     let header = lines.next().expect("results.csv is empty");
     assert_eq!(
         header.split(',').next(),
@@ -211,6 +160,39 @@ fn dask_shards_merge_to_the_unsharded_results() {
             "no row of shard {r}/{SHARDS}: {indices:?}"
         );
     }
+}
 
+#[test]
+#[cfg_attr(
+    no_dask,
+    ignore = "SKIPPED: needs python3 with dask.distributed: python3 -m pip install -r tools/requirements.txt; PUMA_REQUIRE_DASK=1 makes it fail instead"
+)]
+fn dask_shards_merge_to_the_unsharded_results() {
+    common::optional::DASK.require();
+    let work = tmp("dask-sweep", "work");
+    std::fs::create_dir_all(&work).unwrap();
+    let campaign = work.join("campaign.toml");
+    std::fs::write(&campaign, CAMPAIGN).unwrap();
+    let whole = work.join("whole");
+    let dask = work.join("dask");
+    sweep_unsharded(&campaign, &whole);
+    sweep_on_dask(&campaign, &dask, &work);
+
+    for i in 0..SHARDS {
+        let shard = dask.join("shards").join(i.to_string()).join("results.csv");
+        assert!(shard.is_file(), "no {}", shard.display());
+    }
+    assert!(
+        dask.join("sweep.json").is_file(),
+        "the merge wrote no sweep.json"
+    );
+    let a = read(&whole.join("results.csv"));
+    let b = read(&dask.join("results.csv"));
+    assert!(
+        a == b,
+        "the merged results.csv differs from the unsharded one: {}",
+        first_difference(&a, &b)
+    );
+    check_rows(&a);
     let _ = std::fs::remove_dir_all(&work);
 }

@@ -2,13 +2,15 @@
 //! system: a small tmpfs fills up under `--out` while the run goes. The run goes on to its end,
 //! prints its tables, writes `summary.json` (whole numbers, `recording.complete: false`, where
 //! the recording stopped and why), exits with status 3, and the MCAP up to there is recovered
-//! by `recover`. Needs root (mount); without it every test here says SKIPPED on stderr.
+//! by `recover`. The tests that mount a tmpfs need root (`common::optional::TMPFS`): without it
+//! they are ignored (`ignored, SKIPPED: …`), unless `PUMA_REQUIRE_TMPFS` is set (CI sets it).
 
 use serde_json::Value;
 use std::ffi::CString;
 use std::path::{Path, PathBuf};
 
 mod common;
+use common::optional::TMPFS;
 use common::{serial, supervisor};
 
 /// Simulated seconds of each run: the recording (about 0.9 MB per simulated second) fills the
@@ -22,9 +24,9 @@ struct Tmpfs {
 }
 
 impl Tmpfs {
-    /// Mount a tmpfs with `options` (e.g. `size=512k`). `None` if mounting is not allowed here
-    /// (not root): the caller skips, loudly.
-    fn mount(name: &str, options: &str) -> Option<Tmpfs> {
+    /// Mount a tmpfs with `options` (e.g. `size=512k`); panics if it cannot (the tests that
+    /// call it check [`TMPFS`] first).
+    fn mount(name: &str, options: &str) -> Tmpfs {
         let dir = common::tmp("full-disk", name);
         std::fs::create_dir_all(&dir).unwrap();
         let c = |s: &str| CString::new(s).unwrap();
@@ -43,21 +45,13 @@ impl Tmpfs {
         if r != 0 {
             let e = std::io::Error::last_os_error();
             let _ = std::fs::remove_dir(&dir);
-            // SAFETY: geteuid has no preconditions.
-            let root = unsafe { libc::geteuid() } == 0;
-            assert!(
-                !root || std::env::var_os("PUMA_REQUIRE_TMPFS").is_none(),
-                "mounting a tmpfs on {} failed as root: {e}",
-                dir.display()
-            );
-            eprintln!(
-                "SKIPPED: the full-disk test needs to mount a tmpfs (root); mount -t tmpfs -o {options} on {} was refused: {e}{}",
+            panic!(
+                "mount -t tmpfs -o {options} tmpfs {} failed: {e} (this test needs {})",
                 dir.display(),
-                if root { "" } else { " (not root)" }
+                TMPFS.needs
             );
-            return None;
         }
-        Some(Tmpfs { dir })
+        Tmpfs { dir }
     }
 
     /// Free inodes left.
@@ -114,9 +108,8 @@ fn messages(path: &Path) -> Vec<(String, u64)> {
 
 /// Run `mode` on a full disk and check everything a user relies on afterwards.
 fn full_disk_run(mode: &str) {
-    let Some(fs) = Tmpfs::mount(mode, "size=512k") else {
-        return;
-    };
+    TMPFS.require();
+    let fs = Tmpfs::mount(mode, "size=512k");
     let run = fs.dir.join("run");
     let (code, out, err) = supervisor(&[
         "run",
@@ -157,6 +150,26 @@ fn full_disk_run(mode: &str) {
     );
     // The numbers: the whole run, and where the recording stopped.
     let s = summary_of(&run, &err);
+    let (stopped_at, stopped_tick) = check_summary(&s, realtime);
+    assert!(
+        !run.join(".summary.json.reserve").exists(),
+        "the reserved space is given back"
+    );
+    // Every PNG is either whole or absent (none is left half-written).
+    for png in ["joints.png", "errors.png", "voltages.png"] {
+        if let Ok(bytes) = std::fs::read(run.join(png)) {
+            assert!(bytes.ends_with(&[0xAE, 0x42, 0x60, 0x82]), "{png} is whole");
+        }
+    }
+    let n = check_recovered(&run, mode, &s, (stopped_at, stopped_tick));
+    eprintln!(
+        "{mode}: recording stopped at {stopped_at:.3} s (tick {stopped_tick}); {n} messages recovered"
+    );
+}
+
+/// The summary of a run on a full disk: the whole run, and where the recording stopped
+/// (returned: seconds, tick).
+fn check_summary(s: &Value, realtime: bool) -> (f64, u64) {
     assert_eq!(s["status"], "completed", "{s}");
     if realtime {
         assert_eq!(s["timing"]["ticks_scheduled"].as_u64(), Some(TICKS), "{s}");
@@ -188,17 +201,18 @@ fn full_disk_run(mode: &str) {
             .any(|w| w.as_str().unwrap().starts_with("recording stopped at")),
         "{s}"
     );
-    assert!(
-        !run.join(".summary.json.reserve").exists(),
-        "the reserved space is given back"
-    );
-    // Every PNG is either whole or absent (none is left half-written).
-    for png in ["joints.png", "errors.png", "voltages.png"] {
-        if let Ok(bytes) = std::fs::read(run.join(png)) {
-            assert!(bytes.ends_with(&[0xAE, 0x42, 0x60, 0x82]), "{png} is whole");
-        }
-    }
-    // The recording up to there, made a finished file (on a disk with room).
+    (stopped_at, stopped_tick)
+}
+
+/// The recording of a run on a full disk up to where it stopped, made a finished file (on a
+/// disk with room): every tick up to there. Returns how many messages it holds.
+fn check_recovered(
+    run: &Path,
+    mode: &str,
+    s: &Value,
+    (stopped_at, stopped_tick): (f64, u64),
+) -> usize {
+    let realtime = mode == "realtime";
     let fixed = common::tmp("full-disk", &format!("{mode}-recovered.mcap"));
     let _ = std::fs::remove_file(&fixed);
     let (code, rout, rerr) = supervisor(&[
@@ -243,25 +257,34 @@ fn full_disk_run(mode: &str) {
             "every tick from 0"
         );
     }
-    eprintln!(
-        "{mode}: recording stopped at {stopped_at:.3} s (tick {stopped_tick}); {} messages recovered",
-        msgs.len()
-    );
+    msgs.len()
 }
 
 #[test]
+#[cfg_attr(
+    no_tmpfs,
+    ignore = "SKIPPED: needs root with CAP_SYS_ADMIN to mount a tmpfs: run the tests as root; PUMA_REQUIRE_TMPFS=1 makes it fail instead"
+)]
 fn a_full_disk_stops_the_recording_not_a_lockstep_run() {
     let _g = serial();
     full_disk_run("lockstep");
 }
 
 #[test]
+#[cfg_attr(
+    no_tmpfs,
+    ignore = "SKIPPED: needs root with CAP_SYS_ADMIN to mount a tmpfs: run the tests as root; PUMA_REQUIRE_TMPFS=1 makes it fail instead"
+)]
 fn a_full_disk_stops_the_recording_not_an_inprocess_run() {
     let _g = serial();
     full_disk_run("inprocess");
 }
 
 #[test]
+#[cfg_attr(
+    no_tmpfs,
+    ignore = "SKIPPED: needs root with CAP_SYS_ADMIN to mount a tmpfs: run the tests as root; PUMA_REQUIRE_TMPFS=1 makes it fail instead"
+)]
 fn a_full_disk_stops_the_recording_not_a_realtime_run() {
     let _g = serial();
     full_disk_run("realtime");
@@ -270,17 +293,20 @@ fn a_full_disk_stops_the_recording_not_a_realtime_run() {
 /// No inode left for a temporary file: `summary.json` can only be its reserved space, written
 /// in place.
 #[test]
+#[cfg_attr(
+    no_tmpfs,
+    ignore = "SKIPPED: needs root with CAP_SYS_ADMIN to mount a tmpfs: run the tests as root; PUMA_REQUIRE_TMPFS=1 makes it fail instead"
+)]
 fn with_no_inode_left_summary_json_is_written_into_its_reserved_space() {
+    TMPFS.require();
     let _g = serial();
     // The fewest inodes with which the run starts: the root, the run folder, scenario.toml, the
     // reservation and run.mcap (5 today); a run that cannot even start says so and exits 1.
     for inodes in 5..10 {
-        let Some(fs) = Tmpfs::mount(
+        let fs = Tmpfs::mount(
             &format!("inodes-{inodes}"),
             &format!("size=512k,nr_inodes={inodes}"),
-        ) else {
-            return;
-        };
+        );
         let run = fs.dir.join("run");
         let (code, out, err) = supervisor(&[
             "run",

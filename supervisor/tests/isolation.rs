@@ -2,7 +2,9 @@
 //! join a running stack, a second user runs beside root in a root of their own and cannot reach
 //! root's run, the files of a run are its owner's only, and a run killed as a whole (supervisor,
 //! plant and controller by SIGKILL) leaves nothing behind once the next run has started.
-//! Real processes, real iceoryx2 shared memory; no test asserts a run time.
+//! Real processes, real iceoryx2 shared memory; no test asserts a run time. The second-user test
+//! needs root and `setpriv` (`common::optional::SECOND_USER`): without them it is ignored
+//! (`ignored, SKIPPED: …`), unless `PUMA_REQUIRE_SECOND_USER` is set (CI sets it).
 
 mod common;
 
@@ -345,15 +347,13 @@ fn as_nobody(exe: &Path, args: &[&str], env: &[(&str, &str)]) -> Command {
 }
 
 #[test]
+#[cfg_attr(
+    no_second_user,
+    ignore = "SKIPPED: needs root and setpriv to run as uid 65534: run the tests as root, with util-linux installed; PUMA_REQUIRE_SECOND_USER=1 makes it fail instead"
+)]
 fn a_second_user_runs_beside_root_and_cannot_reach_roots_run() {
+    common::optional::SECOND_USER.require();
     let _g = serial();
-    if puma_runtime::ipc_root::uid() != 0 {
-        eprintln!("SKIPPED: a_second_user_runs_beside_root needs root to become a second user");
-        return;
-    }
-    if Command::new("setpriv").arg("--version").output().is_err() {
-        panic!("setpriv (util-linux) is needed to run as a second user");
-    }
     // The binaries where the second user can reach them, and a folder of theirs for the output.
     let bin = tmp("isolation", "bin");
     std::fs::create_dir_all(&bin).unwrap();

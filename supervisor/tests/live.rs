@@ -5,8 +5,9 @@
 //! compared with the run's `run.mcap` by timestamp (the same positions, bit for bit).
 //!
 //! Needs `node` and `npm` (the test runs `npm ci` when `live_client/node_modules` is missing):
-//! without node the tests are skipped with a note, unless `PUMA_REQUIRE_NODE` is set (CI sets
-//! it). No timing assertions (generous guards only stop a hung child).
+//! without them the tests are ignored (`ignored, SKIPPED: …`, `common::optional`), unless
+//! `PUMA_REQUIRE_NODE` is set (CI sets it). No timing assertions (generous guards only stop a
+//! hung child).
 
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -17,6 +18,7 @@ use std::sync::mpsc::{channel, Receiver};
 use std::time::{Duration, Instant};
 
 mod common;
+use common::optional::NODE;
 use common::{serial, summary, tmp, EXE};
 
 /// Only stops a child that hung; never a measure.
@@ -26,26 +28,16 @@ fn client_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/live_client")
 }
 
-/// Whether the client can run: `node` present, its packages installed (`npm ci` if not).
-/// `false`: skip (printed); panics if `PUMA_REQUIRE_NODE` is set and it cannot.
-fn node_ready() -> bool {
-    let required = std::env::var_os("PUMA_REQUIRE_NODE").is_some();
-    let node = Command::new("node")
-        .arg("--version")
-        .stdin(Stdio::null())
-        .output();
-    if !matches!(&node, Ok(o) if o.status.success()) {
-        assert!(
-            !required,
-            "PUMA_REQUIRE_NODE is set but `node --version` fails ({node:?}): install Node.js 20"
-        );
-        eprintln!(
-            "note: live tests skipped: Node.js is not installed (`node --version` fails); install Node.js 20 and npm to run them against Foxglove's @foxglove/ws-protocol client"
-        );
-        return false;
-    }
-    let dir = client_dir();
-    if !dir.join("node_modules/@foxglove/ws-protocol").exists() {
+/// The client ready to run: `node` there ([`NODE`], panics if not), its packages installed
+/// (`npm ci`, once, if not).
+fn node_ready() {
+    NODE.require();
+    static INSTALLED: std::sync::OnceLock<()> = std::sync::OnceLock::new();
+    INSTALLED.get_or_init(|| {
+        let dir = client_dir();
+        if dir.join("node_modules/@foxglove/ws-protocol").exists() {
+            return;
+        }
         let out = Command::new("npm")
             .args(["ci", "--no-audit", "--no-fund"])
             .current_dir(&dir)
@@ -59,8 +51,7 @@ fn node_ready() -> bool {
             String::from_utf8_lossy(&out.stdout),
             String::from_utf8_lossy(&out.stderr)
         );
-    }
-    true
+    });
 }
 
 /// A supervisor run whose stderr is read line by line as it comes.
@@ -277,10 +268,12 @@ fn check_channels(got: &Value) {
 }
 
 #[test]
+#[cfg_attr(
+    no_node,
+    ignore = "SKIPPED: needs Node.js 20 and npm: install them (the test runs npm ci in supervisor/tests/live_client); PUMA_REQUIRE_NODE=1 makes it fail instead"
+)]
 fn a_foxglove_client_gets_the_recordings_joint_states_live_in_realtime() {
-    if !node_ready() {
-        return;
-    }
+    node_ready();
     let _g = serial();
     let dir = tmp("live", "realtime");
     let out = dir.with_extension("client.json");
@@ -401,10 +394,12 @@ fn run_until_client_done(
 }
 
 #[test]
+#[cfg_attr(
+    no_node,
+    ignore = "SKIPPED: needs Node.js 20 and npm: install them (the test runs npm ci in supervisor/tests/live_client); PUMA_REQUIRE_NODE=1 makes it fail instead"
+)]
 fn lockstep_and_inprocess_runs_go_live_decimated_and_say_so() {
-    if !node_ready() {
-        return;
-    }
+    node_ready();
     let _g = serial();
     for mode in ["lockstep", "inprocess"] {
         let t0 = Instant::now();
@@ -456,10 +451,12 @@ fn lockstep_and_inprocess_runs_go_live_decimated_and_say_so() {
 }
 
 #[test]
+#[cfg_attr(
+    no_node,
+    ignore = "SKIPPED: needs Node.js 20 and npm: install them (the test runs npm ci in supervisor/tests/live_client); PUMA_REQUIRE_NODE=1 makes it fail instead"
+)]
 fn a_stalled_client_is_dropped_with_a_log_line_and_the_run_goes_on() {
-    if !node_ready() {
-        return;
-    }
+    node_ready();
     let _g = serial();
     let dir = tmp("live", "stalled");
     let out = dir.with_extension("client.json");

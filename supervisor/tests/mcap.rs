@@ -1,7 +1,9 @@
 //! `run.mcap` read back with the mcap crate: one message per tick per per-tick topic, Foxglove's
 //! schema names, every message valid against its schema; a SIGKILLed run leaves a file that
 //! streams up to its last closed chunk and that `recover` makes valid; `review` reproduces the
-//! summary numbers (MCAP issue, point 5). No timing assertions.
+//! summary numbers (MCAP issue, point 5); Python's mcap reader reads a killed run's file and its
+//! recovered one (ignored with `SKIPPED: …` without it, unless `PUMA_REQUIRE_PYTHON_MCAP` is
+//! set). No timing assertions.
 
 use mcap::read::Options;
 use puma_recording::mcap_log::{PER_TICK_TOPICS, SCHEMAS, TF_DECIMATION, TOPIC_SCHEMAS};
@@ -9,9 +11,11 @@ use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
+use std::sync::OnceLock;
 use std::time::Duration;
 
 mod common;
+use common::optional::PYTHON_MCAP;
 use common::{serial, supervisor, EXE};
 
 fn tmp(name: &str) -> PathBuf {
@@ -253,99 +257,134 @@ fn review_reproduces_the_summary_of_the_run_that_wrote_the_file() {
     }
 }
 
+/// A SIGKILLed run's file, and the file `recover` made of it.
+struct Killed {
+    path: PathBuf,
+    fixed: PathBuf,
+    /// The messages a streaming read accepts, and the last log time among them.
+    streamed: u64,
+    last_log_time: u64,
+}
+
+/// The killed run, made once (the test of the mcap crate's reading and the Python reader's read
+/// the same files).
+fn killed() -> &'static Killed {
+    static KILLED: OnceLock<Killed> = OnceLock::new();
+    KILLED.get_or_init(|| {
+        let dir = tmp("sigkill");
+        let mut child = Command::new(EXE)
+            .args([
+                "run",
+                "joint-uncertain",
+                "--duration",
+                "30",
+                "--no-plots",
+                "--out",
+                dir.to_str().unwrap(),
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let path = dir.join("run.mcap");
+        // Wait until the run is well under way (the file has grown past a few chunks).
+        for _ in 0..600 {
+            if std::fs::metadata(&path)
+                .map(|m| m.len() > 3_000_000)
+                .unwrap_or(false)
+            {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+        let bytes = std::fs::read(&path).unwrap();
+        // A streaming read accepts everything up to the last closed chunk, then stops with an
+        // error (or cleanly, if the kill hit a chunk boundary).
+        let (mut streamed, mut last_log_time) = (0u64, 0);
+        let options = enumset::enum_set!(Options::IgnoreEndMagic);
+        for m in mcap::MessageStream::new_with_options(&bytes, options).unwrap() {
+            match m {
+                Ok(m) => {
+                    streamed += 1;
+                    last_log_time = last_log_time.max(m.log_time);
+                }
+                Err(_) => break,
+            }
+        }
+        let fixed = dir.join("recovered.mcap");
+        let (code, out, err) =
+            supervisor(&["recover", path.to_str().unwrap(), fixed.to_str().unwrap()]);
+        assert_eq!(code, 0, "{out}\n{err}");
+        Killed {
+            path,
+            fixed,
+            streamed,
+            last_log_time,
+        }
+    })
+}
+
 #[test]
 fn a_killed_run_streams_to_its_last_closed_chunk_and_recovers() {
     let _g = serial();
-    let dir = tmp("sigkill");
-    let mut child = Command::new(EXE)
-        .args([
-            "run",
-            "joint-uncertain",
-            "--duration",
-            "30",
-            "--no-plots",
-            "--out",
-            dir.to_str().unwrap(),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let path = dir.join("run.mcap");
-    // Wait until the run is well under way (the file has grown past a few chunks).
-    for _ in 0..600 {
-        if std::fs::metadata(&path)
-            .map(|m| m.len() > 3_000_000)
-            .unwrap_or(false)
-        {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
-    std::thread::sleep(Duration::from_millis(200));
-    let bytes = std::fs::read(&path).unwrap();
+    let k = killed();
+    let bytes = std::fs::read(&k.path).unwrap();
     assert!(
         mcap::Summary::read(&bytes)
             .map(|s| s.is_none())
             .unwrap_or(true),
         "a killed writer leaves no summary"
     );
-    // A streaming read accepts everything up to the last closed chunk, then stops with an error
-    // (or cleanly, if the kill hit a chunk boundary).
-    let mut streamed = 0u64;
-    let mut last_log_time = 0;
-    for m in
-        mcap::MessageStream::new_with_options(&bytes, enumset::enum_set!(Options::IgnoreEndMagic))
-            .unwrap()
-    {
-        match m {
-            Ok(m) => {
-                streamed += 1;
-                last_log_time = last_log_time.max(m.log_time);
-            }
-            Err(_) => break,
-        }
-    }
-    assert!(streamed > 5000, "only {streamed} messages survived");
-    let (code, out, err) = supervisor(&["info", path.to_str().unwrap()]);
+    assert!(k.streamed > 5000, "only {} messages survived", k.streamed);
+    let (code, out, err) = supervisor(&["info", k.path.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
     assert!(
         out.contains("looks truncated") && out.contains("recover"),
         "{out}"
     );
-    let fixed = dir.join("recovered.mcap");
-    let (code, out, err) =
-        supervisor(&["recover", path.to_str().unwrap(), fixed.to_str().unwrap()]);
-    assert_eq!(code, 0, "{out}\n{err}");
-    let fixed_bytes = std::fs::read(&fixed).unwrap();
+    let fixed_bytes = std::fs::read(&k.fixed).unwrap();
     let summary = mcap::Summary::read(&fixed_bytes)
         .unwrap()
         .expect("the recovered file is complete");
     assert_eq!(
         summary.stats.unwrap().message_count,
-        streamed,
+        k.streamed,
         "every message of the closed chunks is kept"
     );
     assert!(
-        metadata(&fixed).contains_key("run"),
+        metadata(&k.fixed).contains_key("run"),
         "recover keeps the run metadata"
     );
     // The recovered file reviews like any other.
+    let review = k.path.with_file_name("review");
     let (code, out, err) = supervisor(&[
         "review",
-        fixed.to_str().unwrap(),
+        k.fixed.to_str().unwrap(),
         "--out",
-        dir.join("review").to_str().unwrap(),
+        review.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{out}\n{err}");
     eprintln!(
-        "killed run: {streamed} messages kept, last log time {:.3} s",
-        last_log_time as f64 * 1e-9
+        "killed run: {} messages kept, last log time {:.3} s",
+        k.streamed,
+        k.last_log_time as f64 * 1e-9
     );
-    // The Python mcap reader (what Foxglove users script with) reads both files.
-    python_check(&path, &fixed);
+}
+
+/// The Python mcap reader (what Foxglove users script with) reads both files of the killed run.
+#[test]
+#[cfg_attr(
+    no_python_mcap,
+    ignore = "SKIPPED: needs python3 with the mcap package: python3 -m pip install -r tools/requirements.txt; PUMA_REQUIRE_PYTHON_MCAP=1 makes it fail instead"
+)]
+fn the_python_mcap_reader_reads_a_killed_run_and_its_recovered_file() {
+    PYTHON_MCAP.require();
+    let _g = serial();
+    let k = killed();
+    python_check(&k.path, &k.fixed);
 }
 
 fn python_check(truncated: &Path, complete: &Path) {
@@ -368,19 +407,6 @@ with open(sys.argv[1], "rb") as f:
         pass
 print(n, m)
 "#;
-    let have = Command::new("python3")
-        .args(["-c", "import mcap"])
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false);
-    if !have {
-        assert!(
-            std::env::var_os("PUMA_REQUIRE_PYTHON_MCAP").is_none(),
-            "PUMA_REQUIRE_PYTHON_MCAP is set but the Python mcap package is not installed"
-        );
-        eprintln!("note: Python `mcap` not installed: the Python reader check did not run (CI installs mcap==1.6.0 and requires it)");
-        return;
-    }
     let out = Command::new("python3")
         .args([
             "-c",

@@ -3,10 +3,10 @@
 //! PD equals the built-in `pd` bit for bit in lock-step, it runs on the realtime tick, and its
 //! failures (an exception, never joining) end the run with a message naming the command.
 //!
-//! The package is imported from the repository (`PYTHONPATH=python`); it needs Python >= 3.11
-//! with `iceoryx2==0.10.0` (`.ci/run` installs `./python`). Without them the Python tests are
-//! skipped with a note, unless `PUMA_REQUIRE_PYTHON_CONTROLLER` is set (CI sets it). No timing
-//! assertions.
+//! The package is imported from the repository (`python/` first on `PYTHONPATH`); it needs
+//! Python >= 3.11 with `iceoryx2==0.10.0` (`.ci/run` installs `./python`). Without them the
+//! Python tests are ignored (`ignored, SKIPPED: …`, `common::optional`), unless
+//! `PUMA_REQUIRE_PYTHON_CONTROLLER` is set (CI sets it). No timing assertions.
 
 use puma_messages::{ControllerFault, State, Tick, Voltage};
 use serde_json::Value;
@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 mod common;
+use common::optional::{python_path, NUMPY, PYTHON_CONTROLLER};
 use common::{run_metadata, serial, summary, tmp, EXE};
 
 /// The package's folder in the repository.
@@ -21,32 +22,11 @@ fn python_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../python")
 }
 
-/// A `python3` that can import `puma_rt` (from the repository) and `iceoryx2`. `false`: skip
-/// (printed); panics if `PUMA_REQUIRE_PYTHON_CONTROLLER` is set and it cannot.
-fn python_ready() -> bool {
-    let probe = Command::new("python3")
-        .args(["-c", "import iceoryx2, puma_rt"])
-        .env("PYTHONPATH", python_dir())
-        .output();
-    let why = match probe {
-        Ok(o) if o.status.success() => return true,
-        Ok(o) => String::from_utf8_lossy(&o.stderr).trim().to_string(),
-        Err(e) => e.to_string(),
-    };
-    assert!(
-        std::env::var_os("PUMA_REQUIRE_PYTHON_CONTROLLER").is_none(),
-        "PUMA_REQUIRE_PYTHON_CONTROLLER is set but python3 cannot import iceoryx2 and puma_rt \
-         ({why}): python3 -m pip install ./python"
-    );
-    eprintln!("skipped: python3 cannot import iceoryx2 and puma_rt ({why})");
-    false
-}
-
 /// Run the supervisor with the package on `PYTHONPATH`: exit status, stdout, stderr.
 fn supervisor_py(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(EXE)
         .args(args)
-        .env("PYTHONPATH", python_dir())
+        .env("PYTHONPATH", python_path())
         .output()
         .unwrap();
     (
@@ -72,13 +52,15 @@ macro_rules! fields {
 }
 
 #[test]
+#[cfg_attr(
+    no_python_controller,
+    ignore = "SKIPPED: needs python3 with iceoryx2 and puma_rt: python3 -m pip install ./python; PUMA_REQUIRE_PYTHON_CONTROLLER=1 makes it fail instead"
+)]
 fn the_python_mirrors_match_the_rust_messages_field_by_field() {
-    if !python_ready() {
-        return;
-    }
+    PYTHON_CONTROLLER.require();
     let out = Command::new("python3")
         .args(["-m", "puma_rt.layout"])
-        .env("PYTHONPATH", python_dir())
+        .env("PYTHONPATH", python_path())
         .output()
         .unwrap();
     assert!(
@@ -87,9 +69,38 @@ fn the_python_mirrors_match_the_rust_messages_field_by_field() {
         String::from_utf8_lossy(&out.stderr)
     );
     let layout: Value = serde_json::from_slice(&out.stdout).unwrap();
-    // (type name, size, alignment, fields)
-    type Layout = (&'static str, usize, usize, Vec<(&'static str, usize)>);
-    let rust: Vec<Layout> = vec![
+    let rust = rust_layouts();
+    assert_eq!(
+        layout.as_object().unwrap().len(),
+        rust.len(),
+        "the types mirrored: {layout}"
+    );
+    for (name, size, align, fields) in rust {
+        let py = &layout[name];
+        assert_eq!(py["size"].as_u64(), Some(size as u64), "{name}: {py}");
+        assert_eq!(py["align"].as_u64(), Some(align as u64), "{name}: {py}");
+        let py_fields: Vec<(String, u64)> = py["fields"]
+            .as_object()
+            .unwrap()
+            .iter()
+            .map(|(k, v)| (k.clone(), v.as_u64().unwrap()))
+            .collect();
+        let mut py_sorted = py_fields.clone();
+        py_sorted.sort_by_key(|(_, o)| *o);
+        let want: Vec<(String, u64)> = fields
+            .iter()
+            .map(|(f, o)| (f.to_string(), *o as u64))
+            .collect();
+        assert_eq!(py_sorted, want, "{name}: the fields and their offsets");
+    }
+}
+
+/// (type name, size, alignment, fields) of a message type.
+type Layout = (&'static str, usize, usize, Vec<(&'static str, usize)>);
+
+/// The Rust messages' layouts, as `puma_rt.layout` names them.
+fn rust_layouts() -> Vec<Layout> {
+    vec![
         (
             "puma::Tick",
             size_of::<Tick>(),
@@ -175,47 +186,32 @@ fn the_python_mirrors_match_the_rust_messages_field_by_field() {
                 seed
             ),
         ),
-    ];
-    assert_eq!(
-        layout.as_object().unwrap().len(),
-        rust.len(),
-        "the types mirrored: {layout}"
-    );
-    for (name, size, align, fields) in rust {
-        let py = &layout[name];
-        assert_eq!(py["size"].as_u64(), Some(size as u64), "{name}: {py}");
-        assert_eq!(py["align"].as_u64(), Some(align as u64), "{name}: {py}");
-        let py_fields: Vec<(String, u64)> = py["fields"]
-            .as_object()
-            .unwrap()
-            .iter()
-            .map(|(k, v)| (k.clone(), v.as_u64().unwrap()))
-            .collect();
-        let mut py_sorted = py_fields.clone();
-        py_sorted.sort_by_key(|(_, o)| *o);
-        let want: Vec<(String, u64)> = fields
-            .iter()
-            .map(|(f, o)| (f.to_string(), *o as u64))
-            .collect();
-        assert_eq!(py_sorted, want, "{name}: the fields and their offsets");
-    }
+    ]
 }
 
 #[test]
+#[cfg_attr(
+    no_python_controller,
+    ignore = "SKIPPED: needs python3 with iceoryx2 and puma_rt: python3 -m pip install ./python; PUMA_REQUIRE_PYTHON_CONTROLLER=1 makes it fail instead"
+)]
 fn the_python_package_unit_tests_pass() {
-    if !python_ready() {
-        return;
-    }
+    PYTHON_CONTROLLER.require();
     let _g = serial();
     let out = Command::new("python3")
-        .args(["-m", "unittest", "discover", "-s"])
+        .args(["-m", "unittest", "discover", "-v", "-s"])
         .arg(python_dir().join("tests"))
-        .env("PYTHONPATH", python_dir())
+        .env("PYTHONPATH", python_path())
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "python/tests: {text}");
     assert!(text.contains("OK"), "{text}");
+    // Their one allowed skip is NumPy's, and then `the_numpy_example_runs_the_same_law` is
+    // ignored with its SKIPPED line too.
+    assert!(
+        cfg!(no_numpy) || !text.contains("skipped"),
+        "python/tests skipped a test: {text}"
+    );
 }
 
 /// The tracking and control sections of a summary (what the PD twins must agree on).
@@ -224,10 +220,12 @@ fn tracking_and_control(s: &Value) -> (Value, Value) {
 }
 
 #[test]
+#[cfg_attr(
+    no_python_controller,
+    ignore = "SKIPPED: needs python3 with iceoryx2 and puma_rt: python3 -m pip install ./python; PUMA_REQUIRE_PYTHON_CONTROLLER=1 makes it fail instead"
+)]
 fn the_python_pd_equals_the_rust_pd_bit_for_bit_in_lockstep() {
-    if !python_ready() {
-        return;
-    }
+    PYTHON_CONTROLLER.require();
     let _g = serial();
     let rust = tmp("python", "pd-rust");
     let py = tmp("python", "pd-python");
@@ -278,22 +276,12 @@ fn the_python_pd_equals_the_rust_pd_bit_for_bit_in_lockstep() {
 }
 
 #[test]
+#[cfg_attr(
+    no_numpy,
+    ignore = "SKIPPED: needs python3 with iceoryx2, puma_rt and NumPy: python3 -m pip install ./python -r tools/requirements.txt; PUMA_REQUIRE_PYTHON_CONTROLLER=1 makes it fail instead"
+)]
 fn the_numpy_example_runs_the_same_law() {
-    if !python_ready() {
-        return;
-    }
-    let numpy = Command::new("python3")
-        .args(["-c", "import numpy"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !numpy {
-        assert!(
-            std::env::var_os("PUMA_REQUIRE_PYTHON_CONTROLLER").is_none(),
-            "PUMA_REQUIRE_PYTHON_CONTROLLER is set but NumPy is missing (tools/requirements.txt)"
-        );
-        eprintln!("skipped: no NumPy");
-        return;
-    }
+    NUMPY.require();
     let _g = serial();
     let rust = tmp("python", "numpy-rust");
     let py = tmp("python", "numpy-python");
@@ -324,10 +312,12 @@ fn the_numpy_example_runs_the_same_law() {
 }
 
 #[test]
+#[cfg_attr(
+    no_python_controller,
+    ignore = "SKIPPED: needs python3 with iceoryx2 and puma_rt: python3 -m pip install ./python; PUMA_REQUIRE_PYTHON_CONTROLLER=1 makes it fail instead"
+)]
 fn the_python_pd_runs_on_the_realtime_tick_and_is_accounted_like_the_built_in_one() {
-    if !python_ready() {
-        return;
-    }
+    PYTHON_CONTROLLER.require();
     let _g = serial();
     let dir = tmp("python", "realtime");
     let cmd = example("pd.py");
@@ -379,10 +369,12 @@ fn the_python_pd_runs_on_the_realtime_tick_and_is_accounted_like_the_built_in_on
 }
 
 #[test]
+#[cfg_attr(
+    no_python_controller,
+    ignore = "SKIPPED: needs python3 with iceoryx2 and puma_rt: python3 -m pip install ./python; PUMA_REQUIRE_PYTHON_CONTROLLER=1 makes it fail instead"
+)]
 fn a_python_exception_ends_in_a_safe_stop_with_the_traceback_line() {
-    if !python_ready() {
-        return;
-    }
+    PYTHON_CONTROLLER.require();
     let _g = serial();
     let dir = tmp("python", "raises");
     let cmd = example("raises.py");
@@ -417,10 +409,12 @@ fn a_python_exception_ends_in_a_safe_stop_with_the_traceback_line() {
 }
 
 #[test]
+#[cfg_attr(
+    no_python_controller,
+    ignore = "SKIPPED: needs python3 with iceoryx2 and puma_rt: python3 -m pip install ./python; PUMA_REQUIRE_PYTHON_CONTROLLER=1 makes it fail instead"
+)]
 fn nan_voltages_of_a_python_controller_are_rejected_by_the_plant_as_any_controller_s() {
-    if !python_ready() {
-        return;
-    }
+    PYTHON_CONTROLLER.require();
     let _g = serial();
     let dir = tmp("python", "nan");
     std::fs::create_dir_all(&dir).unwrap();

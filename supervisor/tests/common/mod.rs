@@ -2,6 +2,8 @@
 // Each test binary uses a different subset of them.
 #![allow(dead_code)]
 
+pub mod optional;
+
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
