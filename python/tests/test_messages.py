@@ -13,14 +13,14 @@ sys.path.insert(0, os.path.dirname(HERE))
 
 from puma_rt import messages as m  # noqa: E402
 
-RUST_MESSAGES = os.path.join(HERE, "..", "..", "shared", "runtime", "src", "messages.rs")
+RUST_MESSAGES = os.path.join(HERE, "..", "..", "shared", "messages", "src", "lib.rs")
 
 # size and alignment of the Rust field types used by the four samples
 RUST_TYPES = {"u64": (8, 8), "f64": (8, 8), "u32": (4, 4), "[f64; N_JOINTS]": (48, 8), "[f64; 3]": (24, 8)}
 
 
 def rust_struct(text, name):
-    """[(field, type)] of `pub struct name { ... }` in messages.rs."""
+    """[(field, type)] of `pub struct name { ... }` in shared/messages/src/lib.rs."""
     body = re.search(r"pub struct %s \{(.*?)\n\}" % name, text, re.S).group(1)
     return re.findall(r"^\s*pub (\w+): ([^,]+),", body, re.M)
 

@@ -41,7 +41,7 @@ class PdLaw(unittest.TestCase):
         self.assertEqual(pd_defaults.pd_gains({}), (pd_defaults.KP, pd_defaults.KD))
 
     def test_defaults_are_the_rust_ones(self):
-        path = os.path.join(ROOT, "..", "shared", "runtime", "src", "scenario.rs")
+        path = os.path.join(ROOT, "..", "shared", "scenario", "src", "controller.rs")
         if not os.path.exists(path):
             self.skipTest("not in the puma-rt workspace")
         with open(path) as f:
