@@ -378,6 +378,9 @@ fn a_second_user_runs_beside_root_and_cannot_reach_roots_run() {
         "joint-nominal",
         "--duration",
         "8",
+        // About isolation, not timing: a host stall must not end it.
+        "--set",
+        "realtime.max_consecutive_misses=100000",
         "--out",
         dir.to_str().unwrap(),
     ]);
@@ -390,7 +393,16 @@ fn a_second_user_runs_beside_root_and_cannot_reach_roots_run() {
     let out = theirs.join("run");
     let second = as_nobody(
         &exe,
-        &["run", "--duration", "2", "--out", out.to_str().unwrap()],
+        &[
+            "run",
+            "--duration",
+            "2",
+            // Without RT priority (not root) a loaded host stalls it: not what this tests.
+            "--set",
+            "realtime.max_consecutive_misses=100000",
+            "--out",
+            out.to_str().unwrap(),
+        ],
         &[],
     )
     .output()

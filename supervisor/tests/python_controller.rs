@@ -562,10 +562,12 @@ fn missed_ticks(dir: &Path) -> (BTreeSet<u64>, BTreeSet<u64>) {
 }
 
 #[test]
+#[cfg_attr(
+    no_python_controller,
+    ignore = "SKIPPED: needs python3 with iceoryx2 and puma_rt: python3 -m pip install ./python; PUMA_REQUIRE_PYTHON_CONTROLLER=1 makes it fail instead"
+)]
 fn a_controller_stamping_its_late_voltages_zero_is_missed_all_the_same() {
-    if !python_ready() {
-        return;
-    }
+    PYTHON_CONTROLLER.require();
     let _g = serial();
     // `late_liar.py` holds the voltage of every 50th tick until after the next release, so the
     // plant finds it waiting when it takes that release; with `--lie` those voltages carry the
