@@ -9,7 +9,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RealtimeSpec {
-    /// Consecutive deadline misses that trigger a safe stop.
+    /// Held periods in a row (deadline misses and skipped releases, whoever caused them) that
+    /// trigger a safe stop.
     #[serde(default = "d_misses")]
     pub max_consecutive_misses: u32,
     /// Run the three processes with SCHED_FIFO.

@@ -3,11 +3,12 @@
 //! CLOCK_MONOTONIC clock; `lockstep`: as fast as every process finishes each tick), and stops
 //! and reaps the children.
 //!
-//! One tick `k` (the protocol; see also `shared::messages`):
+//! One tick `k` (the protocol; see also `puma_messages`):
 //! 1. the supervisor sleeps to release `k` (absolute deadline), drains `state` and `voltage` to
 //!    account for tick `k - 1`, polls its children, publishes `Tick k` and wakes the plant;
-//! 2. the plant drains `voltage` and `tick`, applies `Voltage k-1` if it was sent before release
-//!    `k` (else holds the last one: a deadline miss), integrates one RK4 step, publishes
+//! 2. the plant drains `voltage` and `tick`, applies `Voltage k-1` if it had received it before
+//!    release `k`, on its own clock (else holds the last one: a deadline miss; the controller's
+//!    send stamp is never trusted), integrates one RK4 step, publishes
 //!    `State k` (with `applied_voltage_seq`) and wakes the controller;
 //! 3. the controller answers `State k` with `Voltage k` and wakes the plant (which stamps the
 //!    receipt: the loop latency); in lock-step also the supervisor.
