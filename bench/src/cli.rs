@@ -107,6 +107,14 @@ pub(crate) enum Cmd {
         /// Repeats of each measurement.
         #[arg(long, default_value_t = 3)]
         repeats: usize,
+        /// Runs of the large campaign of the memory measurement: the peak RSS of
+        /// `puma-supervisor sweep` over a campaign of a very short scenario, against one of
+        /// `--memory-small-runs` (0: no memory measurement).
+        #[arg(long, default_value_t = 100_000)]
+        memory_runs: u64,
+        /// Runs of the small campaign of the memory measurement.
+        #[arg(long, default_value_t = 1_000)]
+        memory_small_runs: u64,
     },
     /// Loop latency of the realtime stack with a live Foxglove-protocol client connected vs
     /// without (`--live` off, on without a client, on with a client of every topic), alternated

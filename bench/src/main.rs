@@ -36,7 +36,15 @@ fn run(cli: &Cli) -> Result<()> {
             campaign,
             runs,
             repeats,
-        } => commands::sweep::run(cli, campaign, *runs, *repeats),
+            memory_runs,
+            memory_small_runs,
+        } => commands::sweep::run(
+            cli,
+            campaign,
+            *runs,
+            *repeats,
+            (*memory_small_runs, *memory_runs),
+        ),
         Cmd::Dynamics => commands::dynamics::run(cli),
         Cmd::Ipc {
             iterations,

@@ -411,13 +411,25 @@ impl Campaign {
 
     /// A short hash of the campaign's text (shards of one campaign carry the same).
     pub fn fingerprint(&self) -> String {
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        for b in self.text.as_bytes() {
-            h ^= u64::from(*b);
-            h = h.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-        format!("{h:016x}")
+        fingerprint_of(self.text.as_bytes())
     }
+
+    /// A short hash of the resolved base scenario (its effective TOML: every key, after the
+    /// base file or built-in name was resolved), which the campaign's text alone does not
+    /// pin: the same `base = "file.toml"` may name files of different content.
+    pub fn base_fingerprint(&self) -> String {
+        fingerprint_of(self.base.effective_toml().as_bytes())
+    }
+}
+
+/// The fingerprint of some bytes (FNV-1a, 64 bits, as 16 hex digits).
+fn fingerprint_of(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
 }
 
 #[cfg(test)]

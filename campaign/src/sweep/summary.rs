@@ -1,22 +1,34 @@
 //! The printed summary of a sweep: the counts per controller, then per varied axis the share
-//! of runs that tracked in each part of its range (or by its values).
+//! of runs that tracked in each part of its range (or by its values), from the on-line
+//! [`Aggregates`].
 
+use super::aggregate::{AxisTally, Shares};
 use super::row::num;
-use super::{counts, tracks, Counts, Row};
+use super::{Aggregates, Counts, Row};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-/// The printed summary: counts per controller, then, per varied axis, the share of runs that
-/// tracked in each part of its range.
+/// No run.
+static NONE: Shares = BTreeMap::new();
+
+/// The printed summary of `rows` in memory: [`Aggregates::summary_text`] of them.
 pub fn summary_text(columns: &[String], rows: &[Row], tracking_rms_rad: f64) -> String {
-    let mut s = String::new();
-    let counts = counts(rows, tracking_rms_rad);
-    counts_table(&mut s, &counts, tracking_rms_rad);
-    let controllers: Vec<&String> = counts.keys().filter(|k| *k != "all").collect();
-    for (i, col) in columns.iter().enumerate() {
-        axis_table(&mut s, i, col, rows, &controllers, tracking_rms_rad);
+    Aggregates::of_rows(columns, rows, tracking_rms_rad).summary_text()
+}
+
+impl Aggregates {
+    /// The printed summary: counts per controller, then, per varied axis, the share of runs
+    /// that tracked in each part of its range (after the second pass, if
+    /// [`Aggregates::needs_second_pass`]).
+    pub fn summary_text(&self) -> String {
+        let mut s = String::new();
+        counts_table(&mut s, &self.counts, self.tracking_rms_rad);
+        let controllers: Vec<&String> = self.counts.keys().filter(|k| *k != "all").collect();
+        for (col, axis) in self.columns.iter().zip(&self.axes) {
+            axis_table(&mut s, col, axis, &controllers);
+        }
+        s
     }
-    s
 }
 
 /// The counts per controller (every key of `counts` but `all`), one line each under a header.
@@ -43,102 +55,41 @@ fn counts_table(s: &mut String, counts: &BTreeMap<String, Counts>, tracking_rms_
     }
 }
 
-/// The share of runs that tracked along the varied axis `i` (`col`), per controller: a numeric
-/// axis by its values or its range in five parts, a text axis by its values.
-fn axis_table(
-    s: &mut String,
-    i: usize,
-    col: &str,
-    rows: &[Row],
-    controllers: &[&String],
-    tracking_rms_rad: f64,
-) {
-    let xs: Vec<Option<f64>> = rows.iter().map(|r| r.values[i].parse().ok()).collect();
-    let finite: Vec<f64> = xs
-        .iter()
-        .flatten()
-        .copied()
-        .filter(|x| x.is_finite())
-        .collect();
-    let (Some(lo), Some(hi)) = (
-        finite.iter().copied().reduce(f64::min),
-        finite.iter().copied().reduce(f64::max),
-    ) else {
-        text_axis_table(s, i, col, rows, controllers, tracking_rms_rad);
-        return;
-    };
-    let bins = bins(&finite, lo, hi);
-    axis_header(s, col, controllers);
-    for (bi, (a, z, label)) in bins.iter().enumerate() {
-        let last = bi + 1 == bins.len();
-        axis_line(s, label, controllers, |c| {
-            let inside = rows
-                .iter()
-                .zip(&xs)
-                .filter(|(r, x)| r.controller == c && x.is_some_and(|x| in_bin(x, *a, *z, last)))
-                .map(|(r, _)| r);
-            tracked_among(inside, tracking_rms_rad)
-        });
-    }
-}
-
-/// A text axis (e.g. controller.ansmc.friction_feedforward = ["none", "desired"]): by its
-/// values; nothing for an axis of no value or of more than 8.
-fn text_axis_table(
-    s: &mut String,
-    i: usize,
-    col: &str,
-    rows: &[Row],
-    controllers: &[&String],
-    tracking_rms_rad: f64,
-) {
-    let mut distinct: Vec<&str> = rows
-        .iter()
-        .map(|r| r.values[i].as_str())
-        .filter(|v| !v.is_empty())
-        .collect();
-    distinct.sort_unstable();
-    distinct.dedup();
-    if distinct.is_empty() || distinct.len() > 8 {
-        return;
-    }
-    axis_header(s, col, controllers);
-    for v in distinct {
-        axis_line(s, v, controllers, |c| {
-            let inside = rows
-                .iter()
-                .filter(|r| r.controller == c && r.values[i] == v);
-            tracked_among(inside, tracking_rms_rad)
-        });
-    }
-}
-
-/// The parts of a numeric axis whose finite values are `finite` (from `lo` to `hi`): a grid
-/// axis by its values (8 at most), a range in five equal parts; (from, to, label) each.
-fn bins(finite: &[f64], lo: f64, hi: f64) -> Vec<(f64, f64, String)> {
-    let mut distinct: Vec<f64> = finite.to_vec();
-    distinct.sort_by(f64::total_cmp);
-    distinct.dedup();
-    if distinct.len() <= 8 {
-        distinct.iter().map(|v| (*v, *v, num(*v))).collect()
-    } else {
-        (0..5)
-            .map(|b| {
-                let a = lo + (hi - lo) * b as f64 / 5.0;
-                let z = lo + (hi - lo) * (b + 1) as f64 / 5.0;
-                (a, z, format!("{a:.3}..{z:.3}"))
+/// The share of runs that tracked along the varied axis `col` (its tallies `axis`), per
+/// controller: a numeric axis by its values (8 at most) or its range in five parts, a text
+/// axis by its values (nothing for one of no value or of more than 8).
+fn axis_table(s: &mut String, col: &str, axis: &AxisTally, controllers: &[&String]) {
+    let lines: Vec<(String, &Shares)> = match (&axis.bounds, &axis.values, &axis.texts) {
+        (Some(_), Some(values), _) => {
+            let mut v: Vec<&(f64, Shares)> = values.iter().collect();
+            v.sort_by(|a, b| a.0.total_cmp(&b.0));
+            v.into_iter().map(|(x, sh)| (num(*x), sh)).collect()
+        }
+        (Some(_), None, _) => axis
+            .part_edges()
+            .iter()
+            .enumerate()
+            .map(|(b, (a, z))| {
+                (
+                    format!("{a:.3}..{z:.3}"),
+                    axis.parts.get(b).unwrap_or(&NONE),
+                )
             })
-            .collect()
-    }
-}
-
-/// Whether `x` is in the part from `a` to `z` (a value, or a range whose end only the `last`
-/// part includes).
-fn in_bin(x: f64, a: f64, z: f64, last: bool) -> bool {
-    if a == z {
-        x == a
-    } else {
-        x >= a && (x < z || (last && x <= z))
+            .collect(),
+        (None, _, Some(texts)) if !texts.is_empty() => {
+            texts.iter().map(|(t, sh)| (t.clone(), sh)).collect()
+        }
+        (None, _, _) => return,
+    };
+    axis_header(s, col, controllers);
+    for (label, shares) in lines {
+        let _ = write!(s, "  {label:<22}");
+        for c in controllers {
+            let (n, t) = shares.get(c.as_str()).copied().unwrap_or((0, 0));
+            let share = tracked_share(t, n);
+            let _ = write!(s, " {share:>12}");
+        }
+        s.push('\n');
     }
 }
 
@@ -150,26 +101,6 @@ fn axis_header(s: &mut String, col: &str, controllers: &[&String]) {
         let _ = write!(s, " {:>12}", c.to_uppercase());
     }
     s.push('\n');
-}
-
-/// One line of an axis's table: `label`, then `share` of each controller.
-fn axis_line(s: &mut String, label: &str, controllers: &[&String], share: impl Fn(&str) -> String) {
-    let _ = write!(s, "  {label:<22}");
-    for c in controllers {
-        let share = share(c.as_str());
-        let _ = write!(s, " {share:>12}");
-    }
-    s.push('\n');
-}
-
-/// The share of `runs` that tracked, as the summary prints it.
-fn tracked_among<'a>(runs: impl Iterator<Item = &'a Row>, tracking_rms_rad: f64) -> String {
-    let (mut n, mut t) = (0u64, 0u64);
-    for r in runs {
-        n += 1;
-        t += u64::from(tracks(r, tracking_rms_rad));
-    }
-    tracked_share(t, n)
 }
 
 /// `t` tracked of `n` runs, as the summary prints it (`-` for none).

@@ -7,13 +7,15 @@ pub mod replay;
 pub mod review;
 pub mod run;
 pub mod sweep;
+pub mod sweep_merge;
 
 pub use compare::compare;
 pub use info::{info, recover};
 pub use replay::{replay, resim};
 pub use review::review;
 pub use run::{execute, execute_with, run, Prepared, RunOutput, SummaryFile};
-pub use sweep::{sweep, sweep_merge};
+pub use sweep::sweep;
+pub use sweep_merge::sweep_merge;
 
 /// Read errors of a file the user named are bad input (exit status 2).
 pub(crate) fn input_error(e: puma_recording::mcap_read::ReadError) -> anyhow::Error {

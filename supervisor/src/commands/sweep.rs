@@ -6,7 +6,9 @@ use crate::cli::{CommonArgs, Mode};
 use crate::output::{ensure_writable, write_atomic, BadInput};
 use anyhow::{Context, Result};
 use puma_campaign::campaign::Campaign;
-use puma_campaign::sweep::{read_csv, Row, Shard, Status, SweepFile, Swept};
+use puma_campaign::sweep::{
+    runs_per_s, Aggregates, CsvWriter, Row, RowReader, Shard, SweepFile, Swept, FAILURES_KEPT,
+};
 use puma_record::record::RunMeta;
 use puma_record::schedule::Schedule;
 use puma_recording::mcap_log::{self};
@@ -54,34 +56,81 @@ fn sweep_progress(quiet: bool) -> impl Fn(u64, u64) + Sync {
     }
 }
 
-/// Write `results.csv`, `sweep.json` and the figures of a sweep (or a merge) into `dir`, and
-/// print the summary.
-fn write_sweep(dir: &Path, file: &SweepFile, rows: &[Row], no_plots: bool) -> Result<Vec<String>> {
-    let csv = dir.join("results.csv");
-    write_atomic(
-        &csv,
-        puma_campaign::sweep::csv(&file.columns, rows).as_bytes(),
-    )
-    .with_context(|| format!("writing {}", csv.display()))?;
+/// `results.csv` of `dir` written row by row into `agg` too: the sink of a sweep (and of a
+/// merge), each row a line of the file and counted in the aggregates.
+pub(super) struct Results {
+    pub(super) path: PathBuf,
+    writer: CsvWriter,
+    pub(super) agg: Aggregates,
+}
+
+impl Results {
+    /// Start `results.csv` in `dir` (in `results.csv.tmp` until [`Results::finish`]).
+    pub(super) fn create(dir: &Path, columns: &[String], tracking_rms_rad: f64) -> Result<Self> {
+        let path = dir.join("results.csv");
+        let writer = CsvWriter::create(&path, columns)
+            .with_context(|| format!("writing {}", path.display()))?;
+        Ok(Results {
+            path,
+            writer,
+            agg: Aggregates::new(columns, tracking_rms_rad),
+        })
+    }
+
+    /// Row `r`, the next by index.
+    pub(super) fn push(&mut self, r: &Row) -> Result<(), String> {
+        self.writer
+            .write(r)
+            .map_err(|e| format!("writing {}: {e}", self.path.display()))?;
+        self.agg.push(r);
+        Ok(())
+    }
+
+    /// Put `results.csv` in place and, if the summary needs it, stream it once more (an axis
+    /// of more than 8 values, summarised over five parts of its range): the aggregates.
+    pub(super) fn finish(self) -> Result<(PathBuf, Aggregates)> {
+        let Results {
+            path,
+            writer,
+            mut agg,
+        } = self;
+        writer
+            .finish()
+            .with_context(|| format!("writing {}", path.display()))?;
+        if agg.needs_second_pass() {
+            let mut r = RowReader::open(&path).map_err(anyhow::Error::msg)?;
+            while let Some(row) = r.next_row() {
+                agg.push_second(&row.map_err(anyhow::Error::msg)?);
+            }
+        }
+        Ok((path, agg))
+    }
+}
+
+/// Write `sweep.json` and the figures of a sweep (or a merge) into `dir` beside its
+/// `results.csv` (`csv`), and print the summary: the files written.
+pub(super) fn write_sweep(
+    dir: &Path,
+    csv: &Path,
+    file: &SweepFile,
+    agg: &Aggregates,
+    no_plots: bool,
+) -> Result<Vec<String>> {
     let json = dir.join("sweep.json");
     write_atomic(&json, &serde_json::to_vec_pretty(file)?)
         .with_context(|| format!("writing {}", json.display()))?;
     let mut wrote = vec![csv.display().to_string(), json.display().to_string()];
-    if !no_plots && !rows.is_empty() {
+    if !no_plots && agg.rows() > 0 {
         let stem = Path::new(&file.campaign)
             .file_stem()
             .map_or("campaign".into(), |s| s.to_string_lossy().into_owned());
-        let (files, failed) =
-            puma_campaign::sweep::figures(&stem, &file.columns, rows, file.tracking_rms_rad, dir);
+        let (files, failed) = agg.figures(&stem, dir);
         for e in failed {
             eprintln!("warning: {e}; the sweep goes on without it");
         }
         wrote.extend(files.iter().map(|p| p.display().to_string()));
     }
-    print!(
-        "{}",
-        puma_campaign::sweep::summary_text(&file.columns, rows, file.tracking_rms_rad)
-    );
+    print!("{}", agg.summary_text());
     Ok(wrote)
 }
 
@@ -107,19 +156,20 @@ pub fn sweep(a: &crate::cli::SweepArgs) -> Result<ExitCode> {
         announce(a, &c, shard, jobs);
     }
     let progress = sweep_progress(a.quiet);
+    let columns: Vec<String> = c.columns.iter().map(|k| k.name.clone()).collect();
+    let mut results = Results::create(&dir, &columns, c.tracking_rms_rad)?;
     let swept =
-        puma_campaign::sweep::sweep(&c, jobs, shard, &progress).map_err(anyhow::Error::msg)?;
-    let file = sweep_file(a, &c, shard, &swept);
-    let mut wrote = write_sweep(&dir, &file, &swept.rows, a.no_plots)?;
+        puma_campaign::sweep::sweep(&c, jobs, shard, &progress, &mut |r: Row| results.push(&r))
+            .map_err(anyhow::Error::msg)?;
+    let (csv, agg) = results.finish()?;
+    let file = sweep_file(a, &c, shard, &swept, &agg);
+    let mut wrote = write_sweep(&dir, &csv, &file, &agg, a.no_plots)?;
     if a.record_failures {
-        wrote.extend(record_failures(&c, &swept.rows, &dir)?);
+        wrote.extend(record_failures(&c, &agg, &dir)?);
     }
     println!(
         "{} runs in {:.1} s ({:.1} runs/s on {} thread(s))",
-        swept.rows.len(),
-        swept.wall_s,
-        file.runs_per_s,
-        jobs
+        swept.runs, swept.wall_s, file.runs_per_s, jobs
     );
     println!("wrote {}", wrote.join(", "));
     Ok(ExitCode::SUCCESS)
@@ -193,8 +243,8 @@ fn sweep_file(
     c: &Campaign,
     shard: Option<Shard>,
     swept: &Swept,
+    agg: &Aggregates,
 ) -> SweepFile {
-    let columns: Vec<String> = c.columns.iter().map(|k| k.name.clone()).collect();
     SweepFile {
         campaign: a.campaign.display().to_string(),
         campaign_fingerprint: c.fingerprint(),
@@ -202,30 +252,38 @@ fn sweep_file(
         campaign_runs: c.runs(),
         shard,
         merged_shards: Vec::new(),
-        columns,
+        columns: agg.columns().to_vec(),
         tracking_rms_rad: c.tracking_rms_rad,
-        counts: puma_campaign::sweep::counts(&swept.rows, c.tracking_rms_rad),
+        counts: agg.counts().clone(),
         wall_s: swept.wall_s,
-        runs_per_s: swept.rows.len() as f64 / swept.wall_s.max(1e-9),
+        runs_per_s: runs_per_s(swept.runs, swept.wall_s),
         jobs: swept.jobs,
+        build_id: Some(this_build_id()),
+        git_revision: Some(puma_messages::GIT_REVISION.to_string()),
+        base_scenario_fingerprint: Some(c.base_fingerprint()),
+        started_unix_s: Some(swept.started_unix_s),
+        ended_unix_s: Some(swept.ended_unix_s),
+        shards: Vec::new(),
+        unchecked: Vec::new(),
     }
 }
 
-/// Re-run the rows that diverged or saturated with a recording (deterministic: the same run).
-fn record_failures(c: &Campaign, rows: &[Row], dir: &Path) -> Result<Vec<String>> {
-    const MAX: usize = 100;
-    let failed: Vec<&Row> = rows
-        .iter()
-        .filter(|r| matches!(r.status, Status::Diverged | Status::Saturated))
-        .collect();
-    if failed.len() > MAX {
+/// The build id of this executable, as `summary.json` gives it (`unknown`: none).
+pub(super) fn this_build_id() -> String {
+    puma_runtime::system::build_id().unwrap_or_else(|| "unknown".into())
+}
+
+/// Re-run the rows that diverged or saturated with a recording (deterministic: the same run):
+/// the first [`FAILURES_KEPT`] by index.
+fn record_failures(c: &Campaign, agg: &Aggregates, dir: &Path) -> Result<Vec<String>> {
+    let (failed, n) = agg.failures();
+    if n > failed.len() as u64 {
         eprintln!(
-            "warning: {} runs diverged or saturated; recording the first {MAX} (by index)",
-            failed.len()
+            "warning: {n} runs diverged or saturated; recording the first {FAILURES_KEPT} (by index)"
         );
     }
     let mut wrote = Vec::new();
-    for r in failed.iter().take(MAX) {
+    for r in failed {
         let spec = c.run_spec(r.index);
         let scenario = c.scenario(&spec)?;
         let d = dir
@@ -265,142 +323,4 @@ fn record_failures(c: &Campaign, rows: &[Row], dir: &Path) -> Result<Vec<String>
         wrote.push(path.display().to_string());
     }
     Ok(wrote)
-}
-
-/// `puma-supervisor sweep-merge`.
-pub fn sweep_merge(a: &crate::cli::SweepMergeArgs) -> Result<ExitCode> {
-    let mut first: Option<SweepFile> = None;
-    let mut rows = Vec::new();
-    let mut shards: Vec<Shard> = Vec::new();
-    let mut wall: f64 = 0.0;
-    for d in &a.dirs {
-        let (f, shard) = read_shard_file(d, &a.dirs[0], first.as_ref(), &shards)?;
-        shards.push(shard);
-        rows.extend(read_shard_rows(d, shard)?);
-        wall = wall.max(f.wall_s);
-        first.get_or_insert(f);
-    }
-    let Some(f0) = first else {
-        return Err(BadInput("sweep-merge: no folder given".into()).into());
-    };
-    let n = f0.shard.map_or(1, |s| s.n);
-    check_whole(&f0, n, &shards, &mut rows)?;
-    ensure_writable(&a.out, "--out")?;
-    shards.sort_by_key(|s| s.i);
-    let file = SweepFile {
-        shard: None,
-        merged_shards: shards,
-        counts: puma_campaign::sweep::counts(&rows, f0.tracking_rms_rad),
-        wall_s: wall,
-        runs_per_s: rows.len() as f64 / wall.max(1e-9),
-        ..f0
-    };
-    let wrote = write_sweep(&a.out, &file, &rows, a.no_plots)?;
-    println!("merged {} shards: {} runs", n, rows.len());
-    println!("wrote {}", wrote.join(", "));
-    Ok(ExitCode::SUCCESS)
-}
-
-/// `sweep.json` of shard folder `d`, and its shard: a shard (`sweep --shard`), of the campaign
-/// and shard count of the first folder `d0` (`f0`, once read), and none of the `seen` ones.
-fn read_shard_file(
-    d: &Path,
-    d0: &Path,
-    f0: Option<&SweepFile>,
-    seen: &[Shard],
-) -> Result<(SweepFile, Shard)> {
-    let jf = d.join("sweep.json");
-    let text = std::fs::read_to_string(&jf)
-        .map_err(|e| BadInput(format!("{}: {e} (not a sweep output folder)", jf.display())))?;
-    let f: SweepFile = serde_json::from_str(&text).map_err(|e| {
-        BadInput(format!(
-            "{}: not a sweep.json of puma-supervisor sweep: {e}",
-            jf.display()
-        ))
-    })?;
-    let Some(shard) = f.shard else {
-        return Err(BadInput(format!(
-            "{}: not a shard (sweep without --shard); accepted: folders of `sweep --shard I/N`",
-            d.display()
-        ))
-        .into());
-    };
-    if let Some(f0) = f0 {
-        if f0.campaign_fingerprint != f.campaign_fingerprint {
-            return Err(BadInput(format!(
-                "{}: a shard of another campaign ({}) than {} ({})",
-                d.display(),
-                f.campaign,
-                d0.display(),
-                f0.campaign
-            ))
-            .into());
-        }
-        if shard.n != f0.shard.map_or(0, |s| s.n) {
-            return Err(BadInput(format!(
-                "{}: shard {}/{}, but {} is of {} shards",
-                d.display(),
-                shard.i,
-                shard.n,
-                d0.display(),
-                f0.shard.map_or(0, |s| s.n)
-            ))
-            .into());
-        }
-    }
-    if seen.contains(&shard) {
-        return Err(BadInput(format!(
-            "{}: shard {}/{} is given twice",
-            d.display(),
-            shard.i,
-            shard.n
-        ))
-        .into());
-    }
-    Ok((f, shard))
-}
-
-/// The rows of `results.csv` of shard folder `d`, every one of `shard`.
-fn read_shard_rows(d: &Path, shard: Shard) -> Result<Vec<Row>> {
-    let cf = d.join("results.csv");
-    let ct =
-        std::fs::read_to_string(&cf).map_err(|e| BadInput(format!("{}: {e}", cf.display())))?;
-    let (_, r) = read_csv(&ct, &cf).map_err(BadInput)?;
-    if let Some(bad) = r.iter().find(|r| r.index % shard.n != shard.i) {
-        return Err(BadInput(format!(
-            "{}: row {} is not of shard {}/{}",
-            cf.display(),
-            bad.index,
-            shard.i,
-            shard.n
-        ))
-        .into());
-    }
-    Ok(r)
-}
-
-/// The merged `shards` (of `n`) are the whole campaign of `f0`: none missing, and `rows`
-/// (sorted here by index) one per run.
-fn check_whole(f0: &SweepFile, n: u64, shards: &[Shard], rows: &mut [Row]) -> Result<()> {
-    let missing: Vec<String> = (0..n)
-        .filter(|i| !shards.iter().any(|s| s.i == *i))
-        .map(|i| format!("{i}/{n}"))
-        .collect();
-    if !missing.is_empty() {
-        return Err(BadInput(format!(
-            "sweep-merge: shard(s) {} missing: the merge would not be the whole campaign",
-            missing.join(", ")
-        ))
-        .into());
-    }
-    rows.sort_by_key(|r| r.index);
-    if rows.len() as u64 != f0.campaign_runs {
-        return Err(BadInput(format!(
-            "sweep-merge: {} rows, the campaign has {} runs",
-            rows.len(),
-            f0.campaign_runs
-        ))
-        .into());
-    }
-    Ok(())
 }
