@@ -196,16 +196,16 @@ pub const KINDS: [KindDoc; 11] = [
         example: "plant-kill:at=2",
     },
     KindDoc {
-        kind: "supervisor-stall",
-        what: "the supervisor itself stops for a while before a release (realtime: the releases it finds more than a period late are skipped, and every period the plant goes without a new command is a held tick; realtime.max_consecutive_misses of them in a row: safe stop; process modes only)",
-        keys: &[k("at", true, "s, >= 0"), k("ms", true, "ms, > 0 and <= 10000")],
-        example: "supervisor-stall:at=2,ms=5",
-    },
-    KindDoc {
         kind: "plant-stall",
         what: "the plant process stops answering for a while (realtime: deadline misses; realtime.max_consecutive_misses of them: safe stop; process modes only)",
         keys: &[k("at", true, "s, >= 0"), k("ms", true, "ms, > 0 and <= 10000")],
         example: "plant-stall:at=2,ms=5",
+    },
+    KindDoc {
+        kind: "supervisor-stall",
+        what: "the supervisor itself stops for a while before a release (realtime: the releases it finds more than a period late are skipped, and every period the plant goes without a new command is a held tick; realtime.max_consecutive_misses of them in a row: safe stop; process modes only)",
+        keys: &[k("at", true, "s, >= 0"), k("ms", true, "ms, > 0 and <= 10000")],
+        example: "supervisor-stall:at=2,ms=5",
     },
     KindDoc {
         kind: "voltage-delay",
