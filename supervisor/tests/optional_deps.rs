@@ -12,7 +12,8 @@ use std::path::Path;
 
 mod common;
 use common::optional::{
-    probe_all, ALL, DASK, NODE, NUMPY, PYTHON_CONTROLLER, PYTHON_MCAP, SCIPY, SECOND_USER, TMPFS,
+    probe_all, ALL, DASK, MATPLOTLIB, NODE, NUMPY, PYTHON_CONTROLLER, PYTHON_MCAP,
+    PYTHON_RECORDING, SCIPY, SECOND_USER, TMPFS,
 };
 
 /// `(file, cfg, reason)` of every cfg-gated ignore in `tests/*.rs`, and the files with an ignore
@@ -171,4 +172,22 @@ fn tmpfs_for_the_full_disk_tests() {
 )]
 fn second_user_for_the_isolation_test() {
     SECOND_USER.require();
+}
+
+#[test]
+#[cfg_attr(
+    no_python_recording,
+    ignore = "SKIPPED: needs python3 with mcap and NumPy (for puma_rt.recording): python3 -m pip install -r tools/requirements.txt; PUMA_REQUIRE_PYTHON_MCAP=1 makes it fail instead"
+)]
+fn python_recording_for_the_python_reader() {
+    PYTHON_RECORDING.require();
+}
+
+#[test]
+#[cfg_attr(
+    no_matplotlib,
+    ignore = "SKIPPED: needs python3 with matplotlib, mcap and NumPy: python3 -m pip install -r tools/requirements.txt; PUMA_REQUIRE_PYTHON_MCAP=1 makes it fail instead"
+)]
+fn matplotlib_for_the_plot_example() {
+    MATPLOTLIB.require();
 }

@@ -77,6 +77,22 @@ pub const PYTHON_MCAP: Optional = Optional {
     probe: Probe::Python(&["mcap"]),
 };
 
+pub const PYTHON_RECORDING: Optional = Optional {
+    cfg: "no_python_recording",
+    require: "PUMA_REQUIRE_PYTHON_MCAP",
+    needs: "python3 with mcap and NumPy (for puma_rt.recording)",
+    install: "python3 -m pip install -r tools/requirements.txt",
+    probe: Probe::Python(&["mcap", "numpy"]),
+};
+
+pub const MATPLOTLIB: Optional = Optional {
+    cfg: "no_matplotlib",
+    require: "PUMA_REQUIRE_PYTHON_MCAP",
+    needs: "python3 with matplotlib, mcap and NumPy",
+    install: "python3 -m pip install -r tools/requirements.txt",
+    probe: Probe::Python(&["matplotlib", "mcap", "numpy"]),
+};
+
 pub const SCIPY: Optional = Optional {
     cfg: "no_scipy",
     require: "PUMA_REQUIRE_SCIPY",
@@ -110,11 +126,13 @@ pub const SECOND_USER: Optional = Optional {
 };
 
 /// Every optional dependency.
-pub const ALL: [&Optional; 8] = [
+pub const ALL: [&Optional; 10] = [
     &PYTHON_CONTROLLER,
     &NUMPY,
     &DASK,
     &PYTHON_MCAP,
+    &PYTHON_RECORDING,
+    &MATPLOTLIB,
     &SCIPY,
     &NODE,
     &TMPFS,
