@@ -53,21 +53,90 @@ fn incomplete_line(text: &str) -> Option<(u64, u64)> {
     Some((first, last))
 }
 
-/// What the recording covers. `recorded`: the complete ticks, ascending; `rows`: every
-/// `/timing` row by tick; `last`: the last tick the run had, if known (else the last recorded
-/// one); `lossy`: records were dropped but the recording does not say of which ticks.
+/// What a `/timing` row says that the coverage needs; kept only for the rows that say
+/// something of the ticks around them (a skip, ticks never answered, a miss), so that memory
+/// grows with the run's incidents, not with its length.
+#[derive(Debug, Clone, Copy)]
+struct RowFacts {
+    answered: Option<bool>,
+    skipped_ticks: u64,
+    recording_gap_ticks: Option<u64>,
+    unanswered_ticks: Option<u64>,
+    miss: bool,
+    miss_undecided: Option<bool>,
+}
+
+impl RowFacts {
+    /// The facts of `r`, if it says anything the coverage uses.
+    fn of(r: &TimingRow) -> Option<Self> {
+        let said = r.answered == Some(false)
+            || r.miss
+            || (r.recording_gap_ticks.is_some()
+                && r.unanswered_ticks
+                    .is_some_and(|u| u > 0 || r.skipped_ticks > 0));
+        said.then_some(RowFacts {
+            answered: r.answered,
+            skipped_ticks: r.skipped_ticks,
+            recording_gap_ticks: r.recording_gap_ticks,
+            unanswered_ticks: r.unanswered_ticks,
+            miss: r.miss,
+            miss_undecided: r.miss_undecided,
+        })
+    }
+}
+
+/// What the coverage is computed from, gathered in one pass: the complete ticks (as runs of
+/// consecutive ticks) and the `/timing` rows that say something.
+#[derive(Debug, Default)]
+pub(super) struct CoverageInput {
+    /// Runs `[first, end)` of complete ticks, ascending.
+    recorded: Vec<(u64, u64)>,
+    /// The rows that say something, by tick.
+    rows: BTreeMap<u64, RowFacts>,
+}
+
+impl CoverageInput {
+    /// The next complete tick (ascending).
+    pub(super) fn recorded(&mut self, seq: u64) {
+        match self.recorded.last_mut() {
+            Some((_, end)) if *end == seq => *end = seq + 1,
+            _ => self.recorded.push((seq, seq + 1)),
+        }
+    }
+
+    /// The `/timing` row of tick `k` (in tick order, one per tick).
+    pub(super) fn row(&mut self, k: u64, r: &TimingRow) {
+        match RowFacts::of(r) {
+            Some(f) => {
+                self.rows.insert(k, f);
+            }
+            None => {
+                self.rows.remove(&k);
+            }
+        }
+    }
+
+    /// The last complete tick.
+    pub(super) fn last_recorded(&self) -> Option<u64> {
+        self.recorded.last().map(|&(_, end)| end - 1)
+    }
+}
+
+/// What the recording covers. `input`: the complete ticks and the `/timing` rows; `last`: the
+/// last tick the run had, if known (else the last recorded one); `lossy`: records were dropped
+/// but the recording does not say of which ticks.
 pub(super) fn coverage(
-    recorded: &[u64],
-    rows: &BTreeMap<u64, TimingRow>,
+    input: &CoverageInput,
     log: &[(u64, u8, String)],
     last: Option<u64>,
     lossy: bool,
     dt_s: f64,
 ) -> Coverage {
+    let rows = &input.rows;
     let mut said = Said::of_log(log, lossy);
     said.add_rows(rows);
     said.add_logged_misses();
-    let Some(&last_recorded) = recorded.last() else {
+    let Some(last_recorded) = input.last_recorded() else {
         return Coverage {
             skipped: said.skips.spans(dt_s),
             deadline_misses: said.logged_misses.len() as u64,
@@ -75,7 +144,7 @@ pub(super) fn coverage(
         };
     };
     let end = last.unwrap_or(0).max(last_recorded) + 1;
-    let missing = missing(recorded, end, &said.skips);
+    let missing = missing(&input.recorded, end, &said.skips);
     let (gaps, unanswered) = gaps_and_unanswered(&missing, &said.unanswered);
     let Said {
         skips,
@@ -132,7 +201,7 @@ impl Said {
     /// A row accounts for the ticks between the tick written before it and itself: skipped
     /// (their `/log` lines, or right before it if those were cut out of the file), never
     /// answered (all of the others if none was lost on the way) and lost.
-    fn add_rows(&mut self, rows: &BTreeMap<u64, TimingRow>) {
+    fn add_rows(&mut self, rows: &BTreeMap<u64, RowFacts>) {
         for (&k, r) in rows {
             if r.answered == Some(false) {
                 // A released tick whose state never came: its verdict says so.
@@ -164,15 +233,19 @@ impl Said {
     }
 }
 
-/// The ticks of [0, `end`) neither recorded (`recorded`, ascending) nor skipped.
-fn missing(recorded: &[u64], end: u64, skips: &Ranges) -> Vec<(u64, u64)> {
+/// The ticks of [0, `end`) neither recorded (`recorded`: runs of complete ticks, ascending)
+/// nor skipped.
+fn missing(recorded: &[(u64, u64)], end: u64, skips: &Ranges) -> Vec<(u64, u64)> {
     let mut missing = Vec::new();
     let mut at = 0;
-    for &k in recorded.iter().chain(std::iter::once(&end)) {
-        if k > at {
-            skips.outside(at, k, &mut missing);
+    for &(first, run_end) in recorded {
+        if first > at {
+            skips.outside(at, first, &mut missing);
         }
-        at = k + 1;
+        at = run_end;
+    }
+    if end > at {
+        skips.outside(at, end, &mut missing);
     }
     missing
 }
@@ -190,7 +263,7 @@ fn gaps_and_unanswered(missing: &[(u64, u64)], unanswered: &Ranges) -> (Ranges, 
 /// The deadline misses: the logged ones and the supervisor's own decisions, whether or not
 /// their ticks are in the recording.
 fn decided_misses(
-    rows: &BTreeMap<u64, TimingRow>,
+    rows: &BTreeMap<u64, RowFacts>,
     logged_misses: BTreeSet<u64>,
     skips: &Ranges,
     gaps: &Ranges,

@@ -1,7 +1,7 @@
 //! `info`: what a file holds ([`FileInfo`]: topics, schemas, counts, duration, metadata), from
 //! its summary section or, for a truncated file, by streaming it.
 
-use super::stream::{check_magic, read_file, stream_messages, stream_metadata};
+use super::stream::{check_magic, open, read_summary, summary_metadata, Item, Records};
 use super::ReadError;
 use mcap::records::Metadata;
 use std::collections::BTreeMap;
@@ -41,16 +41,21 @@ pub struct FileInfo {
     pub chunks: Option<u32>,
 }
 
-/// Read what a file holds.
+/// Read what a file holds: from its summary section and the metadata records it indexes
+/// (seeking, without touching the chunks), or, for a file without one (truncated), by
+/// streaming it once.
 pub fn info(path: &Path) -> Result<FileInfo, ReadError> {
-    let bytes = read_file(path)?;
-    check_magic(path, &bytes)?;
-    let summary = mcap::Summary::read(&bytes).ok().flatten();
-    let metadata = stream_metadata(&bytes);
-    match summary.as_ref().and_then(|s| Some((s, s.stats.as_ref()?))) {
-        Some((s, stats)) => Ok(from_summary(s, stats, metadata)),
-        None => Ok(by_streaming(&bytes, metadata)),
+    let mut file = open(path)?;
+    check_magic(path, &mut file)?;
+    let summary = read_summary(&mut file);
+    if let Some((s, stats)) = summary.as_ref().and_then(|s| Some((s, s.stats.as_ref()?))) {
+        let metadata = match summary_metadata(&mut file, s) {
+            Some(m) => m,
+            None => by_streaming(path, file)?.metadata,
+        };
+        return Ok(from_summary(s, stats, metadata));
     }
+    by_streaming(path, file)
 }
 
 /// What a finished file holds, from its summary section.
@@ -95,36 +100,55 @@ fn from_summary(
     }
 }
 
-/// What a file without a summary section (truncated) holds, read by streaming it.
-fn by_streaming(bytes: &[u8], metadata: Vec<Metadata>) -> FileInfo {
-    let (msgs, err) = stream_messages(bytes);
+/// What a file without a summary section (truncated) holds, read by streaming it once: the
+/// messages counted by topic, the metadata records kept.
+fn by_streaming(path: &Path, file: std::fs::File) -> Result<FileInfo, ReadError> {
     let mut by: BTreeMap<String, TopicInfo> = BTreeMap::new();
-    for m in &msgs {
-        by.entry(m.topic.clone())
-            .or_insert_with(|| TopicInfo {
-                topic: m.topic.clone(),
-                schema: m.schema.clone(),
-                schema_encoding: "jsonschema".into(),
-                message_encoding: "json".into(),
-                count: 0,
-            })
-            .count += 1;
-    }
-    let range = msgs
-        .iter()
-        .map(|m| m.log_time)
-        .fold(None, |r: Option<(u64, u64)>, t| {
-            Some(r.map_or((t, t), |(a, b)| (a.min(t), b.max(t))))
-        });
-    FileInfo {
+    let mut metadata = Vec::new();
+    let mut messages = 0u64;
+    let mut range: Option<(u64, u64)> = None;
+    let mut records = Records::of_file(path, file)?;
+    records.for_each(|item| {
+        match item {
+            Item::Metadata(m) => metadata.push(m),
+            Item::Message {
+                channel, log_time, ..
+            } => {
+                messages += 1;
+                range = Some(range.map_or((log_time, log_time), |(a, b)| {
+                    (a.min(log_time), b.max(log_time))
+                }));
+                if let Some(t) = by.get_mut(&channel.topic) {
+                    t.count += 1;
+                } else {
+                    by.insert(
+                        channel.topic.clone(),
+                        TopicInfo {
+                            topic: channel.topic.clone(),
+                            schema: channel
+                                .schema
+                                .as_ref()
+                                .map(|s| s.name.clone())
+                                .unwrap_or_default(),
+                            schema_encoding: "jsonschema".into(),
+                            message_encoding: "json".into(),
+                            count: 1,
+                        },
+                    );
+                }
+            }
+        }
+        Ok::<(), ReadError>(())
+    })?;
+    Ok(FileInfo {
         topics: by.into_values().collect(),
-        messages: msgs.len() as u64,
+        messages,
         time_range_ns: range,
         metadata,
         truncated: true,
-        stream_error: err,
+        stream_error: records.end_error().map(str::to_string),
         chunks: None,
-    }
+    })
 }
 
 impl FileInfo {

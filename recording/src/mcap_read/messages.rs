@@ -1,7 +1,7 @@
 //! The messages of a recording as the reader takes them back ([`parse`]), and what each puts
 //! into its tick's parts (the plant's [`State`], the supervisor's [`Tick`], the [`Voltage`]).
 
-use super::{Msg, ReadError};
+use super::ReadError;
 use puma_messages::{ControllerKind, State, Tick, TickMode, Voltage, TICK_FLAG_CARTESIAN};
 use puma_model::N_JOINTS;
 use serde::Deserialize;
@@ -164,9 +164,17 @@ pub(super) struct LogIn {
     pub(super) message: String,
 }
 
+/// A message of a file: its topic, log time (ns) and JSON payload.
+#[derive(Clone, Copy)]
+pub(super) struct Message<'a> {
+    pub(super) topic: &'a str,
+    pub(super) log_time: u64,
+    pub(super) data: &'a [u8],
+}
+
 /// A message's JSON as `T` (an error names its topic and log time).
-pub(super) fn parse<'a, T: Deserialize<'a>>(path: &Path, m: &'a Msg) -> Result<T, ReadError> {
-    serde_json::from_slice(&m.data).map_err(|e| ReadError::NotARun {
+pub(super) fn parse<'a, T: Deserialize<'a>>(path: &Path, m: Message<'a>) -> Result<T, ReadError> {
+    serde_json::from_slice(m.data).map_err(|e| ReadError::NotARun {
         path: path.to_path_buf(),
         detail: format!(
             "a {} message at log time {} ns does not have the expected fields: {e}",

@@ -5,12 +5,15 @@
 //! The parts:
 //!
 //! - `error.rs`: why a recording could not be read ([`ReadError`]);
-//! - `stream.rs`: the file read as a stream from its start, as a truncated one is
-//!   ([`stream_messages`], [`stream_metadata`]);
+//! - `stream.rs`: the file read in one forward pass through a bounded buffer, as a truncated
+//!   one is, and its summary section read by seeking to the footer;
+//! - `pass.rs`: one pass over a run's recording ([`stream_run`]): its ticks, voltages and
+//!   timing rows handed to a [`RunVisitor`] as they are read, what it covers at the end;
+//! - `window.rs`: the bounded window of ticks of a pass ([`WINDOW`]);
 //! - `info.rs`: `info` ([`info()`], [`FileInfo`]);
 //! - `recover.rs`: `recover` ([`recover()`], [`Recovered`]);
-//! - `load.rs`: the run rebuilt from the file ([`load_run`], [`LoadedRun`]): its metadata, each
-//!   topic's messages into its tick's parts, the record assembled;
+//! - `load.rs`: the whole run collected in memory from a pass ([`load_run`], [`LoadedRun`]),
+//!   and what the metadata records say of the run;
 //! - `messages.rs`: the messages as the reader takes them back, and what each puts into its
 //!   tick;
 //! - `coverage.rs`: what the recording covers of the run's ticks, from the `/timing` rows and
@@ -22,13 +25,17 @@ mod error;
 mod info;
 mod load;
 mod messages;
+mod pass;
 mod ranges;
 mod recover;
 mod stream;
+mod window;
 
 pub use coverage::NOT_ANSWERED_LINE;
 pub use error::ReadError;
 pub use info::{info, FileInfo, TopicInfo};
 pub use load::{load_run, LoadedRun};
+pub use pass::{stream_run, RunStart, RunVisitor, StreamedRun};
 pub use recover::{recover, Recovered};
 pub use stream::{stream_messages, stream_metadata, Msg};
+pub use window::WINDOW;

@@ -1,8 +1,10 @@
-//! `recover`: a valid file from a truncated one, every complete chunk kept ([`recover`]).
+//! `recover`: a valid file from a truncated one, every complete chunk kept ([`recover`]), copied
+//! in one forward pass.
 
-use super::stream::{check_magic, read_file, stream_metadata};
+use super::stream::{check_magic, open, read_summary, Item, Records};
 use super::ReadError;
 use mcap::Writer;
+use std::borrow::Cow;
 use std::io::BufWriter;
 use std::path::Path;
 
@@ -17,12 +19,13 @@ pub struct Recovered {
     pub input_was_complete: bool,
 }
 
-/// Copy every readable message and metadata record of `input` into a new, valid `output`.
+/// Copy every readable message and metadata record of `input` into a new, valid `output`
+/// (the messages in file order, then the metadata records).
 pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
-    let bytes = read_file(input)?;
-    check_magic(input, &bytes)?;
-    let complete = mcap::Summary::read(&bytes).ok().flatten().is_some();
-    let file = std::fs::File::create_new(output).map_err(|source| ReadError::Io {
+    let mut file = open(input)?;
+    check_magic(input, &mut file)?;
+    let complete = read_summary(&mut file).is_some();
+    let out_file = std::fs::File::create_new(output).map_err(|source| ReadError::Io {
         path: output.to_path_buf(),
         source,
     })?;
@@ -30,20 +33,32 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, ReadError> {
         path: output.to_path_buf(),
         detail: e.to_string(),
     };
-    let mut out = Writer::new(BufWriter::new(file)).map_err(werr)?;
+    let mut out = Writer::new(BufWriter::new(out_file)).map_err(werr)?;
     let mut messages = 0;
-    let lenient = mcap::sans_io::LinearReaderOptions::default().with_skip_end_magic(true);
-    let reader = std::io::BufReader::new(std::io::Cursor::new(&bytes));
-    for m in mcap::io::MessageReader::new_with_options(reader, lenient) {
-        match m {
-            Ok(msg) => {
-                out.write(&msg).map_err(werr)?;
+    let mut metadata = Vec::new();
+    Records::of_file(input, file)?.for_each(|item| {
+        match item {
+            Item::Message {
+                channel,
+                log_time,
+                publish_time,
+                sequence,
+                data,
+            } => {
+                out.write(&mcap::Message {
+                    channel: channel.clone(),
+                    sequence,
+                    log_time,
+                    publish_time,
+                    data: Cow::Borrowed(data),
+                })
+                .map_err(werr)?;
                 messages += 1;
             }
-            Err(_) => break,
+            Item::Metadata(m) => metadata.push(m),
         }
-    }
-    let metadata = stream_metadata(&bytes);
+        Ok::<(), ReadError>(())
+    })?;
     for m in &metadata {
         out.write_metadata(m).map_err(werr)?;
     }
