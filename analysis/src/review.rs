@@ -34,6 +34,11 @@ pub struct Recording<'a> {
 }
 
 impl Recording<'_> {
+    /// Why its run had no clock (`None`: a realtime run), from its `mode` metadata.
+    pub fn no_clock(&self) -> Option<&'static str> {
+        no_clock(self.metadata.get("mode").map_or("", String::as_str))
+    }
+
     /// The `/log` lines that say the recording is incomplete (the run's own warning).
     pub fn incomplete_lines(&self) -> impl Iterator<Item = &str> {
         self.log
@@ -79,16 +84,45 @@ pub struct ReviewTiming {
     pub states_lost: u64,
 }
 
-impl ReviewTiming {
-    /// The figures of every `/timing` row (`None`: the recording has none, an in-process run).
-    pub fn of(rows: &[(u64, TimingRow)], coverage: &Coverage) -> Option<Self> {
-        if rows.is_empty() {
+/// The figures of `/timing` accumulated row by row, as a pass over the recording reads them
+/// (in tick order), in fixed memory: the same [`TimingTally`] as the run's own.
+#[derive(Debug, Clone)]
+pub struct TimingRows {
+    tally: TimingTally,
+    rows: u64,
+    undecided: u64,
+}
+
+impl Default for TimingRows {
+    fn default() -> Self {
+        TimingRows {
+            tally: TimingTally::new(),
+            rows: 0,
+            undecided: 0,
+        }
+    }
+}
+
+impl TimingRows {
+    /// No row yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The row of tick `k` (in tick order).
+    pub fn push(&mut self, k: u64, r: &TimingRow) {
+        self.tally.push(&r.timing(k));
+        self.rows += 1;
+        self.undecided += u64::from(r.miss_undecided == Some(true));
+    }
+
+    /// The figures of the rows pushed (`None`: none, an in-process run), with what the
+    /// recording covers.
+    pub fn figures(&self, coverage: &Coverage) -> Option<ReviewTiming> {
+        if self.rows == 0 {
             return None;
         }
-        let mut t = TimingTally::new();
-        for (k, r) in rows {
-            t.push(&r.timing(*k));
-        }
+        let t = &self.tally;
         Some(ReviewTiming {
             wake_latency_us: t.wake.percentiles(),
             release_error_us: t.release_error.percentiles(),
@@ -101,17 +135,45 @@ impl ReviewTiming {
             deadline_misses: coverage.deadline_misses,
             skipped_ticks: total(&coverage.skipped),
             unanswered_ticks: total(&coverage.unanswered),
-            undecided_ticks: rows
-                .iter()
-                .filter(|(_, r)| r.miss_undecided == Some(true))
-                .count() as u64,
+            undecided_ticks: self.undecided,
             voltages_lost: t.voltages_lost,
             states_lost: t.states_lost,
         })
     }
+}
 
-    /// What `review` prints of the timing: the figures `summary.json` has, in its words.
-    pub fn lines(&self) -> String {
+/// Why a recording's run had no clock to measure latencies by (`None`: a realtime run, which
+/// had one), from its `mode`: the run's own `summary.json` and table give no latency for it
+/// either.
+pub fn no_clock(mode: &str) -> Option<&'static str> {
+    match mode {
+        "realtime" => None,
+        "lockstep" | "lock-step" => Some("lock-step"),
+        "inprocess" | "in-process" => Some("in-process"),
+        "resim" | "resim-free" => Some("re-simulated in lock-step"),
+        _ => Some("not a realtime run"),
+    }
+}
+
+impl ReviewTiming {
+    /// The figures of every `/timing` row (`None`: the recording has none, an in-process run).
+    pub fn of(rows: &[(u64, TimingRow)], coverage: &Coverage) -> Option<Self> {
+        let mut t = TimingRows::new();
+        for (k, r) in rows {
+            t.push(*k, r);
+        }
+        t.figures(coverage)
+    }
+
+    /// What `review` prints of the timing: the figures `summary.json` has, in its words. A run
+    /// without a clock (`no_clock`: why, from [`no_clock`]) has no latency to print.
+    pub fn lines(&self, no_clock: Option<&str>) -> String {
+        if let Some(why) = no_clock {
+            return format!(
+                "timing from /timing: loop latency: no clock ({why}), no latency figures; {} deadline misses, {} skipped ticks; {} voltages and {} states never came\n",
+                self.deadline_misses, self.skipped_ticks, self.voltages_lost, self.states_lost
+            );
+        }
         let p = |x: &Percentiles| format!("p50 {:.1} us, p99 {:.1} us", x.p50, x.p99);
         let h = &self.hops_us;
         format!(
@@ -163,8 +225,15 @@ pub fn run_counts_note(rec: &Recording, t: Option<&ReviewTiming>) -> Option<Stri
 /// What `review` prints after the metrics table: the timing, the gaps and notes.
 pub fn printed(rec: &Recording, timing: Option<&ReviewTiming>) -> String {
     let mut s = String::new();
-    if let Some(t) = timing {
-        s.push_str(&t.lines());
+    match (timing, rec.no_clock()) {
+        (Some(t), clock) => s.push_str(&t.lines(clock)),
+        (None, Some(why)) => {
+            let _ = writeln!(
+                s,
+                "timing: loop latency: no clock ({why}), no latency figures; the recording has no /timing rows"
+            );
+        }
+        (None, None) => {}
     }
     for line in rec.incomplete_lines() {
         let _ = writeln!(s, "{line}");
@@ -213,8 +282,15 @@ pub fn report(rec: &Recording, s: &RunSummary, t: Option<&ReviewTiming>) -> Stri
     let mut r = String::new();
     report_header(&mut r, rec, s);
     let _ = writeln!(r, "## Tracking and control\n\n```\n{}```\n", s.table());
-    if let Some(t) = t {
-        report_timing(&mut r, t);
+    match (t, rec.no_clock()) {
+        (Some(t), clock) => report_timing(&mut r, t, clock),
+        (None, Some(why)) => {
+            let _ = writeln!(
+                r,
+                "## Timing\n\nNo clock ({why}): no latency figures; the recording has no `/timing` rows.\n"
+            );
+        }
+        (None, None) => {}
     }
     if let Some(note) = run_counts_note(rec, t) {
         let _ = writeln!(r, "{}.\n", note.trim_start_matches("note: "));
@@ -262,21 +338,35 @@ fn report_header(r: &mut String, rec: &Recording, s: &RunSummary) {
     let _ = writeln!(r, "| ticks | {} ({:.3} s) |\n", s.ticks, s.duration_s);
 }
 
-fn report_timing(r: &mut String, t: &ReviewTiming) {
-    let _ = writeln!(r, "## Timing (from `/timing`)\n\n| latency (us) | p50 | p90 | p99 | p99.9 | max | count |\n|---|---|---|---|---|---|---|");
+fn report_timing(r: &mut String, t: &ReviewTiming, no_clock: Option<&str>) {
+    let _ = writeln!(r, "## Timing (from `/timing`)\n");
+    if let Some(why) = no_clock {
+        let _ = writeln!(
+            r,
+            "No clock ({why}): no latency figures, only the compute times.\n"
+        );
+    }
+    let _ = writeln!(
+        r,
+        "| latency (us) | p50 | p90 | p99 | p99.9 | max | count |\n|---|---|---|---|---|---|---|"
+    );
     let hops = t.hops_us.named();
-    for (n, p) in [
+    let latencies = [
         ("wake", &t.wake_latency_us),
         ("release error", &t.release_error_us),
         ("state", &t.state_latency_us),
         ("loop", &t.loop_latency_us),
-    ]
-    .into_iter()
-    .chain(hops)
-    .chain([
-        ("plant compute", &t.plant_compute_us),
-        ("controller compute", &t.controller_compute_us),
-    ]) {
+    ];
+    let clocked = no_clock.is_none();
+    for (n, p) in latencies
+        .into_iter()
+        .chain(hops)
+        .filter(|_| clocked)
+        .chain([
+            ("plant compute", &t.plant_compute_us),
+            ("controller compute", &t.controller_compute_us),
+        ])
+    {
         let _ = writeln!(
             r,
             "| {n} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {} |",

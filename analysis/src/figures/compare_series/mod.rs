@@ -8,14 +8,17 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 use puma_model::N_JOINTS;
 
-use crate::draw::axis::{padded_range, short_number};
+use crate::draw::axis::{clamp_value, padded_range, short_number};
 use crate::draw::legend::{LegendEntry, BOX_W};
 use crate::draw::line::Line;
 use crate::draw::panel::Panel;
 use crate::draw::render::{check_dir, PlotError};
 use crate::draw::style::{over_white, LineStyle, BLUE_C, LINE_W, RED_C};
 use panels::{comparison_grid, DiffStrip, JointPanel};
-use reduced::{differences, non_finite_spans, reduce_joints, sample_time_range, Reduced};
+use reduced::{
+    differences, non_finite_spans, push_joints, reduce_joints, sample_time_range, time_range_of,
+    Reduced,
+};
 
 mod panels;
 mod reduced;
@@ -60,25 +63,91 @@ pub fn plot_comparison(
     file: &str,
 ) -> Result<PathBuf, PlotError> {
     check_dir(dir)?;
-    let path = dir.join(file);
     let t_range = sample_time_range(&[recorded.points, replayed.points]);
     let rec = reduce_joints(recorded.points.iter().copied(), t_range);
     let rep = reduce_joints(replayed.points.iter().copied(), t_range);
     let diff = show_difference.then(|| reduce_joints(differences(&recorded, &replayed), t_range));
+    let labels = (recorded.label, replayed.label);
+    draw_comparison(
+        title,
+        y_desc,
+        labels,
+        [rec, rep],
+        diff,
+        t_range,
+        dir.join(file),
+    )
+}
 
+/// [`plot_comparison`] of two series sampled at the same times, read twice from `pairs` (once
+/// for the time axis, once for the figure) instead of held in memory: per sample the time
+/// (increasing), the recorded and the replayed values. The figure is the one
+/// [`plot_comparison`] draws of the same samples.
+pub fn plot_comparison_paired<I>(
+    title: &str,
+    y_desc: &str,
+    labels: (&str, &str),
+    pairs: impl Fn() -> std::io::Result<I>,
+    show_difference: bool,
+    dir: &Path,
+    file: &str,
+) -> Result<PathBuf, PlotError>
+where
+    I: Iterator<Item = std::io::Result<(f64, [f64; N_JOINTS], [f64; N_JOINTS])>>,
+{
+    check_dir(dir)?;
+    let path = dir.join(file);
+    let io = |e: std::io::Error| PlotError::Io {
+        path: path.clone(),
+        source: e,
+    };
+    let mut bounds: Option<(f64, f64)> = None;
+    for p in pairs().map_err(io)? {
+        let t = p.map_err(io)?.0;
+        if t.is_finite() {
+            let t = clamp_value(t);
+            bounds = Some(bounds.map_or((t, t), |(lo, hi)| (lo.min(t), hi.max(t))));
+        }
+    }
+    let t_range = time_range_of(bounds);
+    let mut rec = reduce_joints(std::iter::empty(), t_range);
+    let mut rep = rec.clone();
+    let mut diff = show_difference.then(|| rec.clone());
+    for p in pairs().map_err(io)? {
+        let (t, a, b) = p.map_err(io)?;
+        push_joints(&mut rec, t, a);
+        push_joints(&mut rep, t, b);
+        if let Some(d) = diff.as_mut().filter(|_| t.is_finite()) {
+            push_joints(d, t, std::array::from_fn(|j| b[j] - a[j]));
+        }
+    }
+    draw_comparison(title, y_desc, labels, [rec, rep], diff, t_range, path)
+}
+
+/// The figure of [`plot_comparison`] from its reduced series.
+fn draw_comparison(
+    title: &str,
+    y_desc: &str,
+    (recorded_label, replayed_label): (&str, &str),
+    [rec, rep]: [Vec<Reduced>; 2],
+    diff: Option<Vec<Reduced>>,
+    t_range: (f64, f64),
+    path: PathBuf,
+) -> Result<PathBuf, PlotError> {
+    let show_difference = diff.is_some();
     let mut legend = vec![
         LegendEntry {
-            label: recorded.label.to_string(),
+            label: recorded_label.to_string(),
             style: LineStyle::recorded(),
         },
         LegendEntry {
-            label: replayed.label.to_string(),
+            label: replayed_label.to_string(),
             style: LineStyle::replayed(),
         },
     ];
     if show_difference {
         legend.push(LegendEntry {
-            label: format!("Δ = {} − {}", replayed.label, recorded.label),
+            label: format!("Δ = {replayed_label} − {recorded_label}"),
             style: LineStyle::difference(),
         });
     }

@@ -11,7 +11,13 @@ use crate::draw::axis::{clamp_value, finite_bounds, Bounds};
 /// The time axis of the samples of some series: their finite times, a window around a single
 /// instant, `(0, 1)` when there is none.
 pub(super) fn sample_time_range(series: &[&[(f64, [f64; N_JOINTS])]]) -> (f64, f64) {
-    let bounds = finite_bounds(series.iter().flat_map(|s| s.iter().map(|p| p.0)));
+    time_range_of(finite_bounds(
+        series.iter().flat_map(|s| s.iter().map(|p| p.0)),
+    ))
+}
+
+/// The time axis of samples whose finite times span `bounds` (see [`sample_time_range`]).
+pub(super) fn time_range_of(bounds: Bounds) -> (f64, f64) {
     match bounds {
         None => (0.0, 1.0),
         Some((lo, hi)) if hi - lo > lo.abs().max(hi.abs()) * 1e-12 => (lo, hi),
@@ -204,11 +210,16 @@ pub(super) fn reduce_joints(
 ) -> Vec<Reduced> {
     let mut out = vec![Reduced::new(t_range, crate::online::ENVELOPE_BUCKETS); N_JOINTS];
     for (t, v) in points {
-        for (r, x) in out.iter_mut().zip(v) {
-            r.push(t, x);
-        }
+        push_joints(&mut out, t, v);
     }
     out
+}
+
+/// One sample of six joints into their reduced series.
+pub(super) fn push_joints(out: &mut [Reduced], t: f64, v: [f64; N_JOINTS]) {
+    for (r, x) in out.iter_mut().zip(v) {
+        r.push(t, x);
+    }
 }
 
 /// The time spans of the buckets of some series holding non-finite values, merged.
