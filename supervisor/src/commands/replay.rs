@@ -28,8 +28,8 @@ fn parse_sets(sets: &[String]) -> Result<Vec<(String, toml::Value)>> {
         .collect()
 }
 
-/// Load a recording for `replay`/`resim`, print its notes, check the (overridden) law's
-/// stability limit and make the output folder.
+/// Load a recording for `resim`, print its notes, check the (overridden) law's stability
+/// limit and make the output folder.
 fn replay_source(
     file: &Path,
     controller: Option<crate::cli::ControllerArg>,
@@ -40,6 +40,19 @@ fn replay_source(
     let overrides = parse_sets(sets)?;
     let src =
         crate::replay::load(file, controller.map(Into::into), &overrides).map_err(replay_error)?;
+    let dir = announce(&src, file, out, default_dir)?;
+    Ok((src, dir))
+}
+
+/// Print the notes of a recording read for a re-run, check the (overridden) law's stability
+/// limit, make the output folder (`out`, else `default_dir` beside the file) and say what the
+/// recording holds.
+fn announce(
+    src: &crate::replay::Source,
+    file: &Path,
+    out: Option<&Path>,
+    default_dir: &str,
+) -> Result<std::path::PathBuf> {
     for n in &src.notes {
         eprintln!("note: {n}");
     }
@@ -65,10 +78,10 @@ fn replay_source(
         r.scenario,
         r.controller.name().to_uppercase(),
         r.mode,
-        src.run.record.ticks.len(),
+        src.ticks_recorded,
         src.last_tick as f64 * src.scenario.dt_s
     );
-    Ok((src, dir))
+    Ok(dir)
 }
 
 /// Whether the user changed what re-runs (then a difference is the answer, not a failure).
@@ -85,8 +98,16 @@ fn joint_text(v: &[f64; 6], scale: f64, digits: usize) -> String {
 
 /// `puma-supervisor replay`.
 pub fn replay(a: &crate::cli::ReplayArgs) -> Result<ExitCode> {
-    let (src, dir) = replay_source(&a.file, a.controller, &a.set, a.out.as_deref(), "replay")?;
-    let r = crate::replay::replay(&src, &a.set).map_err(replay_error)?;
+    let overrides = parse_sets(&a.set)?;
+    let (src, r) = crate::replay::stream_replay(
+        &a.file,
+        a.controller.map(Into::into),
+        &overrides,
+        &a.set,
+        !a.no_plots,
+    )
+    .map_err(replay_error)?;
+    let dir = announce(&src, &a.file, a.out.as_deref(), "replay")?;
     let f = &r.file;
     println!(
         "replayed the {} states the recorded {} ran its law on into a fresh {}{}",
@@ -114,26 +135,18 @@ pub fn replay(a: &crate::cli::ReplayArgs) -> Result<ExitCode> {
     write_atomic(&json, &serde_json::to_vec_pretty(f)?)
         .with_context(|| format!("writing {}", json.display()))?;
     let mut wrote = vec![json.display().to_string()];
-    if !a.no_plots && !r.series.is_empty() {
-        let rec: Vec<(f64, [f64; 6])> = r.series.iter().map(|s| (s.0, s.1)).collect();
-        let rep: Vec<(f64, [f64; 6])> = r.series.iter().map(|s| (s.0, s.2)).collect();
+    if let Some(series) = r.series.as_ref().filter(|s| !a.no_plots && !s.is_empty()) {
         let title = format!(
             "replay · {} · recorded {} vs replayed {}",
             src.run.record.meta.scenario,
             f.source.recorded_controller.to_uppercase(),
             f.source.controller.to_uppercase()
         );
-        match plots::plot_comparison(
+        match plots::plot_comparison_paired(
             &title,
             "V (V)",
-            plots::JointSeries {
-                label: "recorded",
-                points: &rec,
-            },
-            plots::JointSeries {
-                label: "replayed",
-                points: &rep,
-            },
+            ("recorded", "replayed"),
+            || series.read(),
             true,
             &dir,
             "replay_voltages.png",

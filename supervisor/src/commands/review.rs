@@ -5,10 +5,13 @@ use super::input_error;
 use crate::output::{ensure_writable, write_atomic};
 use anyhow::Result;
 use puma_analysis::metrics::RunSummary;
+use puma_analysis::online::{OnlineSummary, PlotEnvelope};
 use puma_analysis::plots;
-use puma_analysis::review::{self, Recording, ReviewTiming};
+use puma_analysis::review::{self, Recording, ReviewTiming, TimingRows};
 use puma_record::coverage::TickSpan;
-use puma_recording::mcap_read::LoadedRun;
+use puma_record::record::TickRecord;
+use puma_record::timing::TimingRow;
+use puma_recording::mcap_read::{RunStart, RunVisitor, StreamedRun};
 use puma_scenario::Scenario;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -33,15 +36,47 @@ pub struct ReviewFile {
 }
 
 /// What the review reports of `run`, read from `file`.
-fn recording<'a>(file: &'a Path, run: &'a LoadedRun) -> Recording<'a> {
+fn recording<'a>(file: &'a Path, run: &'a StreamedRun) -> Recording<'a> {
     Recording {
         file,
-        metadata: &run.metadata,
+        metadata: &run.start.metadata,
         truncated: run.truncated,
         coverage: &run.coverage,
         log: &run.log,
         run_counts: run.run_counts,
-        ticks: run.record.ticks.len(),
+        ticks: run.ticks as usize,
+    }
+}
+
+/// The review's figures built tick by tick as the file is read, by the accumulators the run
+/// itself keeps (its summary and its figures' envelopes): one implementation of each rule.
+#[derive(Default)]
+struct Figures {
+    summary: Option<OnlineSummary>,
+    envelope: Option<PlotEnvelope>,
+    timing: TimingRows,
+}
+
+impl RunVisitor for Figures {
+    fn start(&mut self, run: &RunStart) {
+        let motors = model_motors(&run.metadata);
+        self.summary = Some(OnlineSummary::new(
+            run.meta.clone(),
+            puma_model::Puma560::plant_with_motors(&motors),
+        ));
+        self.envelope = Some(PlotEnvelope::new(
+            run.meta.clone(),
+            puma_model::Puma560::plant(),
+        ));
+    }
+    fn tick(&mut self, t: &TickRecord) {
+        if let (Some(s), Some(e)) = (self.summary.as_mut(), self.envelope.as_mut()) {
+            s.push(t);
+            e.push(t);
+        }
+    }
+    fn timing(&mut self, k: u64, r: &TimingRow) {
+        self.timing.push(k, r);
     }
 }
 
@@ -77,24 +112,22 @@ fn write_files(dir: &Path, files: [(&str, Vec<u8>); 2]) -> Vec<String> {
     failed
 }
 
-/// `puma-supervisor review`.
+/// `puma-supervisor review`: the recording read in one pass, its figures built as it goes.
 pub fn review(file: &Path, out: Option<&Path>) -> Result<ExitCode> {
-    let run = puma_recording::mcap_read::load_run(file).map_err(input_error)?;
+    let mut fig = Figures::default();
+    let run = puma_recording::mcap_read::stream_run(file, &mut fig).map_err(input_error)?;
     let dir = review_dir(file, out)?;
-    let summary = RunSummary::of(
-        &run.record,
-        &puma_model::Puma560::plant_with_motors(&model_motors(&run.metadata)),
-    );
-    let timing = ReviewTiming::of(&run.timing, &run.coverage);
+    let summary = fig
+        .summary
+        .as_ref()
+        .map(OnlineSummary::summary)
+        .ok_or_else(|| anyhow::anyhow!("{}: the review never started", file.display()))?;
+    let timing = fig.timing.figures(&run.coverage);
     // A file that cannot be written (a full disk) is named and skipped; the review goes on and
     // its exit status is then 1.
     let mut failed = Vec::new();
-    if run.record.ticks.len() > 1 {
-        let env = puma_analysis::online::PlotEnvelope::of_record(
-            &run.record,
-            puma_model::Puma560::plant(),
-        );
-        for e in plots::envelope_figures(&env, &dir).failed {
+    if let Some(env) = fig.envelope.as_ref().filter(|_| run.ticks > 1) {
+        for e in plots::envelope_figures(env, &dir).failed {
             eprintln!("warning: {e}; the review goes on without it");
             failed.push(e.to_string());
         }

@@ -1,7 +1,7 @@
 //! Reproducing a run from its recording alone (`docs/architecture.md`, "Replay and
 //! re-simulation").
 //!
-//! - [`replay`] (open loop): the recorded ticks and plant states, in order, into a fresh
+//! - [`stream_replay`] (open loop): the recorded ticks and plant states, in order, into a fresh
 //!   [`ControllerNode`] (the `on_state` the controller process runs), on exactly the states the
 //!   recorded controller ran its law on (`/voltage`), and its commands compared with the
 //!   recorded ones, bit for bit.
@@ -20,7 +20,8 @@
 //! (records lost on the way) can be reproduced; a truncated file up to its last complete tick.
 //!
 //! Its files: `source` (reading a recording for a re-run: [`load`], [`Source`]),
-//! `open_loop` ([`replay`], `replay.json`), `closed_loop` ([`resim`], `resim.json`, the
+//! `open_loop` ([`stream_replay`], `replay.json`, in one pass over the file), `spill` (the
+//! series of a figure kept on disk, [`Spill`]), `closed_loop` ([`resim`], `resim.json`, the
 //! recording of the re-run) and `lockstep` (the re-simulation, tick by tick).
 //!
 //! [`ControllerNode`]: puma_controller::ControllerNode
@@ -29,12 +30,14 @@ mod closed_loop;
 mod lockstep;
 mod open_loop;
 mod source;
+mod spill;
 
 pub use closed_loop::{
     plant_model, resim, resim_metadata, Imposed, ResimFile, Resimulated, TrackingPair,
 };
-pub use open_loop::{replay, ReplayFile, Replayed};
-pub use source::{load, RerunOf, Source};
+pub use open_loop::{stream_replay, ReplayFile, Replayed};
+pub use source::{load, setup, Extent, RerunOf, Setup, Source};
+pub use spill::Spill;
 
 use puma_recording::mcap_read::ReadError;
 use puma_scenario::ScenarioError;

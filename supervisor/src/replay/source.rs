@@ -34,6 +34,8 @@ pub struct Source {
     pub this_build: String,
     /// The last tick that can be reproduced (inclusive).
     pub last_tick: u64,
+    /// Complete ticks in the recording.
+    pub ticks_recorded: u64,
     /// What the user should know about the file (gaps, truncation, another build).
     pub notes: Vec<String>,
 }
@@ -67,26 +69,43 @@ impl Source {
     }
 }
 
-/// Read a recording for a re-run: the configuration it ran with (plus `overrides`, the
-/// `--set` of the user) and the span of ticks that can be reproduced.
-pub fn load(
+/// What the `run` metadata of a recording gives a re-run: the configuration it ran with,
+/// its faults and laws, the builds (all of [`Source`] but what the ticks tell).
+pub struct Setup {
+    /// The recorded effective configuration, with the overrides.
+    pub scenario: Scenario,
+    /// Its faults.
+    pub schedule: Schedule,
+    /// The `--inject` texts of the recorded run.
+    pub inject: Vec<String>,
+    /// The control law to re-run.
+    pub controller: ControllerChoice,
+    /// The control law that ran.
+    pub recorded_controller: ControllerChoice,
+    /// The build that recorded it, and this one.
+    pub recorded_build: String,
+    /// This build.
+    pub this_build: String,
+    /// What the user should know so far (another build).
+    pub notes: Vec<String>,
+}
+
+/// Check the `run` metadata of `path` for a re-run and read its configuration (plus
+/// `overrides`, the `--set` of the user).
+pub fn setup(
     path: &Path,
+    metadata: &BTreeMap<String, String>,
     controller: Option<ControllerChoice>,
     overrides: &[(String, toml::Value)],
-) -> Result<Source, ReplayError> {
-    let run = puma_recording::mcap_read::load_run(path)?;
-    let file = Recording { path, run: &run };
+) -> Result<Setup, ReplayError> {
+    let file = Recording { path, metadata };
     file.check_format()?;
     let scenario = file.scenario(overrides)?;
     let (inject, schedule) = file.faults(&scenario)?;
     let recorded_controller = file.controller()?;
     let mut notes = Vec::new();
     let (recorded_build, this_build) = file.builds(&mut notes);
-    let last_tick = file.last_tick(scenario.dt_s, &mut notes)?;
-    file.check_start()?;
-    Ok(Source {
-        path: path.to_path_buf(),
-        run,
+    Ok(Setup {
         scenario,
         schedule,
         inject,
@@ -94,9 +113,78 @@ pub fn load(
         recorded_controller,
         recorded_build,
         this_build,
-        last_tick,
         notes,
     })
+}
+
+/// What a pass over a recording found of its ticks, for the checks of a re-run.
+pub struct Extent<'a> {
+    /// The first and the last complete tick.
+    pub first_tick: Option<u64>,
+    /// The last complete tick.
+    pub last_recorded: Option<u64>,
+    /// `/voltage` samples.
+    pub voltages: u64,
+    /// What it covers.
+    pub coverage: &'a puma_record::coverage::Coverage,
+    /// It is truncated.
+    pub truncated: bool,
+}
+
+impl Setup {
+    /// The [`Source`] of `run` (its ticks, if in memory) once its extent is known: the span of
+    /// ticks that can be reproduced, and what a re-run starts from checked.
+    pub fn source(
+        self,
+        path: &Path,
+        run: LoadedRun,
+        extent: &Extent<'_>,
+        ticks_recorded: u64,
+    ) -> Result<Source, ReplayError> {
+        let mut notes = self.notes;
+        let file = Recording {
+            path,
+            metadata: &run.metadata,
+        };
+        let last_tick = file.last_tick(extent, self.scenario.dt_s, &mut notes)?;
+        file.check_start(extent)?;
+        Ok(Source {
+            path: path.to_path_buf(),
+            run,
+            scenario: self.scenario,
+            schedule: self.schedule,
+            inject: self.inject,
+            controller: self.controller,
+            recorded_controller: self.recorded_controller,
+            recorded_build: self.recorded_build,
+            this_build: self.this_build,
+            last_tick,
+            ticks_recorded,
+            notes,
+        })
+    }
+}
+
+/// Read a recording for a re-run, all of it in memory: the configuration it ran with (plus
+/// `overrides`, the `--set` of the user) and the span of ticks that can be reproduced.
+pub fn load(
+    path: &Path,
+    controller: Option<ControllerChoice>,
+    overrides: &[(String, toml::Value)],
+) -> Result<Source, ReplayError> {
+    let run = puma_recording::mcap_read::load_run(path)?;
+    let setup = setup(path, &run.metadata, controller, overrides)?;
+    let ticks = &run.record.ticks;
+    let coverage = run.coverage.clone();
+    let extent = Extent {
+        first_tick: ticks.first().map(|t| t.tick.seq),
+        last_recorded: ticks.last().map(|t| t.tick.seq),
+        voltages: run.voltages.len() as u64,
+        coverage: &coverage,
+        truncated: run.truncated,
+    };
+    let n = ticks.len() as u64;
+    setup.source(path, run, &extent, n)
 }
 
 /// A recording being read for a re-run, by [`load`]: what it lacks refuses it
@@ -104,8 +192,8 @@ pub fn load(
 struct Recording<'a> {
     /// The file.
     path: &'a Path,
-    /// What it holds.
-    run: &'a LoadedRun,
+    /// Its `run` metadata.
+    metadata: &'a BTreeMap<String, String>,
 }
 
 impl Recording<'_> {
@@ -119,23 +207,21 @@ impl Recording<'_> {
 
     /// The `run` metadata's `k`.
     fn get(&self, k: &str) -> Result<&String, ReplayError> {
-        self.run
-            .metadata
+        self.metadata
             .get(k)
             .ok_or_else(|| self.refuse(format!("the `run` metadata has no `{k}`")))
     }
 
     /// The git revision of the build that recorded it (`unknown`: not recorded).
     fn git_revision(&self) -> &str {
-        self.run
-            .metadata
+        self.metadata
             .get("git_revision")
             .map_or("unknown", |s| s.as_str())
     }
 
     /// It was recorded by a build that records what a re-run needs (`replay_format`).
     fn check_format(&self) -> Result<(), ReplayError> {
-        if !self.run.metadata.contains_key("replay_format") {
+        if !self.metadata.contains_key("replay_format") {
             return Err(self.refuse(
                 "recorded by a build that did not record what a re-run needs (no `replay_format` in its `run` metadata: no /voltage topic, no plant decisions); record the run again with this build".into(),
             ));
@@ -199,7 +285,6 @@ impl Recording<'_> {
     /// `notes` unless they are known to be the same.
     fn builds(&self, notes: &mut Vec<String>) -> (String, String) {
         let recorded_build = self
-            .run
             .metadata
             .get("build_id")
             .cloned()
@@ -217,9 +302,13 @@ impl Recording<'_> {
 
     /// The last tick that can be reproduced (ticks of `dt_s`): the last complete one, or the
     /// one before the first gap; what was lost or truncated goes into `notes`.
-    fn last_tick(&self, dt_s: f64, notes: &mut Vec<String>) -> Result<u64, ReplayError> {
-        let run = self.run;
-        let Some(last_recorded) = run.record.ticks.last().map(|t| t.tick.seq) else {
+    fn last_tick(
+        &self,
+        run: &Extent<'_>,
+        dt_s: f64,
+        notes: &mut Vec<String>,
+    ) -> Result<u64, ReplayError> {
+        let Some(last_recorded) = run.last_recorded else {
             return Err(self.refuse("it holds no complete tick".into()));
         };
         let mut last_tick = last_recorded;
@@ -241,20 +330,18 @@ impl Recording<'_> {
     }
 
     /// What a re-run starts from is there: a sample the controller published, and tick 0.
-    fn check_start(&self) -> Result<(), ReplayError> {
-        let run = self.run;
-        if run.voltages.is_empty() {
+    fn check_start(&self, run: &Extent<'_>) -> Result<(), ReplayError> {
+        if run.voltages == 0 {
             return Err(
                 self.refuse("it holds no /voltage sample: nothing the controller published".into())
             );
         }
-        if run.record.ticks[0].tick.seq != 0 {
-            return Err(self.refuse(format!(
-                "its first complete tick is {}, not 0: a re-run starts from the initial state",
-                run.record.ticks[0].tick.seq
-            )));
+        match run.first_tick {
+            Some(first) if first != 0 => Err(self.refuse(format!(
+                "its first complete tick is {first}, not 0: a re-run starts from the initial state"
+            ))),
+            _ => Ok(()),
         }
-        Ok(())
     }
 }
 
