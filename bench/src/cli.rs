@@ -97,6 +97,25 @@ pub(crate) enum Cmd {
     },
     /// Campaign throughput: runs/s of `puma-supervisor sweep` on one thread and on every core
     /// over the same rows, alternating, medians, and their ratio.
+    /// Offline review at any length: lock-step recordings of each `--durations` (made by
+    /// `puma-supervisor run`, deleted afterwards), then `info`, `review`, `replay` and `resim` of
+    /// each as child processes: wall time, ticks/s, MB/s and peak RSS of each (and of the run
+    /// that wrote the file).
+    Review {
+        /// Lengths of the recordings, simulated seconds (1 min, 10 min, 1 h by default; the
+        /// hour is about 2.9 GB of disk).
+        #[arg(long, value_delimiter = ',', default_values_t = [60.0, 600.0, 3600.0])]
+        durations: Vec<f64>,
+        /// The scenario recorded.
+        #[arg(long, default_value = "joint-nominal")]
+        scenario: String,
+        /// Where the recordings are made.
+        #[arg(long, default_value = ".")]
+        dir: std::path::PathBuf,
+        /// The readers measured.
+        #[arg(long, value_delimiter = ',', default_values_t = ["info".to_string(), "review".to_string(), "replay".to_string(), "resim".to_string()])]
+        commands: Vec<String>,
+    },
     Sweep {
         /// The campaign.
         #[arg(long, default_value = "campaigns/robustness.toml")]

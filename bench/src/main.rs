@@ -32,6 +32,12 @@ fn run(cli: &Cli) -> Result<()> {
             scenario,
             lockstep,
         } => commands::record::run(cli, *seconds, scenario, *lockstep),
+        Cmd::Review {
+            durations,
+            scenario,
+            dir,
+            commands,
+        } => commands::review::run(cli, durations, scenario, dir, commands),
         Cmd::Sweep {
             campaign,
             runs,
