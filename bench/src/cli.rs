@@ -103,7 +103,7 @@ pub(crate) enum Cmd {
     /// that wrote the file).
     Review {
         /// Lengths of the recordings, simulated seconds (1 min, 10 min, 1 h by default; the
-        /// hour is about 2.9 GB of disk).
+        /// hour of joint-nominal is about 1.4 GB of disk).
         #[arg(long, value_delimiter = ',', default_values_t = [60.0, 600.0, 3600.0])]
         durations: Vec<f64>,
         /// The scenario recorded.
