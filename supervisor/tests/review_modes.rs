@@ -44,12 +44,11 @@ fn assert_same_metrics(s: &Value, r: &Value, what: &str) {
     }
 }
 
-/// The timing both have agrees value for value (not the wake latency: `summary.json` counts the
-/// skipped releases' wake-ups too, the recording only the released ticks').
+/// The timing both have agrees value for value (not the wake latency and the release error:
+/// `summary.json` counts the skipped releases' too, the recording only the released ticks').
 fn assert_same_timing(s: &Value, r: &Value, what: &str) {
     let (st, rt) = (&s["timing"], &r["timing"]);
     for key in [
-        "release_error_us",
         "loop_latency_us",
         "state_latency_us",
         "hops_us",
