@@ -152,8 +152,12 @@ fn keep_awake_spins_at_sched_idle_on_the_control_core_only_when_asked_or_useful(
     assert!(line.contains("keep_awake off"), "{line}");
     // Auto: on exactly where idle is a halt the stack cannot switch off another way.
     let (rt, _) = rt_of("keep-awake-auto", &[]);
-    let halt = std::fs::read_to_string("/sys/devices/system/cpu/cpuidle/current_driver")
-        .map_or(true, |d| d.trim().is_empty() || d.trim() == "none")
+    let driver = std::fs::read_to_string("/sys/devices/system/cpu/cpuidle/current_driver")
+        .map(|d| d.trim().to_string())
+        .unwrap_or_default();
+    let halt = driver.is_empty()
+        || driver == "none"
+        || driver == "haltpoll"
         || std::fs::OpenOptions::new()
             .write(true)
             .open("/dev/cpu_dma_latency")

@@ -925,6 +925,21 @@ def _total(spans: List[dict]) -> int:
     return sum(x["ticks"] for x in spans)
 
 
+def no_clock(mode: str) -> Optional[str]:
+    """``review::no_clock``: why a run had no clock to measure latencies by (``None``: a
+    realtime run), from its ``mode``."""
+    if mode == "realtime":
+        return None
+    return {
+        "lockstep": "lock-step",
+        "lock-step": "lock-step",
+        "inprocess": "in-process",
+        "in-process": "in-process",
+        "resim": "re-simulated in lock-step",
+        "resim-free": "re-simulated in lock-step",
+    }.get(mode, "not a realtime run")
+
+
 def printed(
     s: dict,
     unanswered: List[dict],
@@ -936,7 +951,19 @@ def printed(
     own (deadline misses, skipped ticks) from its ``run_result``, if it has them."""
     out = []
     t = s["timing"]
-    if t is not None:
+    why = no_clock(s["mode"])
+    if t is not None and why is not None:
+        out.append(
+            f"timing from /timing: loop latency: no clock ({why}), no latency figures; "
+            f"{t['deadline_misses']} deadline misses, {t['skipped_ticks']} skipped ticks; "
+            f"{t['voltages_lost']} voltages and {t['states_lost']} states never came"
+        )
+    elif t is None and why is not None:
+        out.append(
+            f"timing: loop latency: no clock ({why}), no latency figures; the recording has no "
+            "/timing rows"
+        )
+    elif t is not None:
         p = lambda x: f"p50 {rust_fixed(x['p50'], 1)} us, p99 {rust_fixed(x['p99'], 1)} us"  # noqa: E731
         h = t["hops_us"]
         out.append(

@@ -81,7 +81,9 @@ impl KeepAwakeReport {
 /// Where a realtime run of `plan` keeps cores awake on a machine of `facts`: the plan's control
 /// cores (those its processes are pinned to) when the setting is `on`; with `auto`, those
 /// other than core 0 (the OS's core: a spinner there costs skipped ticks), on a machine of two
-/// CPUs or more whose idle is a halt the stack cannot switch off another way.
+/// CPUs or more whose idle is a halt the stack cannot switch off another way: no cpuidle
+/// driver, the `haltpoll` driver (it polls only briefly, then halts: measured), or a driver
+/// `/dev/cpu_dma_latency` cannot hold because it is not writable.
 pub fn decide(plan: &RtPlan, facts: &IdleFacts) -> KeepAwakeReport {
     let mut control: Vec<usize> = [plan.supervisor, plan.plant, plan.controller]
         .iter()
@@ -106,12 +108,18 @@ pub fn decide(plan: &RtPlan, facts: &IdleFacts) -> KeepAwakeReport {
     if facts.cpus < 2 {
         return KeepAwakeReport::off("auto: one CPU, nothing to spare");
     }
-    let halt = match (&facts.cpuidle_driver, facts.dma_latency_writable) {
-        (None, _) => "auto: no cpuidle driver, idle is a halt",
-        (Some(_), false) => "auto: /dev/cpu_dma_latency is not writable, idle may halt",
+    let halt = match (facts.cpuidle_driver.as_deref(), facts.dma_latency_writable) {
+        (None, _) => "auto: no cpuidle driver, idle is a halt".to_string(),
+        // haltpoll polls for at most guest_halt_poll_ns (200 us by default) and then halts, PM
+        // QoS or not: a core idle for most of a 1 ms period halts (measured: README,
+        // "Keep-awake").
+        (Some("haltpoll"), _) => {
+            "auto: cpuidle driver haltpoll polls only briefly, then halts".to_string()
+        }
+        (Some(_), false) => "auto: /dev/cpu_dma_latency is not writable, idle may halt".into(),
         (Some(d), true) => {
             return KeepAwakeReport::off(format!(
-                "auto: cpuidle driver {d}, kept from deep idle by /dev/cpu_dma_latency"
+                "auto: cpuidle driver {d}, kept out of deep idle by /dev/cpu_dma_latency"
             ))
         }
     };
@@ -122,7 +130,7 @@ pub fn decide(plan: &RtPlan, facts: &IdleFacts) -> KeepAwakeReport {
     KeepAwakeReport {
         on: true,
         cpus: control,
-        why: halt.into(),
+        why: halt,
     }
 }
 
@@ -274,16 +282,19 @@ mod tests {
         assert!(decide(&one, &halt).on);
         let poll = plan([Some(1), Some(0), Some(1)], KeepAwake::Auto);
         assert_eq!(decide(&poll, &halt).cpus, vec![1]);
-        // Not on core 0, not with one CPU, not where PM QoS keeps a cpuidle driver polling.
+        // Not on core 0, not with one CPU, not where PM QoS keeps a cpuidle driver out of deep
+        // idle (a bare-metal intel_idle, say).
         assert!(!decide(&plan([Some(0); 3], KeepAwake::Auto), &halt).on);
         assert!(!decide(&one, &facts(None, true, 1)).on);
+        let intel = decide(&one, &facts(Some("intel_idle"), true, 2));
+        assert!(!intel.on && intel.why.contains("intel_idle"), "{intel:?}");
+        // A driver the stack cannot hold, or haltpoll (which halts after a short poll): on.
+        assert!(decide(&one, &facts(Some("intel_idle"), false, 2)).on);
         let haltpoll = decide(&one, &facts(Some("haltpoll"), true, 2));
         assert!(
-            !haltpoll.on && haltpoll.why.contains("haltpoll"),
+            haltpoll.on && haltpoll.why.contains("haltpoll"),
             "{haltpoll:?}"
         );
-        // A driver the stack cannot hold: on.
-        assert!(decide(&one, &facts(Some("haltpoll"), false, 2)).on);
     }
 
     #[test]

@@ -78,8 +78,9 @@ pub struct RealtimeSpec {
 #[serde(rename_all = "kebab-case")]
 pub enum KeepAwake {
     /// On where it helps: the control core is not core 0, the machine has two CPUs or more,
-    /// and idle is a halt the stack cannot switch off another way (no cpuidle driver, or
-    /// `/dev/cpu_dma_latency` not writable).
+    /// and idle is a halt the stack cannot switch off another way (no cpuidle driver, the
+    /// `haltpoll` driver, which halts after a short poll, or `/dev/cpu_dma_latency` not
+    /// writable).
     #[default]
     Auto,
     /// On every control core of the run, whatever the machine.
