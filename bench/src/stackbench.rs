@@ -159,27 +159,7 @@ pub fn run_loop(
     if cfg.rt.handoff == Handoff::TimedPoll {
         scenario.validate_poll()?;
     }
-    // The timer gets exactly the supervisor's knobs, and its core kept awake as the stack's
-    // will be.
-    let awake =
-        puma_runtime::keep_awake::decide(&cfg.rt, &puma_runtime::keep_awake::IdleFacts::probe());
-    let timer_core: Vec<usize> = cfg
-        .rt
-        .supervisor
-        .core
-        .filter(|c| awake.cpus.contains(c))
-        .into_iter()
-        .collect();
-    let (spinners, _) = Spinners::start(&timer_core);
-    let timer = timer::run(
-        &TimerOptions {
-            seconds: opts.seconds,
-            period_ns: (scenario.dt_s * 1e9).round() as u64,
-            rt: cfg.rt.supervisor,
-        },
-        &|f| progress(0.5 * f),
-    );
-    spinners.stop();
+    let timer = bare_timer(&cfg, &scenario, opts.seconds, progress);
     let stop = StopFlag::install()?;
     let done = std::sync::atomic::AtomicBool::new(false);
     let start = Instant::now();
@@ -286,6 +266,36 @@ pub fn run_keep_awake_pairs(
         rows.push(row);
     }
     Ok(rows)
+}
+
+/// The bare timer of a loop row: exactly the supervisor's knobs, and its core kept awake as the
+/// stack's will be.
+fn bare_timer(
+    cfg: &StackConfig,
+    scenario: &Scenario,
+    seconds: f64,
+    progress: &(dyn Fn(f64) + Sync),
+) -> TimerReport {
+    let awake =
+        puma_runtime::keep_awake::decide(&cfg.rt, &puma_runtime::keep_awake::IdleFacts::probe());
+    let core: Vec<usize> = cfg
+        .rt
+        .supervisor
+        .core
+        .filter(|c| awake.cpus.contains(c))
+        .into_iter()
+        .collect();
+    let (spinners, _) = Spinners::start(&core);
+    let timer = timer::run(
+        &TimerOptions {
+            seconds,
+            period_ns: (scenario.dt_s * 1e9).round() as u64,
+            rt: cfg.rt.supervisor,
+        },
+        &|f| progress(0.5 * f),
+    );
+    spinners.stop();
+    timer
 }
 
 /// The parts of a loop's floor.

@@ -4,7 +4,7 @@
 //! *effective* hand-off, after the command line's `--handoff` — and one way to apply it
 //! ([`SidePlacement`]), which threads born afterwards inherit.
 
-use crate::rt::{RtPlan, ThreadSched};
+use crate::rt::{cpus_of, RtPlan, ThreadSched};
 use std::sync::Mutex;
 
 /// The cores a run's other threads may use: every core of `available` that the plan does not
@@ -46,12 +46,7 @@ pub fn available_cores() -> Vec<usize> {
     current_mask().map(|set| cpus_of(&set)).unwrap_or_default()
 }
 
-/// The machine's online cores (whatever mask the calling thread has).
-pub fn online_cores() -> Vec<usize> {
-    // SAFETY: sysconf has no memory arguments.
-    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
-    (0..n.max(0) as usize).collect()
-}
+pub use crate::rt::online_cores;
 
 /// The calling thread restricted to a set of cores while it lives (and every thread it starts
 /// meanwhile, which inherit the mask); dropping it restores the thread's earlier mask, so a run's
@@ -110,13 +105,6 @@ fn current_mask() -> Option<libc::cpu_set_t> {
         unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) }
             == 0;
     ok.then_some(set)
-}
-
-pub(crate) fn cpus_of(set: &libc::cpu_set_t) -> Vec<usize> {
-    (0..libc::CPU_SETSIZE as usize)
-        // SAFETY: `c` is below CPU_SETSIZE; `set` is a valid set.
-        .filter(|c| unsafe { libc::CPU_ISSET(*c, set) })
-        .collect()
 }
 
 /// How a side thread ended up scheduled, recorded by the thread itself when it starts and read

@@ -49,11 +49,7 @@ impl ThreadSched {
         let ok = unsafe {
             libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set)
         } == 0;
-        let cpus = if ok {
-            crate::placement::cpus_of(&set)
-        } else {
-            Vec::new()
-        };
+        let cpus = if ok { cpus_of(&set) } else { Vec::new() };
         let policy = match policy {
             libc::SCHED_OTHER => "SCHED_OTHER".to_string(),
             libc::SCHED_FIFO => "SCHED_FIFO".to_string(),
@@ -102,7 +98,7 @@ pub fn apply(req: &RtRequest, who: &str) -> (RtGranted, Option<PmQosGuard>, Vec<
             warnings.push(format!(
                 "{who}: pinning to core {core} refused ({}; cores online: {}); continuing unpinned",
                 os_error(),
-                crate::placement::online_cores()
+                online_cores()
                     .iter()
                     .map(|c| c.to_string())
                     .collect::<Vec<_>>()
@@ -287,6 +283,21 @@ impl RtOverrides {
     pub fn handoff(&self, s: &Scenario) -> Handoff {
         self.handoff.unwrap_or(s.realtime.handoff)
     }
+}
+
+/// The machine's online cores (whatever mask the calling thread has).
+pub fn online_cores() -> Vec<usize> {
+    // SAFETY: sysconf has no memory arguments.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+    (0..n.max(0) as usize).collect()
+}
+
+/// The cores of a kernel CPU set.
+pub(crate) fn cpus_of(set: &libc::cpu_set_t) -> Vec<usize> {
+    (0..libc::CPU_SETSIZE as usize)
+        // SAFETY: `c` is below CPU_SETSIZE; `set` is a valid set.
+        .filter(|c| unsafe { libc::CPU_ISSET(*c, set) })
+        .collect()
 }
 
 #[cfg(test)]

@@ -338,17 +338,8 @@ fn run_here<S: TickSink>(
         final_release_ns: 0,
         dead_nodes: &dead_nodes,
     };
-    // Every process placed: the control cores kept out of halt while the loop runs.
-    let (keep_awake, spinners) = keep_awake(cfg, &mut warnings);
-    let loop_start = Instant::now();
-    let stopped = match cfg.mode {
-        ProcessMode::Realtime => ctx.realtime(),
-        ProcessMode::Lockstep => ctx.lockstep(),
-    };
-    let loop_wall_s = loop_start.elapsed().as_secs_f64();
-    let keep_awake_sched = spinners.scheds();
-    spinners.stop();
-    let mut stopped = stopped?;
+    let ran = run_ticks(&mut ctx, cfg, &mut warnings);
+    let (mut stopped, loop_wall_s, keep_awake, keep_awake_sched) = ran?;
     ctx.shutdown(&mut stopped)?;
     let Loop { acc, latest, .. } = ctx;
     children_knobs(&acc, latest.as_ref(), &mut rt_by);
@@ -369,6 +360,34 @@ fn run_here<S: TickSink>(
         keep_awake,
         keep_awake_sched,
     })
+}
+
+/// What the tick loop gives back: how it stopped, its wall time (s), the keep-awake report
+/// and how its threads ran.
+type Ticked = (
+    Option<Outcome>,
+    f64,
+    KeepAwakeReport,
+    Vec<(String, ThreadSched)>,
+);
+
+/// The ticks of the run, from the first release to the last, with the control cores kept out
+/// of halt meanwhile (every process is placed by now).
+fn run_ticks<S: TickSink>(
+    ctx: &mut Loop<'_, S>,
+    cfg: &StackConfig,
+    warnings: &mut Vec<String>,
+) -> Result<Ticked, StackError> {
+    let (keep_awake, spinners) = keep_awake(cfg, warnings);
+    let loop_start = Instant::now();
+    let stopped = match cfg.mode {
+        ProcessMode::Realtime => ctx.realtime(),
+        ProcessMode::Lockstep => ctx.lockstep(),
+    };
+    let loop_wall_s = loop_start.elapsed().as_secs_f64();
+    let sched = spinners.scheds();
+    spinners.stop();
+    Ok((stopped?, loop_wall_s, keep_awake, sched))
 }
 
 /// The keep-awake threads of a realtime run (none in lock-step: no deadline), and the report
