@@ -323,8 +323,16 @@ mod tests {
         let one = RtPlan::without_deadline(&busy, &RtOverrides::default(), 2);
         assert_eq!(one.plant.core, None);
         // Asked for explicitly, it is granted.
+        // (Never a core kept awake: no deadline.)
         let asked = RtPlan::without_deadline(&s, &RtOverrides::all(true), 2);
-        assert_eq!(asked, RtPlan::from_scenario(&s, &RtOverrides::all(true)));
+        assert_eq!(asked.keep_awake, KeepAwake::Off);
+        assert_eq!(
+            asked,
+            RtPlan {
+                keep_awake: KeepAwake::Off,
+                ..RtPlan::from_scenario(&s, &RtOverrides::all(true))
+            }
+        );
         let realtime = RtPlan::from_scenario(&s, &RtOverrides::default());
         assert!(realtime.plant.fifo_priority.is_some());
         assert_eq!(realtime.plant.core, Some(1));
