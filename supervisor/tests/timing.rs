@@ -74,7 +74,7 @@ fn a_controller_stall_is_in_the_loop_latency_tail_and_every_tick_is_counted() {
     );
     assert!(pct(t, "loop_latency_us", "max") >= 14.0 * period_us, "{t}");
     // The invariants of the one deadline rule, counted from the recording's verdicts.
-    common::assert_accounted_by_the_recording(&dir);
+    common::assert_accounted_by_the_recording(&out);
     // The wake-up is the timer's own overshoot (never 0 by construction: a sleep returns after
     // its deadline), and the spin's result is reported apart.
     assert!(pct(t, "wake_latency_us", "p50") > 0.0, "{t}");
