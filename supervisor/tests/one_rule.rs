@@ -32,25 +32,8 @@ fn assert_same_timing(s: &Value, r: &Value, what: &str) {
         "{what}: {}",
         s["recording"]
     );
-    let (st, rt) = (&s["timing"], &r["timing"]);
-    for key in [
-        "loop_latency_us",
-        "state_latency_us",
-        "hops_us",
-        "hops_lost",
-        "deadline_misses",
-        "skipped_ticks",
-        "voltages_lost",
-        "states_lost",
-        "plant_compute_us",
-        "controller_compute_us",
-    ] {
-        assert_eq!(
-            st[key], rt[key],
-            "{what}: {key}: summary {} review {}",
-            st[key], rt[key]
-        );
-    }
+    common::assert_same_timing_figures(s, r, what);
+    let st = &s["timing"];
     // Every released tick is one sample of each latency, in both.
     assert_eq!(
         st["loop_latency_us"]["count"], st["ticks_released"],

@@ -25,8 +25,8 @@ fn available() -> Vec<usize> {
     cpus
 }
 
-/// A 1 s realtime run served live, with `extra` arguments; its `timing.rt.threads`.
-fn threads_of(name: &str, extra: &[&str]) -> Value {
+/// A 1 s run of `joint-nominal` with `extra` arguments: its `summary.json` and stdout.
+fn run_1s(name: &str, extra: &[&str]) -> (Value, String) {
     let dir = tmp("placement", name);
     let mut args = vec![
         "run",
@@ -34,8 +34,6 @@ fn threads_of(name: &str, extra: &[&str]) -> Value {
         "--duration",
         "1",
         "--no-plots",
-        "--live",
-        "127.0.0.1:0",
         "--set",
         "realtime.max_consecutive_misses=100000",
         "--out",
@@ -46,7 +44,14 @@ fn threads_of(name: &str, extra: &[&str]) -> Value {
     assert_eq!(code, 0, "{out}\n{err}");
     let s = summary(&dir);
     let _ = std::fs::remove_dir_all(&dir);
-    s["timing"]["rt"]["threads"].clone()
+    (s, out)
+}
+
+/// A 1 s realtime run served live, with `extra` arguments; its `timing.rt.threads`.
+fn threads_of(name: &str, extra: &[&str]) -> Value {
+    let mut args = vec!["--live", "127.0.0.1:0"];
+    args.extend_from_slice(extra);
+    run_1s(name, &args).0["timing"]["rt"]["threads"].clone()
 }
 
 fn cpus(threads: &Value, name: &str) -> Vec<usize> {
@@ -108,23 +113,7 @@ fn side_threads_follow_the_hand_off_given_on_the_command_line() {
 
 /// A 1 s run with `extra` arguments: its `timing.rt` and the `rt:` line it printed.
 fn rt_of(name: &str, extra: &[&str]) -> (Value, String) {
-    let dir = tmp("placement", name);
-    let mut args = vec![
-        "run",
-        "joint-nominal",
-        "--duration",
-        "1",
-        "--no-plots",
-        "--set",
-        "realtime.max_consecutive_misses=100000",
-        "--out",
-        dir.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    let (code, out, err) = supervisor(&args);
-    assert_eq!(code, 0, "{out}\n{err}");
-    let s = summary(&dir);
-    let _ = std::fs::remove_dir_all(&dir);
+    let (s, out) = run_1s(name, extra);
     let line = out
         .lines()
         .find(|l| l.starts_with("rt: "))

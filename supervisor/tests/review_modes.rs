@@ -44,30 +44,6 @@ fn assert_same_metrics(s: &Value, r: &Value, what: &str) {
     }
 }
 
-/// The timing both have agrees value for value (not the wake latency and the release error:
-/// `summary.json` counts the skipped releases' too, the recording only the released ticks').
-fn assert_same_timing(s: &Value, r: &Value, what: &str) {
-    let (st, rt) = (&s["timing"], &r["timing"]);
-    for key in [
-        "loop_latency_us",
-        "state_latency_us",
-        "hops_us",
-        "hops_lost",
-        "deadline_misses",
-        "skipped_ticks",
-        "voltages_lost",
-        "states_lost",
-        "plant_compute_us",
-        "controller_compute_us",
-    ] {
-        assert_eq!(
-            st[key], rt[key],
-            "{what}: {key}: summary {} review {}",
-            st[key], rt[key]
-        );
-    }
-}
-
 /// Run `joint-nominal` for 2 s in `mode` (`None`: the default, realtime processes) and review
 /// it: the summary, the review's stdout and its `review.json`.
 fn run_and_review(name: &str, mode: Option<&str>) -> (Value, String, Value) {
@@ -97,7 +73,7 @@ fn review_gives_the_summary_in_every_mode_and_says_when_there_is_no_clock() {
 
     let (s, stdout, r) = run_and_review("lockstep", Some("lockstep"));
     assert_same_metrics(&s, &r, "lock-step");
-    assert_same_timing(&s, &r, "lock-step");
+    common::assert_same_timing_figures(&s, &r, "lock-step");
     assert_eq!(
         s["timing"]["loop_latency_us"]["count"], 0,
         "{}",
@@ -111,7 +87,7 @@ fn review_gives_the_summary_in_every_mode_and_says_when_there_is_no_clock() {
 
     let (s, stdout, r) = run_and_review("realtime", None);
     assert_same_metrics(&s, &r, "realtime");
-    assert_same_timing(&s, &r, "realtime");
+    common::assert_same_timing_figures(&s, &r, "realtime");
     assert!(stdout.contains("loop latency p50"), "realtime:\n{stdout}");
     assert!(!stdout.contains("no clock"), "realtime:\n{stdout}");
 

@@ -100,3 +100,28 @@ pub fn assert_accounted_by_the_recording(dir: &Path) {
         );
     }
 }
+
+/// The timing figures `summary.json` (`s`) and `review.json` (`r`) of one run share, value for
+/// value (not the wake latency and the release error: `summary.json` counts the skipped
+/// releases' too, the recording only the released ticks').
+pub fn assert_same_timing_figures(s: &Value, r: &Value, what: &str) {
+    let (st, rt) = (&s["timing"], &r["timing"]);
+    for key in [
+        "loop_latency_us",
+        "state_latency_us",
+        "hops_us",
+        "hops_lost",
+        "deadline_misses",
+        "skipped_ticks",
+        "voltages_lost",
+        "states_lost",
+        "plant_compute_us",
+        "controller_compute_us",
+    ] {
+        assert_eq!(
+            st[key], rt[key],
+            "{what}: {key}: summary {} review {}",
+            st[key], rt[key]
+        );
+    }
+}
