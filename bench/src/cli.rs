@@ -23,6 +23,28 @@ pub(crate) enum Rt {
     Off,
 }
 
+/// The keep-awake settings of the IPC rows at the cadence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum AwakeRows {
+    /// Keep-awake off only.
+    Off,
+    /// Keep-awake on only.
+    On,
+    /// Off, then on, alternated per transport and placement.
+    Both,
+}
+
+impl AwakeRows {
+    /// The settings in the order measured.
+    pub(crate) fn settings(self) -> Vec<bool> {
+        match self {
+            AwakeRows::Off => vec![false],
+            AwakeRows::On => vec![true],
+            AwakeRows::Both => vec![false, true],
+        }
+    }
+}
+
 #[derive(Debug, Subcommand)]
 pub(crate) enum Cmd {
     /// A bare 1 ms absolute-deadline loop (the cyclictest equivalent).
@@ -79,6 +101,11 @@ pub(crate) enum Cmd {
         /// Round trips per transport and placement at the cadence.
         #[arg(long, default_value_t = 2_000)]
         cadence_iterations: usize,
+        /// The rows at the cadence with the echo's core kept out of halt (a SCHED_IDLE pause
+        /// loop, as `realtime.keep_awake`): off, on, or both alternated. Back to back the
+        /// receiver never halts, so those rows are measured off only.
+        #[arg(long, value_enum, default_value_t = AwakeRows::Both)]
+        keep_awake: AwakeRows,
     },
     /// Throughput of the MCAP recorder: real records of an in-process run, with the per-tick
     /// records of a real-time run (Tick, Woke, State, Voltage), pushed as fast as possible

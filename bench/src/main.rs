@@ -57,7 +57,14 @@ fn run(cli: &Cli) -> Result<()> {
             warmup,
             cadence_us,
             cadence_iterations,
-        } => commands::ipc::run(cli, *iterations, *warmup, *cadence_us, *cadence_iterations),
+            keep_awake,
+        } => commands::ipc::run(
+            cli,
+            *iterations,
+            *warmup,
+            (*cadence_us, *cadence_iterations),
+            keep_awake.settings(),
+        ),
         Cmd::All {
             seconds,
             iterations,

@@ -214,7 +214,7 @@ pub fn run_loop(
         poll_us_per_tick: timing.poll_us_per_tick,
         timing,
     };
-    let floor = measure_floor(&cfg, &scenario, &stack)?;
+    let floor = measure_floor(&cfg, &scenario, &stack, run.keep_awake.on)?;
     let ratio = if timer.wake_latency_us.p99 > 0.0 {
         stack.wake_latency_us.p99 / timer.wake_latency_us.p99
     } else {
@@ -321,6 +321,7 @@ fn measure_floor(
     cfg: &StackConfig,
     scenario: &Scenario,
     stack: &StackReport,
+    keep_awake: bool,
 ) -> anyhow::Result<Floor> {
     use crate::ipc::{self, IpcOptions, Placement, Transport};
     let (transport, placement) = match cfg.rt.handoff {
@@ -337,6 +338,8 @@ fn measure_floor(
             transports: vec![transport],
             placements: vec![placement],
             period_us: Some(period_us),
+            // The hop as the run had it: its core kept awake if the run's was.
+            keep_awake: vec![keep_awake],
         },
         &mut |_, _| {},
     )?;

@@ -90,7 +90,8 @@ pub(crate) fn run(cli: &Cli, machine: &Machine, seconds: f64, iterations: usize)
     })
 }
 
-/// Every IPC path back to back (`iterations` round trips each), then at 1 per 1000 µs.
+/// Every IPC path back to back (`iterations` round trips each), then at 1 per 1000 µs with
+/// keep-awake off and on, alternated.
 fn every_ipc_entry(
     iterations: usize,
     rt: bool,
@@ -105,6 +106,7 @@ fn every_ipc_entry(
             iterations: 2_000,
             warmup: 200,
             period_us: Some(1_000),
+            keep_awake: vec![false, true],
             ..ipc_opts.clone()
         },
         &mut |d, t| set(0.22 + 0.08 * d as f64 / t.max(1) as f64),

@@ -8,13 +8,14 @@ use puma_bench::ipc::{self, IpcOptions, Placement, Transport};
 use serde::Serialize;
 
 /// Runs `puma-bench ipc`: `iterations` round trips back to back (after `warmup`), then, unless
-/// `cadence_us` is 0, `cadence_iterations` at one per `cadence_us`.
+/// `cadence_us` is 0, `cadence_iterations` at one per `cadence_us` in each of the `keep_awake`
+/// settings (alternated per transport and placement).
 pub(crate) fn run(
     cli: &Cli,
     iterations: usize,
     warmup: usize,
-    cadence_us: u64,
-    cadence_iterations: usize,
+    (cadence_us, cadence_iterations): (u64, usize),
+    keep_awake: Vec<bool>,
 ) -> Result<()> {
     #[derive(Serialize)]
     struct I {
@@ -40,6 +41,7 @@ pub(crate) fn run(
                 iterations: cadence_iterations,
                 warmup: cadence_iterations / 10,
                 period_us: Some(cadence_us),
+                keep_awake,
                 ..opts.clone()
             },
             &mut |_, _| {},
@@ -71,5 +73,6 @@ pub(crate) fn every_ipc_path(iterations: usize, warmup: usize, rt: bool) -> IpcO
         transports: Transport::ALL.to_vec(),
         placements: vec![Placement::SameCore, Placement::CrossCore],
         period_us: None,
+        keep_awake: vec![false],
     }
 }

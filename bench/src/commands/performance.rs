@@ -108,7 +108,7 @@ fn write_ipc_rows(s: &mut String, ipc: &[ipc::IpcEntry]) {
         let _ = writeln!(
             s,
             "| ipc {} {} {}: one way | {:.2} us | {:.2} us | {:.1} us | {:.1} us | round trip p50 {:.2} us | |",
-            e.transport, e.placement, e.period_us.map_or("back to back".to_string(), |p| format!("1 per {p} us")), e.one_way_us.p50, e.one_way_us.p99, e.one_way_us.p999, e.one_way_us.max, e.round_trip_us.p50
+            e.transport, e.placement, e.period_us.map_or("back to back".to_string(), |p| format!("1 per {p} us")) + if e.keep_awake { ", core kept awake" } else { "" }, e.one_way_us.p50, e.one_way_us.p99, e.one_way_us.p999, e.one_way_us.max, e.round_trip_us.p50
         );
     }
 }

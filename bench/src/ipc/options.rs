@@ -165,6 +165,11 @@ pub struct IpcOptions {
     /// One round trip per this many µs (an absolute-time sleep between them, so the receiver
     /// has gone idle when the next message comes, as in the loop); `None`: back to back.
     pub period_us: Option<u64>,
+    /// The keep-awake settings each entry is measured in, alternated in this order (`[false]`:
+    /// never; `[false, true]`: off, then on, per transport and placement). On, a `SCHED_IDLE`
+    /// spinner keeps the echo's core ([`ECHO_CORE`], never core 0) out of halt while the entry
+    /// runs, as `realtime.keep_awake` does for the stack's control core.
+    pub keep_awake: Vec<bool>,
 }
 
 #[cfg(test)]

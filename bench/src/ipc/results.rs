@@ -23,6 +23,10 @@ pub struct IpcEntry {
     /// One round trip per this many µs, the receivers idle in between (the loop's cadence);
     /// `None`: back to back.
     pub period_us: Option<u64>,
+    /// A `SCHED_IDLE` spinner kept the echo's core out of halt ([`IpcOptions::keep_awake`]).
+    ///
+    /// [`IpcOptions::keep_awake`]: super::IpcOptions::keep_awake
+    pub keep_awake: bool,
 }
 
 /// The real-time knobs granted to both processes of one entry (see [`last_rt_granted`]).
@@ -40,6 +44,8 @@ pub struct RtReport {
     pub yielding: bool,
     /// The entry's cadence ([`IpcEntry::period_us`]): timed-poll's knobs depend on it.
     pub period_us: Option<u64>,
+    /// The entry's keep-awake ([`IpcEntry::keep_awake`]).
+    pub keep_awake: bool,
     /// The initiator's knobs; `None` where nothing was asked.
     pub initiator: RtGranted,
     /// The echo's knobs, as it reported them in its replies.
@@ -52,8 +58,12 @@ impl RtReport {
         transport: Transport,
         placement: Placement,
         period: Option<u64>,
+        keep_awake: bool,
     ) -> bool {
-        self.transport == transport && self.placement == placement && self.period_us == period
+        self.transport == transport
+            && self.placement == placement
+            && self.period_us == period
+            && self.keep_awake == keep_awake
     }
 }
 
@@ -73,7 +83,7 @@ pub(super) fn record_report(r: RtReport) {
     if let Ok(mut all) = LAST_REPORTS.lock() {
         match all
             .iter_mut()
-            .find(|o| o.same_entry(r.transport, r.placement, r.period_us))
+            .find(|o| o.same_entry(r.transport, r.placement, r.period_us, r.keep_awake))
         {
             Some(o) => *o = r,
             None => all.push(r),

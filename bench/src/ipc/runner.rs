@@ -14,15 +14,18 @@ use super::sched::{RtScope, ThreadSched};
 use super::stream;
 use puma_record::stats::LatencyHistogram;
 use puma_runtime::clock::monotonic_ns;
+use puma_runtime::keep_awake::Spinners;
 use puma_runtime::rt::{self, RtGranted, RtRequest};
 use puma_runtime::semaphore_service::IpcSemaphore;
 use puma_runtime::topology::{config_with_prefix, quiet_iceoryx_logs, Ipc, Topology};
 use std::sync::Arc;
 
-/// One entry: `transport` in `placement` at `opts`'s cadence; its result and the knobs granted.
+/// One entry: `transport` in `placement` at `opts`'s cadence, the echo's core kept out of halt
+/// if `keep_awake` (and it is pinned); its result and the knobs granted.
 fn run_one(
     transport: Transport,
     placement: Placement,
+    keep_awake: bool,
     opts: &IpcOptions,
 ) -> Result<(IpcEntry, RtReport), IpcError> {
     let id = Topology::fresh_run_id();
@@ -49,6 +52,10 @@ fn run_one(
         timer_slack: false,
         pm_qos: opts.rt,
     };
+    // Started before the echo, so the echo's core never halts while the entry runs; a spinner
+    // that cannot be placed is not started (the entry then says keep-awake off).
+    let spinners = (keep_awake && pinned).then(|| Spinners::start(&[echo_core]).0);
+    let awake = spinners.as_ref().is_some_and(|s| !s.cpus().is_empty());
     // Each arm keeps our ends and closes the child's once it has them.
     let (initiator, echo_bits, one_way, round_trip) = match transport {
         Transport::Iceoryx2BusyPoll | Transport::Iceoryx2Event | Transport::Iceoryx2TimedPoll => {
@@ -65,6 +72,9 @@ fn run_one(
         Transport::UnixSocket => stream::drive_socket(&mut echo_args, &ctl, opts, &initiator_req)?,
         Transport::Pipe => stream::drive_pipe(&mut echo_args, &ctl, opts, &initiator_req)?,
     };
+    if let Some(s) = spinners {
+        s.stop();
+    }
     Ok((
         IpcEntry {
             transport,
@@ -72,6 +82,7 @@ fn run_one(
             one_way_us: one_way.percentiles(),
             round_trip_us: round_trip.percentiles(),
             period_us: opts.period_us,
+            keep_awake: awake,
         },
         RtReport {
             transport,
@@ -79,6 +90,7 @@ fn run_one(
             pinned,
             yielding: yield_spin,
             period_us: opts.period_us,
+            keep_awake: awake,
             initiator,
             echo: RtGranted::from_bits(echo_bits),
         },
@@ -223,14 +235,21 @@ pub fn run(
     quiet_iceoryx_logs();
     Ipc::scan_dead_nodes(&config_with_prefix(Ipc::PREFIX)?);
     IpcSemaphore::scan_dead_nodes(&config_with_prefix(IpcSemaphore::PREFIX)?);
-    let total = opts.transports.len() * opts.placements.len();
+    if opts.keep_awake.is_empty() {
+        return Err(IpcError::Options(
+            "keep_awake: name at least one setting".into(),
+        ));
+    }
+    let total = opts.transports.len() * opts.placements.len() * opts.keep_awake.len();
     let mut entries = Vec::with_capacity(total);
     for &t in &opts.transports {
         for &p in &opts.placements {
-            let (entry, report) = run_one(t, p, opts)?;
-            entries.push(entry);
-            record_report(report);
-            on_progress(entries.len(), total);
+            for &k in &opts.keep_awake {
+                let (entry, report) = run_one(t, p, k, opts)?;
+                entries.push(entry);
+                record_report(report);
+                on_progress(entries.len(), total);
+            }
         }
     }
     Ok(entries)

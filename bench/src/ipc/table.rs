@@ -45,10 +45,15 @@ fn knobs(g: &RtGranted) -> String {
 }
 
 /// "back-to-back" or "1 per N us".
-fn cadence_label(period_us: Option<u64>) -> String {
-    match period_us {
+fn cadence_label(period_us: Option<u64>, keep_awake: bool) -> String {
+    let c = match period_us {
         None => "back-to-back".to_string(),
         Some(p) => format!("1 per {p} us"),
+    };
+    if keep_awake {
+        c + ", awake"
+    } else {
+        c
     }
 }
 
@@ -72,15 +77,15 @@ fn write_rows(s: &mut String, entries: &[IpcEntry]) {
     );
     let _ = writeln!(
         s,
-        "{:<24} {:<11} {:<14} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
+        "{:<24} {:<11} {:<20} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
         "transport", "placement", "cadence", "path", "p50", "p90", "p99", "p99.9", "max", "count"
     );
     for e in entries {
-        let cadence = cadence_label(e.period_us);
+        let cadence = cadence_label(e.period_us, e.keep_awake);
         for (path, p) in [("one-way", &e.one_way_us), ("round-trip", &e.round_trip_us)] {
             let _ = writeln!(
                 s,
-                "{:<24} {:<11} {:<14} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
+                "{:<24} {:<11} {:<20} {:<10} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8}",
                 e.transport,
                 e.placement,
                 cadence,
@@ -101,7 +106,7 @@ fn write_method_notes(s: &mut String) {
     let _ = writeln!(s, "notes:");
     let _ = writeln!(
         s,
-        "- cadence: back-to-back sends the next message as soon as the reply is in (the receiver is still awake); \"1 per N us\" sleeps to the next period first, so the receiver has gone idle, as in the loop"
+        "- cadence: back-to-back sends the next message as soon as the reply is in (the receiver is still awake); \"1 per N us\" sleeps to the next period first, so the receiver has gone idle, as in the loop; \", awake\": a SCHED_IDLE pause loop kept the echo's core {ECHO_CORE} out of halt meanwhile (realtime.keep_awake), measured next to the same entry without it"
     );
     let _ = writeln!(
         s,
@@ -139,13 +144,13 @@ fn write_knob_notes(s: &mut String, entries: &[IpcEntry]) {
     for e in entries {
         if let Some(r) = reports
             .iter()
-            .find(|r| r.same_entry(e.transport, e.placement, e.period_us))
+            .find(|r| r.same_entry(e.transport, e.placement, e.period_us, e.keep_awake))
         {
             let mut line = format!(
-                "  {:<24} {:<11} {:<14} initiator: {}; echo: {}",
+                "  {:<24} {:<11} {:<20} initiator: {}; echo: {}",
                 r.transport,
                 r.placement,
-                cadence_label(r.period_us),
+                cadence_label(r.period_us, r.keep_awake),
                 knobs(&r.initiator),
                 knobs(&r.echo)
             );
@@ -185,6 +190,7 @@ mod tests {
             },
             round_trip_us: Percentiles::default(),
             period_us: None,
+            keep_awake: false,
         };
         let t = table(&[e]);
         assert_eq!(t.matches("unix-socket").count(), 3, "{t}"); // 2 rows + the notes line
@@ -199,6 +205,7 @@ mod tests {
             pinned: true,
             yielding: true,
             period_us,
+            keep_awake: false,
             initiator: RtGranted {
                 sched_fifo: fifo,
                 ..RtGranted::default()
@@ -221,6 +228,7 @@ mod tests {
             one_way_us: Percentiles::default(),
             round_trip_us: Percentiles::default(),
             period_us,
+            keep_awake: false,
         };
         let t = table(&[entry(None), entry(Some(1000))]);
         let lines: Vec<_> = t
