@@ -7,15 +7,19 @@
 //! - `error.rs`: why a recording could not be read ([`ReadError`]);
 //! - `stream.rs`: the file read in one forward pass through a bounded buffer, as a truncated
 //!   one is, and its summary section read by seeking to the footer;
+//! - `pipe.rs`: the forward pass on two threads, the file read and decompressed on the second;
 //! - `pass.rs`: one pass over a run's recording ([`stream_run`]): its ticks, voltages and
 //!   timing rows handed to a [`RunVisitor`] as they are read, what it covers at the end;
-//! - `window.rs`: the bounded window of ticks of a pass ([`WINDOW`]);
+//! - `window.rs`: the bounded window of ticks of a pass ([`WINDOW`]); `slab.rs`: its map of
+//!   ticks, whose values stay in place;
 //! - `info.rs`: `info` ([`info()`], [`FileInfo`]);
 //! - `recover.rs`: `recover` ([`recover()`], [`Recovered`]);
 //! - `load.rs`: the whole run collected in memory from a pass ([`load_run`], [`LoadedRun`]),
 //!   and what the metadata records say of the run;
 //! - `messages.rs`: the messages as the reader takes them back, and what each puts into its
 //!   tick;
+//! - `json.rs`: the fast path of their JSON, a scanner of a strict subset (`serde_json` decodes
+//!   what it does not take);
 //! - `coverage.rs`: what the recording covers of the run's ticks, from the `/timing` rows and
 //!   the writer's `/log` lines ([`NOT_ANSWERED_LINE`]);
 //! - `ranges.rs`: disjoint tick ranges, the arithmetic of the coverage.
@@ -23,11 +27,14 @@
 mod coverage;
 mod error;
 mod info;
+mod json;
 mod load;
 mod messages;
 mod pass;
+mod pipe;
 mod ranges;
 mod recover;
+mod slab;
 mod stream;
 mod window;
 

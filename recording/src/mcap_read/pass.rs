@@ -129,7 +129,7 @@ pub fn stream_run<V: RunVisitor>(path: &Path, visitor: &mut V) -> Result<Streame
         }
     }
     let mut records = Records::of_file(path, file)?;
-    match records.for_each(|item| pass.item(item)) {
+    match records.for_each_piped(|item| pass.item(item)) {
         Ok(()) | Err(Stop::Visitor) => {}
         Err(Stop::Read(e)) => return Err(e),
     }

@@ -243,6 +243,13 @@ impl<R: Read> Records<R> {
         Ok(())
     }
 
+    /// The stream ended (as [`Records::for_each_piped`] found), early because of `error` if
+    /// there is one.
+    pub(super) fn end(&mut self, error: Option<String>) {
+        self.end_error = error;
+        self.done = true;
+    }
+
     fn stop(&mut self, e: McapError) {
         self.end_error = Some(e.to_string());
         self.done = true;

@@ -6,11 +6,12 @@
 use super::messages::{
     parse, ControlIn, DisturbanceIn, JointStatesIn, Message, TrackingIn, VoltageIn,
 };
+use super::slab::TickMap;
 use super::ReadError;
 use puma_messages::{State, Tick, TickMode, Voltage};
 use puma_record::record::TickRecord;
 use puma_record::timing::TimingRow;
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeSet;
 use std::path::Path;
 
 /// Ticks a message may come after the messages of a later tick (the writer writes a tick's
@@ -49,14 +50,14 @@ pub(super) enum Out<'a> {
 pub(super) struct Window<'p> {
     path: &'p Path,
     dt_ns: u64,
-    parts: BTreeMap<u64, Parts>,
+    parts: TickMap<Parts>,
     /// The newest tick of a per-tick message.
     newest: u64,
     /// Ticks up to this one (exclusive) have left the window.
     done: u64,
     /// The ticks of the withheld commands (`/voltage` samples that carry none) not yet out.
     withheld: BTreeSet<u64>,
-    rows: BTreeMap<u64, TimingRow>,
+    rows: TickMap<TimingRow>,
     newest_row: u64,
     rows_done: u64,
 }
@@ -67,11 +68,11 @@ impl<'p> Window<'p> {
         Window {
             path,
             dt_ns,
-            parts: BTreeMap::new(),
+            parts: TickMap::new(),
             newest: 0,
             done: 0,
             withheld: BTreeSet::new(),
-            rows: BTreeMap::new(),
+            rows: TickMap::new(),
             newest_row: 0,
             rows_done: 0,
         }
@@ -105,7 +106,7 @@ impl<'p> Window<'p> {
             return Err(self.out_of_order(m, seq, self.newest));
         }
         let path = self.path;
-        let p = self.parts.entry(seq).or_default();
+        let p = self.parts.entry(seq);
         let state = p.state.get_or_insert_with(|| State::zeroed(seq));
         let tick = p
             .tick
@@ -136,7 +137,7 @@ impl<'p> Window<'p> {
         }
         if seq > self.newest {
             self.newest = seq;
-            while let Some((&k, _)) = self.parts.first_key_value() {
+            while let Some(k) = self.parts.first_key() {
                 if k + WINDOW >= self.newest {
                     break;
                 }
@@ -170,10 +171,10 @@ impl<'p> Window<'p> {
             return Err(self.out_of_order(m, k, self.newest_row));
         }
         let row = parse::<TimingRow>(self.path, m)?;
-        self.rows.insert(k, row);
+        *self.rows.entry(k) = row;
         if k > self.newest_row {
             self.newest_row = k;
-            while let Some((&first, _)) = self.rows.first_key_value() {
+            while let Some(first) = self.rows.first_key() {
                 if first + WINDOW >= self.newest_row {
                     break;
                 }
