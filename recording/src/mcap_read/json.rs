@@ -635,7 +635,7 @@ mod tests {
     fn quotients_of_any_mantissa_are_correctly_rounded() {
         let mut rng = Rng(2024);
         for _ in 0..300_000 {
-            let w = rng.next() % 10_000_000_000_000_000_000 >> rng.below(60);
+            let w = (rng.next() % 10_000_000_000_000_000_000) >> rng.below(60);
             let k = 1 + rng.below(22) as usize;
             let reference: f64 = format!("{w}e-{k}").parse().unwrap();
             if let Some(x) = super::exact_quotient(w, k) {
