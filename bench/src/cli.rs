@@ -167,6 +167,42 @@ pub(crate) enum Cmd {
         #[arg(long, default_value = "python3 python/examples/pd.py")]
         python_cmd: String,
     },
+    /// The loop across two hosts on one machine (root: two network namespaces joined by a veth
+    /// pair): the bare round trip of a raw UDP echo (the floor) and of the Zenoh link at the
+    /// 1 kHz cadence, then the stack's loop on one host and over the link (the controller in
+    /// the other namespace, in a mount namespace of its own): release -> voltage at the plant,
+    /// misses, the link's share.
+    Remote {
+        /// Length of each part, s (60 for the README's goal).
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// Scenario of the loops (file or built-in name).
+        #[arg(long, default_value = "joint-uncertain")]
+        scenario: String,
+    },
+    /// (internal, `remote`) The echo side of a bare round trip.
+    #[command(hide = true)]
+    RemoteEcho {
+        /// Answer UDP datagrams on ADDR:PORT.
+        #[arg(long)]
+        udp: Option<String>,
+        /// Connect to the Zenoh endpoint and answer each State frame.
+        #[arg(long)]
+        zenoh: Option<String>,
+    },
+    /// (internal, `remote`) The measuring side of a bare round trip: one JSON object.
+    #[command(hide = true)]
+    RemoteProbe {
+        /// Send to the UDP echo at ADDR:PORT.
+        #[arg(long)]
+        udp: Option<String>,
+        /// Listen on the Zenoh endpoint for the echo.
+        #[arg(long)]
+        zenoh: Option<String>,
+        /// Length, s (one round trip per ms).
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+    },
     /// Everything above in one invocation (dynamics, sim, record, ipc, loop with its timer), as
     /// one table: the README's Performance table.
     All {

@@ -136,6 +136,7 @@ fn one(
         run_id: None,
         progress: None,
         external,
+        remote: None,
     };
     // On its own thread, so the supervisor's RT knobs do not stay on the caller's.
     let run = std::thread::scope(|s| {

@@ -5,13 +5,15 @@
 //! ([`ipc`]), the full three-process stack ([`stackbench`]), the model's functions
 //! ([`dynamics`]), the MCAP recorder's throughput ([`record`]), the writer and the readers of a recording at
 //! any length ([`reviewbench`]), and the cost of a controller
-//! written in Python next to the built-in ones ([`controllersbench`]).
+//! written in Python next to the built-in ones ([`controllersbench`]), and the loop across two
+//! hosts over Zenoh next to a raw UDP echo ([`remote`]).
 
 pub mod controllersbench;
 pub mod dynamics;
 pub mod ipc;
 pub mod livebench;
 pub mod record;
+pub mod remote;
 pub mod reviewbench;
 pub mod rounds;
 pub mod stackbench;

@@ -143,6 +143,7 @@ fn stack_config(scenario: &Scenario, file: &Path, opts: &LiveBenchOptions) -> St
         run_id: None,
         progress: None,
         external: None,
+        remote: None,
     }
 }
 

@@ -73,6 +73,13 @@ fn run(cli: &Cli) -> Result<()> {
             scenario,
             python_cmd,
         } => commands::controllers::run(cli, *seconds, *rounds, scenario, python_cmd),
+        Cmd::Remote { seconds, scenario } => commands::remote::run(cli, *seconds, scenario),
+        Cmd::RemoteEcho { udp, zenoh } => commands::remote::echo(udp.as_deref(), zenoh.as_deref()),
+        Cmd::RemoteProbe {
+            udp,
+            zenoh,
+            seconds,
+        } => commands::remote::probe(udp.as_deref(), zenoh.as_deref(), *seconds),
     }
 }
 

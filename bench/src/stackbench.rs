@@ -138,6 +138,7 @@ fn config(
         run_id: None,
         progress: None,
         external: None,
+        remote: None,
     })
 }
 

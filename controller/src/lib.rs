@@ -9,12 +9,18 @@
 //! law, the built-in twin of the Python example controller (`python/examples/pd.py`).
 
 pub mod ansmc;
+#[cfg(feature = "remote")]
+pub mod bridge;
 pub mod dispatch;
 pub mod law;
+#[cfg(feature = "remote")]
+pub mod linkfault;
 pub mod node;
 pub mod pd;
 #[cfg(feature = "process")]
 pub mod process;
+#[cfg(feature = "remote")]
+pub mod remote;
 pub mod smc;
 pub mod stability;
 

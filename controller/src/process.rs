@@ -37,9 +37,9 @@ pub fn parse_choice(name: Option<&str>) -> Result<Option<ControllerChoice>, Unkn
 
 /// What the controller drains.
 pub struct ControllerInputs {
-    ticks: Sub<Tick>,
-    states: Sub<State>,
-    faults: Sub<ControllerFault>,
+    pub(crate) ticks: Sub<Tick>,
+    pub(crate) states: Sub<State>,
+    pub(crate) faults: Sub<ControllerFault>,
 }
 
 /// The controller with the bookkeeping of its inputs.

@@ -244,6 +244,9 @@ pub struct CommonArgs {
     /// Print start-up details.
     #[arg(long, short)]
     pub verbose: bool,
+    /// `run --controller-remote` (set from `RunArgs`, not a flag of every subcommand).
+    #[arg(skip)]
+    pub controller_remote: Option<String>,
 }
 
 /// `run`.
@@ -263,6 +266,13 @@ pub struct RunArgs {
     /// recording say `controller: external` and the command.
     #[arg(long, value_name = "COMMAND")]
     pub controller_cmd: Option<String>,
+    /// The controller runs on another host: listen on ENDPOINT, a Zenoh locator such as
+    /// `tcp/10.0.0.1:7447` (an address of this host), for `puma-controller --remote ENDPOINT`
+    /// started there, before or after this (it takes the scenario, gains and faults from here).
+    /// Plant and supervisor stay here; the plant decides every deadline on this host's clock.
+    /// realtime and lockstep only; README, "Across two hosts".
+    #[arg(long, value_name = "ENDPOINT", value_parser = |s: &str| puma_runtime::child::parse_endpoint("--controller-remote", s).map_err(|e| e.to_string()))]
+    pub controller_remote: Option<String>,
     /// Serve every topic of the recording live over the Foxglove WebSocket protocol on ADDR
     /// (default 127.0.0.1:8765; port 0: any free port); in Foxglove: Open connection ->
     /// Foxglove WebSocket -> ws://ADDR.

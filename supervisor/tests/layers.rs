@@ -47,6 +47,11 @@ const RULES: &[Rule] = &[
         never: &["plotters", "mcap", "tungstenite", "rayon"],
     },
     Rule {
+        name: "puma-link",
+        may_use: &["puma-model", "puma-messages"],
+        never: &[IPC, "plotters", "mcap", "tungstenite", "rayon"],
+    },
+    Rule {
         name: "puma-plant",
         may_use: &[
             "puma-model",
@@ -63,6 +68,7 @@ const RULES: &[Rule] = &[
             "puma-messages",
             "puma-scenario",
             "puma-runtime",
+            "puma-link",
         ],
         never: &TOOLS,
     },
@@ -129,7 +135,8 @@ const RULES: &[Rule] = &[
             "puma-analysis",
             "puma-campaign",
         ],
-        never: &[],
+        // Only `puma-controller` (its `remote` feature, through `puma-link`) links zenoh.
+        never: &["zenoh"],
     },
     Rule {
         name: "puma-bench",
@@ -146,6 +153,7 @@ const RULES: &[Rule] = &[
             "puma-analysis",
             "puma-campaign",
             "puma-supervisor",
+            "puma-link",
         ],
         never: &[],
     },

@@ -12,7 +12,7 @@ use std::path::Path;
 
 mod common;
 use common::optional::{
-    probe_all, ALL, DASK, MATPLOTLIB, NODE, NUMPY, PYTHON_CONTROLLER, PYTHON_MCAP,
+    probe_all, ALL, DASK, MATPLOTLIB, NETNS, NODE, NUMPY, PYTHON_CONTROLLER, PYTHON_MCAP,
     PYTHON_RECORDING, SCIPY, SECOND_USER, TMPFS,
 };
 
@@ -172,6 +172,15 @@ fn tmpfs_for_the_full_disk_tests() {
 )]
 fn second_user_for_the_isolation_test() {
     SECOND_USER.require();
+}
+
+#[test]
+#[cfg_attr(
+    no_netns,
+    ignore = "SKIPPED: needs root able to create network namespaces (ip netns, veth) and unshare -m: run the tests as root, with iproute2 and util-linux installed; PUMA_REQUIRE_NETNS=1 makes it fail instead"
+)]
+fn netns_for_the_remote_tests() {
+    NETNS.require();
 }
 
 #[test]

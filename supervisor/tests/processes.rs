@@ -50,6 +50,7 @@ fn config(s: &Scenario, mode: ProcessMode, controller: ControllerChoice) -> Stac
         run_id: None,
         progress: None,
         external: None,
+        remote: None,
     }
 }
 

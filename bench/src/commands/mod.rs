@@ -10,6 +10,7 @@ pub(crate) mod live;
 pub(crate) mod loop_;
 mod performance;
 pub(crate) mod record;
+pub(crate) mod remote;
 pub(crate) mod review;
 pub(crate) mod sim;
 pub(crate) mod sweep;

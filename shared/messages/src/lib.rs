@@ -499,6 +499,12 @@ pub enum ControllerFaultKind {
     Drop = 2,
     /// Replace the voltage of tick `start_tick` by `value` V on every joint (NaN, inf, ...).
     Corrupt = 3,
+    /// A remote controller's link (`--controller-remote`) delays each voltage by `value` ms in
+    /// `[start_tick, end_tick)`: applied by the plant side's bridge, never by a controller.
+    LinkDelay = 4,
+    /// A remote controller's link loses a share `value` (0..1) of the voltages in
+    /// `[start_tick, end_tick)`, seeded: applied by the plant side's bridge.
+    LinkDrop = 5,
 }
 
 impl ControllerFaultKind {
@@ -509,6 +515,8 @@ impl ControllerFaultKind {
             1 => Some(Self::Delay),
             2 => Some(Self::Drop),
             3 => Some(Self::Corrupt),
+            4 => Some(Self::LinkDelay),
+            5 => Some(Self::LinkDrop),
             _ => None,
         }
     }

@@ -121,7 +121,9 @@ impl Schedule {
             FaultSpec::ControllerStall { .. }
             | FaultSpec::VoltageDelay { .. }
             | FaultSpec::VoltageDrop { .. }
-            | FaultSpec::VoltageCorrupt { .. } => self
+            | FaultSpec::VoltageCorrupt { .. }
+            | FaultSpec::LinkDelay { .. }
+            | FaultSpec::LinkDrop { .. } => self
                 .controller_faults
                 .extend(controller_command(spec, i, t0, t1)),
         }
@@ -333,6 +335,8 @@ fn controller_command(spec: FaultSpec, i: usize, t0: u64, t1: u64) -> Option<Con
         FaultSpec::VoltageCorrupt { value, .. } => {
             (ControllerFaultKind::Corrupt, start + 1, value, 0)
         }
+        FaultSpec::LinkDelay { ms, .. } => (ControllerFaultKind::LinkDelay, t1, ms, 0),
+        FaultSpec::LinkDrop { p, seed, .. } => (ControllerFaultKind::LinkDrop, t1, p, seed),
         _ => return None,
     };
     Some(controller_fault(i, kind, start, end, value, seed))

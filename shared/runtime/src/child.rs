@@ -17,15 +17,24 @@ use std::time::Duration;
     about = "A process of a puma-rt run (normally started by puma-supervisor)"
 )]
 pub struct ChildArgs {
-    /// The run id (the supervisor prints it); names every service of the run.
-    #[arg(long)]
+    /// The run id (the supervisor prints it); names every service of the run. Required, except
+    /// for a controller on another host (`--remote` alone).
+    #[arg(long, default_value = "", hide_default_value = true)]
     pub run_id: String,
-    /// The scenario file of the run.
-    #[arg(long)]
+    /// The scenario file of the run. Required, except with `--remote` alone (the controller
+    /// then takes the scenario from the supervisor).
+    #[arg(long, default_value = "", hide_default_value = true, value_parser = any_path)]
     pub scenario: PathBuf,
-    /// Control law (controller only): ansmc or smc.
+    /// Control law (controller only): ansmc, smc or pd.
     #[arg(long)]
     pub controller: Option<String>,
+    /// Controller only: the loop across hosts over Zenoh, e.g. `tcp/10.0.0.1:7447`. Alone:
+    /// this is the controller on another host; it connects to the supervisor listening there
+    /// (`puma-supervisor run --controller-remote ENDPOINT`), waiting up to
+    /// `--connect-timeout-ms`. With `--run-id` and `--scenario` (the supervisor starts it so):
+    /// the plant side's bridge, listening there.
+    #[arg(long, value_parser = |s: &str| parse_endpoint("--remote", s).map_err(|e| e.to_string()))]
+    pub remote: Option<String>,
     /// Run with SCHED_FIFO at this priority.
     #[arg(long)]
     pub fifo_priority: Option<i32>,
@@ -56,13 +65,66 @@ pub struct ChildArgs {
     pub handoff: Handoff,
 }
 
+/// A path, empty allowed (clap's own path parser refuses the empty default of `--scenario`).
+fn any_path(s: &str) -> Result<PathBuf, String> {
+    Ok(PathBuf::from(s))
+}
+
 /// `--handoff`'s value.
 pub fn parse_handoff(s: &str) -> Result<Handoff, String> {
     Handoff::from_name(s)
         .ok_or_else(|| format!("{s:?} is not a hand-off mode; accepted: {}", Handoff::NAMES))
 }
 
+/// The command line of a child lacks what it needs.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("--run-id and --scenario are required (the supervisor passes them), unless --remote ENDPOINT alone starts a controller on another host")]
+pub struct MissingRunArgs;
+
+/// `--remote` / `--controller-remote` named no Zenoh endpoint.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "{flag}: {value:?} is not a Zenoh endpoint; accepted: tcp/HOST:PORT (e.g. tcp/10.0.0.1:7447)"
+)]
+pub struct EndpointError {
+    /// The flag.
+    pub flag: &'static str,
+    /// What it was given.
+    pub value: String,
+}
+
+/// Check the value of `flag`, a Zenoh locator this project accepts: `tcp/HOST:PORT` (the
+/// only transport built in).
+pub fn parse_endpoint(flag: &'static str, value: &str) -> Result<String, EndpointError> {
+    let err = || EndpointError {
+        flag,
+        value: value.to_string(),
+    };
+    let rest = value.strip_prefix("tcp/").ok_or_else(err)?;
+    let (host, port) = rest.rsplit_once(':').ok_or_else(err)?;
+    let port_ok = port.parse::<u16>().is_ok_and(|p| p != 0);
+    if host.is_empty() || !port_ok || host.contains(['/', ' ']) {
+        return Err(err());
+    }
+    Ok(value.to_string())
+}
+
 impl ChildArgs {
+    /// A controller on another host: `--remote` without a run (no `--run-id`).
+    pub fn is_remote_controller(&self) -> bool {
+        self.remote.is_some() && self.run_id.is_empty()
+    }
+
+    /// `--run-id` and `--scenario` are there, unless this is a controller on another host.
+    pub fn check(&self) -> Result<(), MissingRunArgs> {
+        let has_run = !self.run_id.is_empty() && !self.scenario.as_os_str().is_empty();
+        if has_run || self.is_remote_controller() {
+            Ok(())
+        } else {
+            Err(MissingRunArgs)
+        }
+    }
+
     /// The RT knobs asked for.
     pub fn rt(&self) -> RtRequest {
         RtRequest {
@@ -90,6 +152,9 @@ impl ChildArgs {
         ];
         if let Some(c) = &self.controller {
             a.extend(["--controller".to_string(), c.clone()]);
+        }
+        if let Some(r) = &self.remote {
+            a.extend(["--remote".to_string(), r.clone()]);
         }
         if let Some(p) = self.fifo_priority {
             a.extend(["--fifo-priority".to_string(), p.to_string()]);
@@ -398,10 +463,40 @@ mod tests {
             parent_pid: Some(42),
             connect_timeout_ms: 3000,
             handoff: Handoff::TimedPoll,
+            remote: Some("tcp/10.77.0.1:7447".into()),
         };
         let mut argv = vec!["puma-plant".to_string()];
         argv.extend(a.to_args());
         assert_eq!(ChildArgs::try_parse_from(argv).unwrap(), a);
+        assert!(a.check().is_ok() && !a.is_remote_controller());
+    }
+
+    #[test]
+    fn a_remote_controller_needs_no_run_id_others_do() {
+        let remote = ChildArgs::try_parse_from(["c", "--remote", "tcp/10.0.0.1:7447"]).unwrap();
+        assert!(remote.is_remote_controller() && remote.check().is_ok());
+        let none = ChildArgs::try_parse_from(["c"]).unwrap();
+        let e = none.check().unwrap_err().to_string();
+        assert!(e.contains("--run-id and --scenario are required"), "{e}");
+        let bad = ChildArgs::try_parse_from(["c", "--remote", "10.0.0.1"]).unwrap_err();
+        assert!(bad.to_string().contains("accepted: tcp/HOST:PORT"), "{bad}");
+    }
+
+    #[test]
+    fn endpoints_are_checked_by_name() {
+        assert!(parse_endpoint("--remote", "tcp/10.0.0.1:7447").is_ok());
+        assert!(parse_endpoint("--remote", "tcp/localhost:7000").is_ok());
+        for bad in [
+            "10.0.0.1:7447",
+            "tcp/10.0.0.1",
+            "tcp/:7447",
+            "udp/a:1",
+            "tcp/a:0",
+        ] {
+            let e = parse_endpoint("--remote", bad).unwrap_err().to_string();
+            assert!(e.starts_with("--remote: "), "{e}");
+            assert!(e.contains("accepted: tcp/HOST:PORT"), "{e}");
+        }
     }
 
     fn fired(b: WatchdogBuilder) -> (Watchdog, std::sync::mpsc::Receiver<Expiry>) {

@@ -76,6 +76,36 @@ fn os_error() -> String {
 
 /// Apply the knobs of `req` (all but mlockall) to the calling process/thread. Returns what was
 /// granted, the PM QoS guard to keep, and one warning per refused knob.
+/// Put every thread of this process (those born before it asked: e.g. a networking library's
+/// workers) under SCHED_FIFO at `priority`. Returns how many threads were raised and how many
+/// refused.
+pub fn raise_all_threads(priority: i32) -> (usize, usize) {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return (0, 0);
+    };
+    let (mut ok, mut refused) = (0, 0);
+    for t in tasks.flatten() {
+        let Some(tid) = t
+            .file_name()
+            .to_str()
+            .and_then(|s| s.parse::<libc::pid_t>().ok())
+        else {
+            continue;
+        };
+        let param = libc::sched_param {
+            sched_priority: priority,
+        };
+        // SAFETY: a thread id of this process and a valid sched_param.
+        if unsafe { libc::sched_setscheduler(tid, libc::SCHED_FIFO, &param) } == 0 {
+            ok += 1;
+        } else {
+            refused += 1;
+        }
+    }
+    (ok, refused)
+}
+
+/// Apply `req` to the calling thread.
 pub fn apply(req: &RtRequest, who: &str) -> (RtGranted, Option<PmQosGuard>, Vec<String>) {
     let mut granted = RtGranted::default();
     let mut warnings = Vec::new();

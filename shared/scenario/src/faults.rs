@@ -108,6 +108,28 @@ pub enum FaultSpec {
         /// When, s.
         at: f64,
     },
+    /// A remote controller's link (`--controller-remote`) delays each voltage by `ms` in
+    /// `[at, at + duration)`, applied on the plant's side.
+    LinkDelay {
+        /// From, s.
+        at: f64,
+        /// Delay, ms.
+        ms: f64,
+        /// How long, s (infinite: to the end of the run).
+        duration: f64,
+    },
+    /// A remote controller's link loses a share `p` of the voltages in `[at, at + duration)`
+    /// (seeded), on the plant's side.
+    LinkDrop {
+        /// From, s.
+        at: f64,
+        /// Share lost, 0..1.
+        p: f64,
+        /// How long, s (infinite: to the end of the run).
+        duration: f64,
+        /// Seed.
+        seed: u64,
+    },
 }
 
 /// A key of a fault kind: name, whether required, what it accepts, an example value.
@@ -143,7 +165,7 @@ const fn k(key: &'static str, required: bool, accepts: &'static str) -> KeyDoc {
 }
 
 /// Every kind with its keys.
-pub const KINDS: [KindDoc; 11] = [
+pub const KINDS: [KindDoc; 13] = [
     KindDoc {
         kind: "disturbance",
         what: "a disturbance torque on one joint or all, sent to the plant at run time (overlapping ones add up)",
@@ -229,6 +251,27 @@ pub const KINDS: [KindDoc; 11] = [
         what: "one voltage sample replaced by a bad value on every joint (the plant must reject or saturate it)",
         keys: &[k("value", true, "nan | inf | -inf | a number (V)"), k("at", true, "s, >= 0")],
         example: "voltage-corrupt:value=nan,at=2",
+    },
+    KindDoc {
+        kind: "link-delay",
+        what: "the link to a remote controller (--controller-remote) delays each voltage, on the plant's side (realtime: misses once the delay passes the slack; safe stop)",
+        keys: &[
+            k("at", false, "s, >= 0; default 0"),
+            k("ms", true, "ms, > 0 and <= 10000"),
+            k("for", false, "s, > 0; default: to the end of the run"),
+        ],
+        example: "link-delay:at=2,ms=2,for=1",
+    },
+    KindDoc {
+        kind: "link-drop",
+        what: "the link to a remote controller (--controller-remote) loses a share of the voltages, on the plant's side (seeded)",
+        keys: &[
+            k("at", false, "s, >= 0; default 0"),
+            k("p", true, "0..=1"),
+            k("for", false, "s, > 0; default: to the end of the run"),
+            k("seed", false, "integer; default: the scenario's seed"),
+        ],
+        example: "link-drop:at=2,p=0.01,for=3",
     },
 ];
 
@@ -444,7 +487,26 @@ fn build(kind: &str, map: &BTreeMap<String, String>, seed: u64) -> Result<FaultS
         "voltage-delay" => voltage_delay(&k),
         "voltage-drop" => voltage_drop(&k, seed),
         "voltage-corrupt" => voltage_corrupt(&k),
+        "link-delay" => Ok(FaultSpec::LinkDelay {
+            at: k.time("at", Some(0.0))?,
+            ms: stall_ms(&k)?,
+            duration: link_for(&k)?,
+        }),
+        "link-drop" => Ok(FaultSpec::LinkDrop {
+            at: k.time("at", Some(0.0))?,
+            p: k.num("p", None, "0..=1", |x| (0.0..=1.0).contains(&x))?,
+            duration: link_for(&k)?,
+            seed: k.int("seed", Some(seed), "an integer")?,
+        }),
         _ => unreachable!("kinds are checked above"),
+    }
+}
+
+/// The `for` of a link fault, s (default: to the end of the run).
+fn link_for(k: &Keys<'_>) -> Result<f64, FaultError> {
+    match k.raw("for") {
+        None => Ok(f64::INFINITY),
+        Some(_) => k.num("for", None, "s, > 0", |x| x > 0.0 && x.is_finite()),
     }
 }
 
@@ -585,6 +647,8 @@ impl FaultSpec {
             FaultSpec::VoltageDelay { .. } => "voltage-delay",
             FaultSpec::VoltageDrop { .. } => "voltage-drop",
             FaultSpec::VoltageCorrupt { .. } => "voltage-corrupt",
+            FaultSpec::LinkDelay { .. } => "link-delay",
+            FaultSpec::LinkDrop { .. } => "link-drop",
         }
     }
 
@@ -600,6 +664,8 @@ impl FaultSpec {
             FaultSpec::VoltageDelay { start, end, .. }
             | FaultSpec::VoltageDrop { start, end, .. } => (start, end),
             FaultSpec::VoltageCorrupt { at, .. } => (at, at),
+            FaultSpec::LinkDelay { at, duration, .. }
+            | FaultSpec::LinkDrop { at, duration, .. } => (at, at + duration),
         }
     }
 
@@ -652,6 +718,22 @@ impl FaultSpec {
             FaultSpec::VoltageCorrupt { value, at } => {
                 m.insert("value", format!("{value}"));
                 m.insert("at", format!("{at}"));
+            }
+            FaultSpec::LinkDelay { at, ms, duration } => {
+                m.insert("at", format!("{at}"));
+                m.insert("ms", format!("{ms}"));
+                m.insert("for", time_param(duration));
+            }
+            FaultSpec::LinkDrop {
+                at,
+                p,
+                duration,
+                seed,
+            } => {
+                m.insert("at", format!("{at}"));
+                m.insert("p", format!("{p}"));
+                m.insert("for", time_param(duration));
+                m.insert("seed", seed.to_string());
             }
         }
         m

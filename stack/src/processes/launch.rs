@@ -46,6 +46,7 @@ fn child_args(
         parent_pid: Some(std::process::id()),
         connect_timeout_ms: cfg.connect_timeout.as_millis() as u64,
         handoff,
+        remote: cfg.remote.clone().filter(|_| role == Role::Controller),
     }
 }
 

@@ -100,6 +100,10 @@ pub struct StackConfig {
     /// run through the environment of [`puma_runtime::child::external_env`]; `controller` is
     /// then ignored.
     pub external: Option<String>,
+    /// The controller runs on another host (`--controller-remote ENDPOINT`, a Zenoh locator):
+    /// the controller child started here is the bridge that listens on it
+    /// (`puma-controller --remote ENDPOINT` with the run), and the controller there connects.
+    pub remote: Option<String>,
 }
 
 impl StackConfig {

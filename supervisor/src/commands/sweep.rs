@@ -306,6 +306,7 @@ fn record_failures(c: &Campaign, agg: &Aggregates, dir: &Path) -> Result<Vec<Str
             attach: None,
             connect_timeout: None,
             verbose: false,
+            controller_remote: None,
         };
         let info = log_info(&scenario, spec.controller.kind(), None, &common, "sweep");
         let meta = RunMeta::of(&scenario, spec.controller.kind(), "inprocess");

@@ -29,6 +29,9 @@ pub enum Probe {
     Mount,
     /// Becoming uid 65534: effective uid 0, and `setpriv` (util-linux) on `PATH`.
     SecondUser,
+    /// Two hosts on one machine: root with `CAP_SYS_ADMIN`, `ip` (iproute2) and `unshare`
+    /// (util-linux) on `PATH`, and a network namespace can be created (and is removed again).
+    Netns,
 }
 
 /// One optional dependency of some tests.
@@ -125,8 +128,16 @@ pub const SECOND_USER: Optional = Optional {
     probe: Probe::SecondUser,
 };
 
+pub const NETNS: Optional = Optional {
+    cfg: "no_netns",
+    require: "PUMA_REQUIRE_NETNS",
+    needs: "root able to create network namespaces (ip netns, veth) and unshare -m",
+    install: "run the tests as root, with iproute2 and util-linux installed",
+    probe: Probe::Netns,
+};
+
 /// Every optional dependency.
-pub const ALL: [&Optional; 10] = [
+pub const ALL: [&Optional; 11] = [
     &PYTHON_CONTROLLER,
     &NUMPY,
     &DASK,
@@ -137,6 +148,7 @@ pub const ALL: [&Optional; 10] = [
     &NODE,
     &TMPFS,
     &SECOND_USER,
+    &NETNS,
 ];
 
 impl Optional {
@@ -164,6 +176,7 @@ impl Optional {
                     .is_none()
                     .then(|| "no setpriv on PATH".to_string())
             }),
+            Probe::Netns => root_missing(true).or_else(netns_missing),
         }
     }
 
@@ -302,6 +315,30 @@ fn root_missing(mount: bool) -> Option<String> {
         .unwrap_or(0);
     (mount && caps & (1 << CAP_SYS_ADMIN) == 0)
         .then(|| "root without CAP_SYS_ADMIN (mount is not allowed)".to_string())
+}
+
+/// Why no network namespace can be made here, if not: `ip` or `unshare` missing, or `ip netns
+/// add` refused (a container without the right).
+fn netns_missing() -> Option<String> {
+    for tool in ["ip", "unshare"] {
+        if on_path(tool).is_none() {
+            return Some(format!("no {tool} on PATH"));
+        }
+    }
+    let name = format!("puma-probe-{}", std::process::id());
+    let out = Command::new("ip")
+        .args(["netns", "add", &name])
+        .stdin(Stdio::null())
+        .output();
+    let _ = Command::new("ip").args(["netns", "delete", &name]).output();
+    match out {
+        Ok(o) if o.status.success() => None,
+        Ok(o) => Some(format!(
+            "`ip netns add` failed: {}",
+            String::from_utf8_lossy(&o.stderr).trim()
+        )),
+        Err(e) => Some(format!("`ip netns add` cannot run: {e}")),
+    }
 }
 
 /// Where `name` is on `PATH`, if anywhere.

@@ -177,13 +177,16 @@ fn print_run(out: &RunOutput, dt_s: f64) {
 /// `puma-supervisor run`.
 pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let stop = StopFlag::install().context("installing the signal handlers")?;
-    let prepared = prepare(args.scenario.as_deref(), &args.common)?;
+    let mut common = args.common.clone();
+    common.controller_remote = args.controller_remote.clone();
+    let prepared = prepare(args.scenario.as_deref(), &common)?;
     let scenario = &prepared.scenario;
     let controller = args
         .controller
         .map(ControllerChoice::from)
         .unwrap_or(scenario.controller.kind);
     let external = external_controller(args, &prepared)?;
+    prepare::remote_controller(args, &prepared)?;
     // --live: checked and listening before anything is written (a port in use is bad input).
     let live = puma_recording::live::options(
         args.live.as_deref(),
@@ -203,7 +206,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let out = execute_with(
         &prepared,
         controller,
-        &args.common,
+        &common,
         &dir,
         &stop,
         live,

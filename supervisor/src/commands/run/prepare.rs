@@ -132,3 +132,43 @@ pub(crate) fn external_controller(args: &RunArgs, prepared: &Prepared) -> Result
     }
     Ok(Some(cmd.to_string()))
 }
+
+/// `--controller-remote`, checked: a process mode, and no `--controller-cmd` beside it; the
+/// link faults only with it.
+pub(crate) fn remote_controller(args: &RunArgs, prepared: &Prepared) -> Result<()> {
+    if args.controller_remote.is_none() {
+        let link = prepared.schedule.faults.iter().find(|f| {
+            matches!(
+                f.spec,
+                FaultSpec::LinkDelay { .. } | FaultSpec::LinkDrop { .. }
+            )
+        });
+        if let Some(f) = link {
+            return Err(BadInput(format!(
+                "{}: {} acts on the link to a remote controller; accepted with \
+                 --controller-remote ENDPOINT",
+                f.origin,
+                f.spec.kind()
+            ))
+            .into());
+        }
+        return Ok(());
+    }
+    if args.controller_cmd.is_some() {
+        return Err(BadInput(
+            "--controller-remote and --controller-cmd: give one; --controller-remote expects \
+             `puma-controller --remote ENDPOINT` on another host"
+                .into(),
+        )
+        .into());
+    }
+    if args.common.mode == Mode::Inprocess {
+        return Err(BadInput(
+            "--controller-remote needs the controller to be a process; accepted with --mode \
+             realtime or --mode lockstep"
+                .into(),
+        )
+        .into());
+    }
+    Ok(())
+}

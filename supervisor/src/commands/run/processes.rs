@@ -57,6 +57,7 @@ fn stack_config(
         run_id: Some(files.run_id.clone()),
         progress: None,
         external: external.map(str::to_string),
+        remote: common.controller_remote.clone(),
     }
 }
 

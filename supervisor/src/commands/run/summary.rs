@@ -73,6 +73,51 @@ pub struct SummaryFile {
     /// `external`; absent otherwise).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub controller_command: Option<String>,
+    /// `--controller-remote`: the link to the controller on another host (absent otherwise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub link: Option<LinkSummary>,
+}
+
+/// `summary.json`'s `link`: how the controller on another host was reached, and the link's
+/// round trip (state sent down the link -> its voltage back, on the plant host's clock: the
+/// controller hop of the timing, `timing.hops_us.controller_step`).
+#[derive(Debug, Clone, Serialize)]
+pub struct LinkSummary {
+    /// `zenoh`.
+    pub kind: String,
+    /// The endpoint the supervisor's side listened on.
+    pub endpoint: String,
+    /// The round trip, µs.
+    pub rtt_us: RttUs,
+}
+
+/// [`LinkSummary::rtt_us`].
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct RttUs {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl LinkSummary {
+    /// The link of a run with `--controller-remote endpoint`, from its timing.
+    pub fn of(endpoint: &str, timing: Option<&TimingSummary>) -> Self {
+        let p = timing
+            .map(|t| t.hops_us.controller_step)
+            .unwrap_or_default();
+        LinkSummary {
+            kind: "zenoh".into(),
+            endpoint: endpoint.to_string(),
+            rtt_us: RttUs {
+                p50: p.p50,
+                p99: p.p99,
+                max: p.max,
+            },
+        }
+    }
 }
 
 /// How often a run rewrites its `summary.json` while it goes.
@@ -111,6 +156,7 @@ pub(crate) fn running_file(
         running: Some(snap.counters),
         live: None,
         controller_command: None,
+        link: None,
     }
 }
 
@@ -367,6 +413,10 @@ pub(crate) fn finish(
     let forever = scenario.duration_s.is_infinite();
     let (status, stop_reason) = status_of(&ran.outcome, forever);
     let last = tally.last;
+    let link = common
+        .controller_remote
+        .as_deref()
+        .map(|ep| LinkSummary::of(ep, ran.timing.as_ref()));
     let file = SummaryFile {
         run: summary.clone(),
         scenario_file: scenario.path.display().to_string(),
@@ -392,6 +442,7 @@ pub(crate) fn finish(
         running: None,
         live,
         controller_command: external.map(str::to_string),
+        link,
     };
     let json = serde_json::to_vec_pretty(&file)?;
     let summary_written = write_or_print(&files.summary_file, &json);

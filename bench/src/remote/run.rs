@@ -1,0 +1,183 @@
+//! `puma-bench remote` end to end: the namespaces, the two bare round trips, the two loops.
+
+use super::netns::{NetnsError, TwoHosts};
+use super::{LoopRow, RemoteReport, RoundTrip, CONTROLLER_ADDR, PLANT_ADDR};
+use puma_record::stats::Percentiles;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Stdio};
+
+/// Why `puma-bench remote` could not measure.
+#[derive(Debug, thiserror::Error)]
+pub enum RemoteBenchError {
+    /// The namespaces.
+    #[error(transparent)]
+    Netns(#[from] NetnsError),
+    /// A process could not start or gave no answer.
+    #[error("{what}: {detail}")]
+    Part {
+        /// Which part.
+        what: String,
+        /// What went wrong.
+        detail: String,
+    },
+}
+
+fn part(what: &str, detail: impl std::fmt::Display) -> RemoteBenchError {
+    RemoteBenchError::Part {
+        what: what.to_string(),
+        detail: detail.to_string(),
+    }
+}
+
+/// What the runs use.
+pub struct RemoteOptions {
+    /// This benchmark's binary (`remote-echo`, `remote-probe`).
+    pub bench: PathBuf,
+    /// Seconds per part.
+    pub seconds: f64,
+    /// The scenario of the loops.
+    pub scenario: String,
+}
+
+fn spawn(mut c: std::process::Command, what: &str) -> Result<Child, RemoteBenchError> {
+    c.stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| part(what, e))
+}
+
+fn wait(c: Child, what: &str) -> Result<String, RemoteBenchError> {
+    let out = c.wait_with_output().map_err(|e| part(what, e))?;
+    if !out.status.success() {
+        return Err(part(
+            what,
+            format!(
+                "{}: {}",
+                out.status,
+                String::from_utf8_lossy(&out.stderr).trim()
+            ),
+        ));
+    }
+    Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+/// One bare round trip: the echo in the controller's namespace, the probe in the plant's.
+fn round_trip(h: &TwoHosts, o: &RemoteOptions, kind: &str) -> Result<RoundTrip, RemoteBenchError> {
+    let (echo_at, probe_at) = match kind {
+        "udp" => (
+            format!("{CONTROLLER_ADDR}:7500"),
+            format!("{CONTROLLER_ADDR}:7500"),
+        ),
+        _ => (
+            format!("tcp/{PLANT_ADDR}:7501"),
+            format!("tcp/{PLANT_ADDR}:7501"),
+        ),
+    };
+    let mut e = TwoHosts::exec(&h.controller, &o.bench);
+    e.args(["remote-echo", &format!("--{kind}"), &echo_at]);
+    let echo = spawn(e, "remote-echo")?;
+    let mut p = TwoHosts::exec(&h.plant, &o.bench);
+    p.args(["remote-probe", &format!("--{kind}"), &probe_at])
+        .args(["--seconds", &o.seconds.to_string()]);
+    let probe = wait(spawn(p, "remote-probe")?, "remote-probe");
+    let echoed = wait(echo, "remote-echo");
+    let text = probe?;
+    echoed?;
+    serde_json::from_str(&text).map_err(|e| part("remote-probe's answer", e))
+}
+
+/// A number of `summary.json`.
+fn num(v: &serde_json::Value, path: &[&str]) -> f64 {
+    path.iter().fold(v, |v, k| &v[*k]).as_f64().unwrap_or(0.0)
+}
+
+fn pct(v: &serde_json::Value) -> Percentiles {
+    Percentiles {
+        p50: num(v, &["p50"]),
+        p90: num(v, &["p90"]),
+        p99: num(v, &["p99"]),
+        p999: num(v, &["p999"]),
+        max: num(v, &["max"]),
+        count: num(v, &["count"]) as u64,
+    }
+}
+
+/// One loop: `puma-supervisor run` in the plant's namespace, with the controller beside it or
+/// (`remote`) on the other side, isolated.
+fn stack_loop(h: &TwoHosts, o: &RemoteOptions, remote: bool) -> Result<LoopRow, RemoteBenchError> {
+    let supervisor = o.bench.with_file_name("puma-supervisor");
+    let out = std::env::temp_dir().join(format!(
+        "puma-bench-remote-{}-{}",
+        std::process::id(),
+        remote
+    ));
+    let _ = std::fs::remove_dir_all(&out);
+    let endpoint = format!("tcp/{PLANT_ADDR}:7447");
+    let controller = if remote {
+        let exe = o.bench.with_file_name("puma-controller");
+        let cmd = format!(
+            "{} --remote {endpoint} --connect-timeout-ms 30000",
+            exe.display()
+        );
+        Some(spawn(
+            h.isolated_controller(&cmd),
+            "puma-controller --remote",
+        )?)
+    } else {
+        None
+    };
+    let mut s = TwoHosts::exec(&h.plant, &supervisor);
+    s.args(["run", &o.scenario, "--no-plots", "--connect-timeout", "30"])
+        .args(["--duration", &o.seconds.to_string()])
+        .arg("--out")
+        .arg(&out);
+    if remote {
+        s.args(["--controller-remote", &endpoint]);
+    }
+    let ran = wait(spawn(s, "puma-supervisor run")?, "puma-supervisor run");
+    if let Some(c) = controller {
+        wait(c, "puma-controller --remote")?;
+    }
+    ran?;
+    row(&out.join("summary.json"), remote)
+}
+
+fn row(path: &Path, remote: bool) -> Result<LoopRow, RemoteBenchError> {
+    let text = std::fs::read_to_string(path).map_err(|e| part("summary.json", e))?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| part("summary.json", e))?;
+    let t = &v["timing"];
+    let loop_latency_us = pct(&t["loop_latency_us"]);
+    let link_rtt_us = remote.then(|| pct(&t["hops_us"]["controller_step"]));
+    Ok(LoopRow {
+        loop_: if remote { "over the link" } else { "same host" }.into(),
+        link_share_p50: link_rtt_us
+            .map(|l| l.p50 / loop_latency_us.p50)
+            .filter(|x| x.is_finite()),
+        loop_latency_us,
+        link_rtt_us,
+        deadline_misses: num(t, &["deadline_misses"]) as u64,
+        ticks_released: num(t, &["ticks_released"]) as u64,
+        status: v["status"].as_str().unwrap_or("?").to_string(),
+    })
+}
+
+/// Measure everything, `progress(done_share)` after each part.
+pub fn run(o: &RemoteOptions, progress: &dyn Fn(f64)) -> Result<RemoteReport, RemoteBenchError> {
+    let h = TwoHosts::new("remote")?;
+    let mut round_trips = Vec::new();
+    for (i, kind) in ["udp", "zenoh"].into_iter().enumerate() {
+        round_trips.push(round_trip(&h, o, kind)?);
+        progress((i + 1) as f64 / 4.0);
+    }
+    let mut loops = Vec::new();
+    for (i, remote) in [false, true].into_iter().enumerate() {
+        loops.push(stack_loop(&h, o, remote)?);
+        progress((i + 3) as f64 / 4.0);
+    }
+    Ok(RemoteReport {
+        seconds: o.seconds,
+        cadence_us: 1000,
+        round_trips,
+        loops,
+    })
+}

@@ -1,0 +1,216 @@
+//! A controller on another host, tested as two hosts on one machine: two network namespaces
+//! joined by a veth pair (a real kernel network path), supervisor and plant in one, the
+//! controller (`puma-controller --remote`) in the other and also in a mount namespace of its
+//! own with its own tmpfs `/dev/shm` and `/tmp`, so nothing can pass through shared memory or a
+//! local socket. Needs root (`common::optional::NETNS`): without it the tests are ignored
+//! (`ignored, SKIPPED: …`), unless `PUMA_REQUIRE_NETNS` is set (CI sets it).
+//!
+//! Each test makes its own pair of namespaces (named by the test's pid and name), so the tests
+//! can run in parallel; the addresses are the same in every pair (10.77.0.1 and .2): the pairs
+//! do not see each other.
+
+mod common;
+
+use common::optional::NETNS;
+use common::{assert_accounted_by_the_recording, summary, EXE};
+use puma_scenario::ControllerChoice;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+/// The plant host's address on the veth pair, and the endpoint its supervisor listens on.
+const PLANT_ADDR: &str = "10.77.0.1";
+const ENDPOINT: &str = "tcp/10.77.0.1:7447";
+
+/// Two "hosts": a network namespace each, joined by a veth pair; removed on drop.
+struct TwoHosts {
+    plant: String,
+    controller: String,
+}
+
+fn ip(args: &[&str]) {
+    let out = Command::new("ip").args(args).output().expect("ip runs");
+    assert!(
+        out.status.success(),
+        "ip {}: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+impl TwoHosts {
+    fn new(tag: &str) -> Self {
+        NETNS.require();
+        let pid = std::process::id();
+        let h = TwoHosts {
+            plant: format!("puma-p-{pid}-{tag}"),
+            controller: format!("puma-c-{pid}-{tag}"),
+        };
+        // Interface names: at most 15 bytes.
+        let short = format!("{}{}", pid % 100_000, &tag[..tag.len().min(3)]);
+        let (va, vb) = (format!("pa{short}"), format!("pb{short}"));
+        ip(&["netns", "add", &h.plant]);
+        ip(&["netns", "add", &h.controller]);
+        ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb]);
+        ip(&["link", "set", &va, "netns", &h.plant]);
+        ip(&["link", "set", &vb, "netns", &h.controller]);
+        for (ns, dev, addr) in [
+            (&h.plant, &va, format!("{PLANT_ADDR}/24")),
+            (&h.controller, &vb, "10.77.0.2/24".to_string()),
+        ] {
+            ip(&["-n", ns, "addr", "add", &addr, "dev", dev]);
+            ip(&["-n", ns, "link", "set", dev, "up"]);
+            ip(&["-n", ns, "link", "set", "lo", "up"]);
+        }
+        h
+    }
+
+    /// `puma-supervisor ARGS` on the plant's host.
+    fn supervisor(&self, args: &[&str]) -> (i32, String, String) {
+        let out = Command::new("ip")
+            .args(["netns", "exec", &self.plant, EXE])
+            .args(args)
+            .output()
+            .unwrap();
+        (
+            out.status.code().unwrap_or(-1),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    }
+
+    /// `puma-controller --remote ENDPOINT ARGS` on the controller's host, in a mount namespace
+    /// of its own with an empty tmpfs on `/dev/shm` and on `/tmp`.
+    fn controller(&self, args: &[&str]) -> Child {
+        let exe = controller_exe();
+        let mut cmd = format!(
+            "mount -t tmpfs none /dev/shm && mount -t tmpfs none /tmp && exec {} --remote {ENDPOINT} --connect-timeout-ms 30000",
+            exe.display()
+        );
+        for a in args {
+            cmd.push(' ');
+            cmd.push_str(a);
+        }
+        Command::new("ip")
+            .args([
+                "netns",
+                "exec",
+                &self.controller,
+                "unshare",
+                "-m",
+                "sh",
+                "-c",
+            ])
+            .arg(cmd)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    }
+}
+
+impl Drop for TwoHosts {
+    fn drop(&mut self) {
+        for ns in [&self.plant, &self.controller] {
+            let _ = Command::new("ip").args(["netns", "delete", ns]).output();
+        }
+    }
+}
+
+fn controller_exe() -> PathBuf {
+    Path::new(EXE).with_file_name("puma-controller")
+}
+
+fn out_dir(name: &str) -> PathBuf {
+    let d = common::tmp("remote", name);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The controller's exit status and stderr.
+fn finish(c: Child) -> (i32, String) {
+    let out = c.wait_with_output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Run `puma-supervisor run joint-uncertain ARGS --controller-remote …` with the controller on
+/// the other host; the supervisor's (status, stdout, stderr) and the controller's (status,
+/// stderr).
+fn remote_run(tag: &str, dir: &Path, args: &[&str]) -> ((i32, String, String), (i32, String)) {
+    let hosts = TwoHosts::new(tag);
+    // The controller first: it waits for the supervisor (up to its connect timeout).
+    let c = hosts.controller(&[]);
+    let mut full = vec![
+        "run",
+        "joint-uncertain",
+        "--controller-remote",
+        ENDPOINT,
+        "--no-plots",
+        "--connect-timeout",
+        "30",
+        "--out",
+        dir.to_str().unwrap(),
+    ];
+    full.extend_from_slice(args);
+    let sup = hosts.supervisor(&full);
+    (sup, finish(c))
+}
+
+#[test]
+#[cfg_attr(
+    no_netns,
+    ignore = "SKIPPED: needs root able to create network namespaces (ip netns, veth) and unshare -m: run the tests as root, with iproute2 and util-linux installed; PUMA_REQUIRE_NETNS=1 makes it fail instead"
+)]
+fn a_10_s_realtime_run_over_the_link_accounts_for_every_tick() {
+    let dir = out_dir("realtime");
+    let ((code, out, err), (ccode, cerr)) = remote_run("rt", &dir, &["--duration", "10"]);
+    assert_eq!(code, 0, "{out}\n{err}\ncontroller: {cerr}");
+    assert_eq!(ccode, 0, "controller: {cerr}");
+    let s = summary(&dir);
+    assert_eq!(s["status"], "completed", "{s}");
+    assert_eq!(s["link"]["kind"], "zenoh", "{}", s["link"]);
+    assert_eq!(s["link"]["endpoint"], ENDPOINT);
+    let p50 = s["link"]["rtt_us"]["p50"].as_f64().unwrap();
+    let p99 = s["link"]["rtt_us"]["p99"].as_f64().unwrap();
+    assert!(p50 > 0.0 && p99 >= p50, "{}", s["link"]);
+    let t = &s["timing"];
+    let (released, skipped) = (t["ticks_released"].as_u64(), t["skipped_ticks"].as_u64());
+    assert_eq!(
+        released.unwrap() + skipped.unwrap(),
+        t["ticks_scheduled"].as_u64().unwrap(),
+        "{t}"
+    );
+    assert_accounted_by_the_recording(&dir);
+}
+
+#[test]
+#[cfg_attr(
+    no_netns,
+    ignore = "SKIPPED: needs root able to create network namespaces (ip netns, veth) and unshare -m: run the tests as root, with iproute2 and util-linux installed; PUMA_REQUIRE_NETNS=1 makes it fail instead"
+)]
+fn lockstep_over_the_link_equals_the_in_process_run_bit_for_bit() {
+    let dir = out_dir("lockstep");
+    let ((code, out, err), (ccode, cerr)) =
+        remote_run("ls", &dir, &["--mode", "lockstep", "--duration", "1.5"]);
+    assert_eq!(code, 0, "{out}\n{err}\ncontroller: {cerr}");
+    assert_eq!(ccode, 0, "controller: {cerr}");
+    let mut s = puma_stack::scenarios::resolve(Some("joint-uncertain")).unwrap();
+    s.duration_s = 1.5;
+    let expected = puma_analysis::metrics::RunSummary::of(
+        &puma_stack::inprocess::run(&s, ControllerChoice::Ansmc).unwrap(),
+        &s.nominal_model(),
+    );
+    let got = summary(&dir);
+    assert_eq!(got["status"], "completed", "{got}");
+    assert_eq!(
+        got["tracking"],
+        serde_json::to_value(expected.tracking).unwrap()
+    );
+    assert_eq!(
+        got["control"],
+        serde_json::to_value(expected.control).unwrap()
+    );
+    assert_eq!(got["link"]["kind"], "zenoh");
+}
