@@ -214,3 +214,63 @@ fn lockstep_over_the_link_equals_the_in_process_run_bit_for_bit() {
     );
     assert_eq!(got["link"]["kind"], "zenoh");
 }
+
+/// The `/log` lines of a recording that name a deadline miss.
+fn miss_lines(dir: &Path) -> u64 {
+    let bytes = std::fs::read(dir.join("run.mcap")).unwrap();
+    let mut n = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == "/log" {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            n += u64::from(
+                v["message"]
+                    .as_str()
+                    .is_some_and(|t| t.starts_with("deadline miss: voltage ")),
+            );
+        }
+    }
+    n
+}
+
+#[test]
+#[cfg_attr(
+    no_netns,
+    ignore = "SKIPPED: needs root able to create network namespaces (ip netns, veth) and unshare -m: run the tests as root, with iproute2 and util-linux installed; PUMA_REQUIRE_NETNS=1 makes it fail instead"
+)]
+fn a_link_delay_of_2_ms_safe_stops() {
+    let dir = out_dir("delay");
+    let inject = ["--duration", "3", "--inject", "link-delay:at=1,ms=2"];
+    let ((code, out, err), (ccode, cerr)) = remote_run("dl", &dir, &inject);
+    let s = summary(&dir);
+    assert_eq!(s["status"], "safe-stop", "{out}\n{err}\ncontroller: {cerr}");
+    assert_ne!(code, 0);
+    assert_eq!(ccode, 0, "controller: {cerr}");
+    let stop_tick = s["timing"]["ticks_released"].as_u64().unwrap();
+    assert!(
+        stop_tick >= 1000,
+        "stopped before the delay: {}",
+        s["timing"]
+    );
+    assert_eq!(s["faults"][0]["kind"], "link-delay", "{}", s["faults"]);
+}
+
+#[test]
+#[cfg_attr(
+    no_netns,
+    ignore = "SKIPPED: needs root able to create network namespaces (ip netns, veth) and unshare -m: run the tests as root, with iproute2 and util-linux installed; PUMA_REQUIRE_NETNS=1 makes it fail instead"
+)]
+fn a_link_drop_of_1_percent_completes_with_its_misses_counted() {
+    let dir = out_dir("drop");
+    let inject = ["--duration", "5", "--inject", "link-drop:at=1,p=0.01,for=3"];
+    let ((code, out, err), (ccode, cerr)) = remote_run("dr", &dir, &inject);
+    assert_eq!(code, 0, "{out}\n{err}\ncontroller: {cerr}");
+    assert_eq!(ccode, 0, "controller: {cerr}");
+    let s = summary(&dir);
+    assert_eq!(s["status"], "completed", "{s}");
+    let misses = s["timing"]["deadline_misses"].as_u64().unwrap();
+    // About 30 of the 3000 voltages of the window are lost, every one a miss.
+    assert!(misses >= 10, "{}", s["timing"]);
+    assert_eq!(miss_lines(&dir), misses, "each miss has its /log line");
+    assert_accounted_by_the_recording(&dir);
+}
