@@ -252,7 +252,10 @@ fn a_link_delay_of_2_ms_safe_stops() {
         "stopped before the delay: {}",
         s["timing"]
     );
-    assert_eq!(s["faults"][0]["kind"], "link-delay", "{}", s["faults"]);
+    let faults = s["faults"].as_array().unwrap();
+    let f = faults.iter().find(|f| f["kind"] == "link-delay");
+    let misses = f.map(|f| f["effect"]["deadline_misses"].as_u64().unwrap_or(0));
+    assert!(misses.is_some_and(|m| m >= 20), "{}", s["faults"]);
 }
 
 #[test]

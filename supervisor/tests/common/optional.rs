@@ -325,7 +325,10 @@ fn netns_missing() -> Option<String> {
             return Some(format!("no {tool} on PATH"));
         }
     }
-    let name = format!("puma-probe-{}", std::process::id());
+    // One name per probe: the tests of one binary probe in parallel.
+    static PROBES: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = PROBES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let name = format!("puma-probe-{}-{n}", std::process::id());
     let out = Command::new("ip")
         .args(["netns", "add", &name])
         .stdin(Stdio::null())
