@@ -25,7 +25,9 @@
 
 pub use crate::draw::render::PlotError;
 pub use crate::figures::compare_runs::{compare_figures, plot_compare, plot_compare_envelopes};
-pub use crate::figures::compare_series::{plot_comparison, plot_comparison_paired, JointSeries};
+pub use crate::figures::compare_series::{
+    plot_comparison, plot_comparison_paired, plot_comparison_streams, JointSeries,
+};
 pub use crate::figures::run::{envelope_figures, plot_envelope, plot_run};
 pub use crate::figures::sweep::{plot_success_map, plot_sweep_axis, SweepPoint};
 pub use crate::figures::Figures;

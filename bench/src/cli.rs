@@ -83,17 +83,27 @@ pub(crate) enum Cmd {
     /// Throughput of the MCAP recorder: real records of an in-process run, with the per-tick
     /// records of a real-time run (Tick, Woke, State, Voltage), pushed as fast as possible
     /// through the supervisor's writer thread into a temporary file (lossless: the sender waits
-    /// for queue space). The file is deleted afterwards.
+    /// for queue space). The file is deleted afterwards. Each of `--durations` (1 min, 10 min,
+    /// 1 h) is measured in a process of its own: ticks/s, MB/s and peak RSS of each.
     Record {
-        /// Simulated length, s (1000 ticks per second at 1 kHz).
-        #[arg(long, default_value_t = 60.0)]
-        seconds: f64,
+        /// Simulated length, s (1000 ticks per second at 1 kHz): this one length only, measured
+        /// in this process (default: each of `--durations`).
+        #[arg(long)]
+        seconds: Option<f64>,
         /// Scenario (file or built-in name).
         #[arg(long, default_value = "joint-uncertain")]
         scenario: String,
         /// Run the writer as in a lock-step run (its `/timing` rows carry no clock fields).
         #[arg(long)]
         lockstep: bool,
+        /// Lengths of the recordings, simulated seconds, each measured in a child process (its
+        /// peak RSS its own); the report's own fields are the first one's. The hour of
+        /// joint-uncertain is about 3 GB of temporary file, deleted afterwards.
+        #[arg(long, value_delimiter = ',', default_values_t = [60.0, 600.0, 3600.0])]
+        durations: Vec<f64>,
+        /// Where the temporary recordings are written (default: the system's temporary folder).
+        #[arg(long)]
+        dir: Option<std::path::PathBuf>,
     },
     /// Campaign throughput: runs/s of `puma-supervisor sweep` on one thread and on every core
     /// over the same rows, alternating, medians, and their ratio.

@@ -31,7 +31,15 @@ fn run(cli: &Cli) -> Result<()> {
             seconds,
             scenario,
             lockstep,
-        } => commands::record::run(cli, *seconds, scenario, *lockstep),
+            durations,
+            dir,
+        } => commands::record::run(
+            cli,
+            *seconds,
+            scenario,
+            *lockstep,
+            (durations, dir.as_deref()),
+        ),
         Cmd::Review {
             durations,
             scenario,

@@ -1,8 +1,9 @@
 //! The recorder's throughput (`record`): how many records per second the supervisor's MCAP
-//! writer thread sustains.
+//! writer thread sustains, and in how much memory, for recordings of any length.
 //!
 //! The records are real: an in-process run of the scenario gives every tick's tick, state and
-//! voltage; the clock fields a process run would carry (release, wake-up, send and receive
+//! voltage, tick by tick as they are sent (the run's physics, a few µs a tick, on the sending
+//! thread; nothing is held, so memory does not grow with the length); the clock fields a process run would carry (release, wake-up, send and receive
 //! stamps, compute times) are filled with plausible, slightly jittered values so that the
 //! `/timing` rows are written exactly as in a real-time run. Per tick the bench sends what the
 //! supervisor's real-time loop sends (`supervisor/src/stack.rs`): `Tick`, `Woke`, and from the
@@ -12,14 +13,15 @@
 
 use puma_messages::NO_SEQ;
 use puma_record::log::LogRecord;
-use puma_record::record::RunRecord;
+use puma_record::record::{RunRecord, TickRecord};
+use puma_record::schedule::Schedule;
 use puma_record::timing::{tick_timing, End, TickFacts, Woke};
 use puma_recording::mcap_log::{self, LogInfo, Logger, QUEUE_CAPACITY};
 use puma_runtime::clock::monotonic_ns;
 use puma_runtime::rt::ThreadSched;
 use puma_scenario::{ControllerChoice, Scenario};
 use puma_stack::{inprocess, scenarios};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -37,7 +39,7 @@ pub struct RecordOptions {
 }
 
 /// `record` in the JSON.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RecordReport {
     /// Scenario.
     pub scenario: String,
@@ -62,11 +64,69 @@ pub struct RecordReport {
     /// Records the writer reports lost (0: the bench waits for queue space).
     pub log_dropped: u64,
     /// How the writer ran: `realtime` (timing rows with clock fields) or `lockstep`.
-    pub writer_mode: &'static str,
+    pub writer_mode: String,
     /// The writer's queue, records.
     pub queue_capacity: usize,
     /// How the writer thread was scheduled (it inherits the bench's main thread, as in a run).
     pub writer_sched: Option<ThreadSched>,
+    /// MB (10^6 bytes) of the file written per second of wall time.
+    #[serde(default)]
+    pub mb_per_s: f64,
+    /// Peak resident set of the process that measured it, MB (`ru_maxrss`; null where it did
+    /// other work too, as in `puma-bench all`).
+    #[serde(default)]
+    pub peak_rss_mb: Option<f64>,
+    /// Every length measured, each in a process of its own (`--durations`; the fields above
+    /// are the first one's), or this one alone.
+    #[serde(default)]
+    pub lengths: Vec<RecordLength>,
+}
+
+/// The writer on one length of recording (`RecordReport::lengths`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RecordLength {
+    /// Simulated length, s.
+    pub seconds: f64,
+    /// Ticks recorded.
+    pub ticks: u64,
+    /// Wall time, first send to the file finished, s.
+    pub wall_s: f64,
+    /// Ticks per second of wall time.
+    pub ticks_per_s: f64,
+    /// Records per second of wall time.
+    pub records_per_s: f64,
+    /// MB (10^6 bytes) of the file per second of wall time.
+    pub mb_per_s: f64,
+    /// Size of the finished file, bytes.
+    pub mcap_bytes: u64,
+    /// Peak resident set of the process, MB.
+    pub peak_rss_mb: Option<f64>,
+}
+
+impl RecordReport {
+    /// Its measurement as one length.
+    pub fn length(&self) -> RecordLength {
+        RecordLength {
+            seconds: self.seconds,
+            ticks: self.ticks,
+            wall_s: self.wall_s,
+            ticks_per_s: self.ticks_per_s,
+            records_per_s: self.records_per_s,
+            mb_per_s: self.mb_per_s,
+            mcap_bytes: self.mcap_bytes,
+            peak_rss_mb: self.peak_rss_mb,
+        }
+    }
+}
+
+/// Peak resident set of this process so far, MB (`ru_maxrss`).
+pub fn peak_rss_mb() -> Option<f64> {
+    // SAFETY: a zeroed rusage is a valid value for getrusage to fill in.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: the pointer is to a live local.
+    let r = unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) };
+    // ru_maxrss is in KiB on Linux.
+    (r == 0).then(|| usage.ru_maxrss as f64 * 1024.0 / 1e6)
 }
 
 /// A small deterministic generator for the jitter of the stamps.
@@ -179,6 +239,26 @@ pub fn measure(
     lockstep: bool,
     progress: &dyn Fn(f64),
 ) -> anyhow::Result<RecordReport> {
+    let n = record.ticks.len() as u64;
+    measure_each(scenario, n, path, lockstep, progress, &mut |send| {
+        record.ticks.iter().for_each(send);
+        Ok(())
+    })
+}
+
+/// What hands the ticks to be recorded, in order, to its argument.
+pub type TicksOf<'a> = dyn FnMut(&mut dyn FnMut(&TickRecord)) -> anyhow::Result<()> + 'a;
+
+/// Push the ticks `each` hands to its argument (`n` of them, in order) through a real
+/// [`Logger`] into `path` (left in place) and time it, from the first tick handed on.
+pub fn measure_each(
+    scenario: &Scenario,
+    n: u64,
+    path: &Path,
+    lockstep: bool,
+    progress: &dyn Fn(f64),
+    each: &mut TicksOf<'_>,
+) -> anyhow::Result<RecordReport> {
     let period_ns = puma_runtime::clock::dt_ns(scenario.dt_s);
     let lead_ns = scenario.realtime.wake_lead_us * 1000;
     let logger = Logger::spawn(path, log_info(scenario, lockstep), lockstep)?;
@@ -186,10 +266,10 @@ pub fn measure(
     let t0 = monotonic_ns();
     let mut jitter = Jitter(0x9e37_79b9_7f4a_7c15);
     let mut prev_voltage_received = 0u64;
-    let n = record.ticks.len();
-    let mut records = 0u64;
-    let start = Instant::now();
-    for (i, r) in record.ticks.iter().enumerate() {
+    let (mut records, mut i) = (0u64, 0u64);
+    let mut start = None;
+    each(&mut |r| {
+        start.get_or_insert_with(Instant::now);
         for rec in records_of(
             r,
             t0,
@@ -213,12 +293,13 @@ pub fn measure(
         if i % 1024 == 0 {
             progress(i as f64 / n.max(1) as f64);
         }
-    }
+        i += 1;
+    })?;
     let writer_sched = logger.thread_sched();
     let sender_dropped = log.dropped();
     drop(log);
     let stats = logger.finish()?;
-    let wall = start.elapsed().as_secs_f64();
+    let wall = start.map_or(0.0, |s: Instant| s.elapsed().as_secs_f64());
     progress(1.0);
     let mcap_bytes = std::fs::metadata(path)?.len();
     if sender_dropped > 0 || stats.log_dropped > 0 {
@@ -228,7 +309,7 @@ pub fn measure(
             stats.log_dropped
         );
     }
-    let ticks = n as u64;
+    let ticks = i;
     let ticks_per_s = ticks as f64 / wall;
     Ok(RecordReport {
         scenario: scenario.name.clone(),
@@ -242,9 +323,12 @@ pub fn measure(
         mcap_bytes,
         mcap_messages: stats.messages,
         log_dropped: stats.log_dropped,
-        writer_mode: if lockstep { "lockstep" } else { "realtime" },
+        writer_mode: if lockstep { "lockstep" } else { "realtime" }.to_string(),
         queue_capacity: QUEUE_CAPACITY,
         writer_sched,
+        mb_per_s: mcap_bytes as f64 / 1e6 / wall,
+        peak_rss_mb: None,
+        lengths: Vec::new(),
     })
 }
 
@@ -257,23 +341,101 @@ impl Drop for TempDir {
     }
 }
 
-/// Run the scenario in-process for its records, then time the writer on them in a temporary
-/// directory, deleted afterwards.
+/// Run the scenario in-process and time the writer on its records as they come, in a
+/// temporary directory, deleted afterwards.
 pub fn run(opts: &RecordOptions, progress: &dyn Fn(f64)) -> anyhow::Result<RecordReport> {
+    run_in(opts, None, progress)
+}
+
+/// [`run`] with the temporary directory in `dir` (`None`: the system's temporary folder).
+pub fn run_in(
+    opts: &RecordOptions,
+    dir: Option<&Path>,
+    progress: &dyn Fn(f64),
+) -> anyhow::Result<RecordReport> {
     let scenario =
         scenarios::resolve(Some(&opts.scenario))?.with_duration(opts.seconds, "--seconds")?;
-    let record = inprocess::run(&scenario, ControllerChoice::Ansmc)?;
-    progress(0.2);
-    let dir = TempDir(std::env::temp_dir().join(format!(
+    let schedule = Schedule::build(&scenario, &[]);
+    let base = dir.map_or_else(std::env::temp_dir, Path::to_path_buf);
+    let dir = TempDir(base.join(format!(
         "puma-bench-record-{}-{}",
         std::process::id(),
         monotonic_ns()
     )));
     std::fs::create_dir_all(&dir.0)?;
     let path = dir.0.join("run.mcap");
-    measure(&scenario, &record, &path, opts.lockstep, &|f| {
-        progress(0.2 + 0.8 * f)
-    })
+    measure_each(
+        &scenario,
+        scenario.ticks(),
+        &path,
+        opts.lockstep,
+        progress,
+        &mut |send| {
+            let mut sink = |r: &TickRecord| {
+                send(r);
+                Ok::<_, std::convert::Infallible>(true)
+            };
+            inprocess::run_each(&scenario, ControllerChoice::Ansmc, &schedule, &mut sink).map_err(
+                |e| match e {
+                    inprocess::EachError::Run(e) => anyhow::Error::new(e),
+                    inprocess::EachError::Sink(never) => match never {},
+                },
+            )?;
+            Ok(())
+        },
+    )
+}
+
+/// Measure each length of `durations` (simulated seconds) in a child process of its own, so
+/// that its peak RSS is its own: `exe` is this benchmark's binary, run as `record --seconds
+/// <length> --json` with `opts`' scenario and writer, `--rt rt`, and `--dir` if given. The
+/// report is the first length's, with every length in [`RecordReport::lengths`]; `progress`
+/// gets the lengths done, 0..1.
+pub fn run_lengths(
+    exe: &Path,
+    opts: &RecordOptions,
+    durations: &[f64],
+    (rt, dir): (&str, Option<&Path>),
+    progress: &dyn Fn(f64),
+) -> anyhow::Result<RecordReport> {
+    let mut reports: Vec<RecordReport> = Vec::new();
+    for (i, d) in durations.iter().enumerate() {
+        let mut args = vec![
+            "record".to_string(),
+            "--seconds".into(),
+            d.to_string(),
+            "--scenario".into(),
+            opts.scenario.clone(),
+            "--json".into(),
+            "--rt".into(),
+            rt.into(),
+        ];
+        if opts.lockstep {
+            args.push("--lockstep".into());
+        }
+        if let Some(dir) = dir {
+            args.extend(["--dir".into(), dir.display().to_string()]);
+        }
+        let out = std::process::Command::new(exe).args(&args).output()?;
+        if !out.status.success() {
+            anyhow::bail!(
+                "{} {}: {}\n{}",
+                exe.display(),
+                args.join(" "),
+                out.status,
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        reports.push(serde_json::from_slice(&out.stdout)?);
+        progress((i + 1) as f64 / durations.len() as f64);
+    }
+    let lengths = reports.iter().map(RecordReport::length).collect();
+    let mut first = reports
+        .into_iter()
+        .next()
+        .ok_or_else(|| anyhow::anyhow!("no length to measure (--durations)"))?;
+    first.lengths = lengths;
+    Ok(first)
 }
 
 /// The `record` table.
@@ -314,7 +476,42 @@ pub fn table(r: &RecordReport) -> String {
         rec = r.records,
         mode = r.writer_mode,
         cap = r.queue_capacity,
-    )
+    ) + &lengths_table(r)
+}
+
+/// The `record` table's last rows: MB/s and peak RSS, and the table of the lengths if there
+/// are several.
+fn lengths_table(r: &RecordReport) -> String {
+    use std::fmt::Write as _;
+    let rss = |m: Option<f64>| m.map_or("-".to_string(), |m| format!("{m:.0} MB"));
+    let mut s = format!(
+        "{:<26}{:>16.1}\n{:<26}{:>16}\n",
+        "MB/s",
+        r.mb_per_s,
+        "peak RSS",
+        rss(r.peak_rss_mb)
+    );
+    if r.lengths.len() > 1 {
+        let _ = writeln!(
+            s,
+            "\n{:<10}{:>10}{:>10}{:>10}{:>12}{:>10}{:>11}",
+            "length", "ticks", "MB", "wall s", "ticks/s", "MB/s", "peak RSS"
+        );
+        for l in &r.lengths {
+            let _ = writeln!(
+                s,
+                "{:<10}{:>10}{:>10.0}{:>10.2}{:>12.0}{:>10.1}{:>11}",
+                format!("{} s", l.seconds),
+                l.ticks,
+                l.mcap_bytes as f64 / 1e6,
+                l.wall_s,
+                l.ticks_per_s,
+                l.mb_per_s,
+                rss(l.peak_rss_mb)
+            );
+        }
+    }
+    s
 }
 
 #[cfg(test)]
@@ -378,6 +575,27 @@ mod tests {
         );
         let wake = rows[10].wake_latency_us.unwrap();
         assert!((6.0..20.0).contains(&wake), "{wake}");
+    }
+
+    #[test]
+    fn a_child_report_reads_back_and_every_length_is_tabled() {
+        let (mut r, _, _) = small(true);
+        assert!(r.mb_per_s > 0.0);
+        r.peak_rss_mb = peak_rss_mb();
+        assert!(r.peak_rss_mb.is_some_and(|m| m > 1.0), "{r:?}");
+        // What `run_lengths` reads of a child: the JSON envelope, the report's keys flattened.
+        let mut json = serde_json::to_value(&r).unwrap();
+        json["command"] = "record".into();
+        json["git"] = "abc".into();
+        let back: RecordReport = serde_json::from_value(json).unwrap();
+        assert_eq!(back.ticks, r.ticks);
+        assert_eq!(back.peak_rss_mb, r.peak_rss_mb);
+        let mut longer = back.length();
+        longer.seconds = 600.0;
+        r.lengths = vec![r.length(), longer];
+        let t = table(&r);
+        assert!(t.contains("peak RSS") && t.contains("MB/s"), "{t}");
+        assert!(t.contains("0.3 s") && t.contains("600 s"), "{t}");
     }
 
     #[test]

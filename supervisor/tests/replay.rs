@@ -239,6 +239,41 @@ fn a_truncated_recording_is_reproduced_up_to_its_last_complete_tick() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+#[test]
+fn a_recording_that_scheduled_more_ticks_than_it_holds_is_re_simulated_on_those_it_holds() {
+    let _g = serial();
+    let dir = tmp("scheduled");
+    record(
+        &dir,
+        &["joint-nominal", "--mode", "inprocess", "--duration", "1"],
+    );
+    // Its `run` metadata says 2000 ticks, it holds 1000: `resim` streams the file on the 2000
+    // first, finds out at its end, and re-runs the 1000.
+    let more = dir.join("more.mcap");
+    rewrite(
+        &dir.join("run.mcap"),
+        &more,
+        |m| {
+            m.insert("ticks_scheduled".into(), "2000".into());
+        },
+        |_| {},
+    );
+    for (name, extra) in [("plain", &[][..]), ("free", &["--ignore-timing"][..])] {
+        let out = dir.join(name);
+        let (code, stdout, err) = again("resim", &more, &out, extra);
+        let r = json(&out.join("resim.json"));
+        assert_identical(name, code, &stdout, &err, &r);
+        assert_eq!(r["ticks"], 1000, "{r}");
+        assert_eq!(r["last_tick"], 999, "{r}");
+        let rerun = load_run(&out.join("run.mcap")).unwrap();
+        assert_eq!(rerun.metadata["ticks_scheduled"], "1000");
+        assert_eq!(rerun.record.ticks.len(), 1000);
+        assert!(!rerun.truncated);
+        assert!(out.join("resim_errors.png").is_file());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Rewrite an in-process recording through the library, changing its metadata or a command.
 fn rewrite(
     from: &Path,

@@ -80,12 +80,17 @@ impl RecorderFailure {
 
     /// The warning printed when it happens.
     pub(crate) fn announce(&self, path: &Path) {
-        eprintln!(
+        eprintln!("{}", self.warning(path));
+    }
+
+    /// The text of that warning, for the recording `path`.
+    pub fn warning(&self, path: &Path) -> String {
+        format!(
             "warning: cannot write {} at t = {:.3} s: {}; the recorder stops there, control goes on",
             path.display(),
             self.stopped_at_s,
             self.error
-        );
+        )
     }
 }
 

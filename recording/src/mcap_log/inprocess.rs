@@ -6,7 +6,7 @@ use super::thread::LogStats;
 use puma_messages::Voltage;
 use puma_record::log::{Level, LogRecord};
 use puma_record::record::{RunMeta, RunRecord, TickRecord};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
@@ -17,12 +17,19 @@ use std::path::Path;
 /// A write that fails stops the recording, not the run: [`RecordWriter::push`] never fails; the
 /// file is cut back to its last complete chunk and what comes after is counted
 /// ([`RecordWriter::finish`] reports it).
+///
+/// More `/log` lines can be added as the run goes ([`RecordWriter::add_line`]), e.g. by a
+/// re-run that learns them tick by tick.
 pub struct RecordWriter<'a> {
     sink: McapSink<BufWriter<File>>,
     lines: std::iter::Peekable<std::slice::Iter<'a, (u64, LogRecord)>>,
+    /// The lines added since, in tick order.
+    added: VecDeque<(u64, LogRecord)>,
     rejected: u64,
     last: u64,
     failure: Option<RecorderFailure>,
+    /// A write failure is announced on stderr when it happens.
+    announce: bool,
 }
 
 /// The records of one tick: its tick, its state and its voltage (or withheld marker) if any.
@@ -53,19 +60,55 @@ impl<'a> RecordWriter<'a> {
         Ok(RecordWriter {
             sink,
             lines: log.iter().peekable(),
+            added: VecDeque::new(),
             rejected: 0,
             last: 0,
             failure: None,
+            announce: true,
         })
+    }
+
+    /// Add a `/log` line at `tick`, written before the first tick pushed from then on that is
+    /// not before it: after the lines given or added before at the same tick or earlier (as if
+    /// it had been in the lines given to [`RecordWriter::create`], sorted by tick).
+    pub fn add_line(&mut self, tick: u64, line: LogRecord) {
+        let at = self.added.partition_point(|(t, _)| *t <= tick);
+        self.added.insert(at, (tick, line));
+    }
+
+    /// Whether a write failure is announced on stderr when it happens (the default), or only
+    /// kept for the caller to print when it chooses ([`RecordWriter::failure_warning`]).
+    pub fn announce_failures(&mut self, on: bool) {
+        self.announce = on;
+    }
+
+    /// The warning of the write failure, if one happened (what is announced).
+    pub fn failure_warning(&self) -> Option<String> {
+        self.failure.as_ref().map(|f| f.warning(&self.sink.path))
+    }
+
+    /// The next line at or before tick `seq`, given or added (a given one first at equal ticks).
+    fn next_line(&mut self, seq: u64) -> Option<(u64, LogRecord)> {
+        let given = self.lines.peek().map(|(t, _)| *t).filter(|&t| t <= seq);
+        let added = self.added.front().map(|(t, _)| *t).filter(|&t| t <= seq);
+        match (given, added) {
+            (Some(g), Some(a)) if a < g => self.added.pop_front(),
+            (Some(_), _) => self.lines.next().cloned(),
+            (None, Some(_)) => self.added.pop_front(),
+            (None, None) => None,
+        }
     }
 
     /// One tick. A write error stops the recording (see [`RecordWriter`]); the run goes on.
     pub fn push(&mut self, rec: &TickRecord) {
-        if let Some(f) = &mut self.failure {
-            while self.lines.next_if(|(t, _)| *t <= rec.tick.seq).is_some() {
-                f.records_lost += 1;
+        if self.failure.is_some() {
+            let mut lost = tick_records(rec);
+            while self.next_line(rec.tick.seq).is_some() {
+                lost += 1;
             }
-            f.records_lost += tick_records(rec);
+            if let Some(f) = &mut self.failure {
+                f.records_lost += lost;
+            }
             return;
         }
         if let Err(e) = self.try_push(rec) {
@@ -78,7 +121,9 @@ impl<'a> RecordWriter<'a> {
     fn fail(&mut self, e: &LogError, lost: u64) {
         let durable = self.sink.abandon();
         let f = RecorderFailure::new(e, &durable, lost);
-        f.announce(&self.sink.path);
+        if self.announce {
+            f.announce(&self.sink.path);
+        }
         self.failure = Some(f);
     }
 
@@ -97,9 +142,9 @@ impl<'a> RecordWriter<'a> {
                 text,
                 ..
             },
-        )) = self.lines.next_if(|(t, _)| *t <= tick.seq)
+        )) = self.next_line(tick.seq)
         {
-            self.sink.write_log(*t, *level, text)?;
+            self.sink.write_log(t, level, &text)?;
             self.sink.account(1);
         }
         if state.rejected_voltages > self.rejected {
@@ -192,4 +237,101 @@ pub fn write_record(
         w.push(r);
     }
     Ok(w.finish("run stop: completed", end))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use puma_messages::{ControllerKind, State, Tick, TickMode};
+    use puma_model::trajectory::ReferenceSample;
+    use puma_model::Vec6;
+
+    fn line(tick: u64, text: &str) -> (u64, LogRecord) {
+        (
+            tick,
+            LogRecord::Message {
+                tick,
+                level: Level::Info,
+                text: text.into(),
+                flush: false,
+            },
+        )
+    }
+
+    fn record(seq: u64) -> TickRecord {
+        let reference = ReferenceSample {
+            q: Vec6::zeros(),
+            qd: Vec6::zeros(),
+            qdd: Vec6::zeros(),
+            cartesian: None,
+        };
+        TickRecord {
+            tick: Tick::new(seq, TickMode::Run, seq * 1_000_000, &reference),
+            state: State::zeroed(seq),
+            voltage: None,
+            withheld: false,
+        }
+    }
+
+    #[test]
+    fn added_lines_are_written_as_if_given_sorted_by_tick() {
+        let dir = std::env::temp_dir().join(format!("puma-add-line-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("run.mcap");
+        let info = LogInfo {
+            metadata: BTreeMap::new(),
+            dt_s: 0.001,
+            controller: ControllerKind::Ansmc,
+            wall_offset_ns: 0,
+        };
+        let meta = RunMeta {
+            scenario: "test".into(),
+            controller: ControllerKind::Ansmc,
+            mode: "resim".into(),
+            dt_s: 0.001,
+            seed: 0,
+            cartesian: false,
+        };
+        let given = [line(0, "a"), line(5, "b"), line(5, "c"), line(9, "d")];
+        let mut w = RecordWriter::create(&path, &info, &meta, &given).unwrap();
+        w.add_line(5, line(5, "x").1);
+        w.add_line(3, line(3, "y").1);
+        for k in 0..4 {
+            w.push(&record(k));
+        }
+        // Added as the run goes: before the first tick pushed from then on.
+        w.add_line(7, line(7, "z").1);
+        w.add_line(4, line(4, "w").1);
+        for k in 4..8 {
+            w.push(&record(k));
+        }
+        assert!(w.failure_warning().is_none());
+        assert!(w.finish("run stop", BTreeMap::new()).failure.is_none());
+        let (msgs, err) = crate::mcap_read::stream_messages(&std::fs::read(&path).unwrap());
+        assert!(err.is_none());
+        let texts: Vec<String> = msgs
+            .iter()
+            .filter(|m| m.topic == "/log")
+            .map(|m| {
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                v["message"].as_str().unwrap().to_string()
+            })
+            .collect();
+        // "d" (tick 9) comes after the last tick pushed: never written, as a given line.
+        assert_eq!(
+            texts,
+            [
+                "run start: test with ansmc (resim)",
+                "a",
+                "y",
+                "w",
+                "b",
+                "c",
+                "x",
+                "z",
+                "run stop"
+            ]
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

@@ -6,8 +6,8 @@ use super::run::recording_line;
 use crate::output::{ensure_writable, write_atomic, BadInput};
 use anyhow::{Context, Result};
 use puma_analysis::plots;
-use puma_recording::mcap_log::{self, LogInfo};
-use std::path::Path;
+use puma_recording::mcap_log::{LogError, RecordWriter};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// A replay or re-simulation problem: the file or an override is bad input (exit status 2),
@@ -17,6 +17,7 @@ fn replay_error(e: crate::replay::ReplayError) -> anyhow::Error {
     match e {
         ReplayError::Run { .. } => anyhow::Error::new(e),
         ReplayError::Scenario(s) => anyhow::Error::new(s),
+        ReplayError::Prepare(e) => e,
         other => anyhow::Error::new(BadInput(other.to_string())),
     }
 }
@@ -28,20 +29,15 @@ fn parse_sets(sets: &[String]) -> Result<Vec<(String, toml::Value)>> {
         .collect()
 }
 
-/// Load a recording for `resim`, print its notes, check the (overridden) law's stability
-/// limit and make the output folder.
-fn replay_source(
-    file: &Path,
-    controller: Option<crate::cli::ControllerArg>,
-    sets: &[String],
-    out: Option<&Path>,
-    default_dir: &str,
-) -> Result<(crate::replay::Source, std::path::PathBuf)> {
-    let overrides = parse_sets(sets)?;
-    let src =
-        crate::replay::load(file, controller.map(Into::into), &overrides).map_err(replay_error)?;
-    let dir = announce(&src, file, out, default_dir)?;
-    Ok((src, dir))
+/// The output folder (`out`, else `default_dir` beside the file), and how errors name it.
+fn output_dir(file: &Path, out: Option<&Path>, default_dir: &str) -> (PathBuf, &'static str) {
+    match out {
+        Some(d) => (d.to_path_buf(), "--out"),
+        None => (
+            file.parent().unwrap_or(Path::new(".")).join(default_dir),
+            "the default output folder",
+        ),
+    }
 }
 
 /// Print the notes of a recording read for a re-run, check the (overridden) law's stability
@@ -52,25 +48,28 @@ fn announce(
     file: &Path,
     out: Option<&Path>,
     default_dir: &str,
-) -> Result<std::path::PathBuf> {
+) -> Result<PathBuf> {
+    print_notes(src)?;
+    let (dir, origin) = output_dir(file, out, default_dir);
+    ensure_writable(&dir, origin)?;
+    print_header(src, file);
+    Ok(dir)
+}
+
+/// Print the notes of a recording read for a re-run and the warnings of the (overridden)
+/// law's stability limit; an error beyond it.
+fn print_notes(src: &crate::replay::Source) -> Result<()> {
     for n in &src.notes {
         eprintln!("note: {n}");
     }
     for w in puma_controller::stability::check(&src.scenario)? {
         eprintln!("warning: {w}");
     }
-    let dir = match out {
-        Some(d) => d.to_path_buf(),
-        None => file.parent().unwrap_or(Path::new(".")).join(default_dir),
-    };
-    ensure_writable(
-        &dir,
-        if out.is_some() {
-            "--out"
-        } else {
-            "the default output folder"
-        },
-    )?;
+    Ok(())
+}
+
+/// Say what a recording read for a re-run holds.
+fn print_header(src: &crate::replay::Source, file: &Path) {
     let r = &src.run.record.meta;
     println!(
         "{}: {} · {} · {} · {} ticks recorded (t = 0 to {:.3} s)",
@@ -81,7 +80,6 @@ fn announce(
         src.ticks_recorded,
         src.last_tick as f64 * src.scenario.dt_s
     );
-    Ok(dir)
 }
 
 /// Whether the user changed what re-runs (then a difference is the answer, not a failure).
@@ -163,28 +161,75 @@ pub fn replay(a: &crate::cli::ReplayArgs) -> Result<ExitCode> {
     })
 }
 
-/// `puma-supervisor resim`.
+/// The folders of `dir` that do not exist yet, the deepest first (those making it creates).
+fn missing_folders(dir: &Path) -> Vec<PathBuf> {
+    dir.ancestors()
+        .take_while(|d| !d.as_os_str().is_empty() && !d.exists())
+        .map(Path::to_path_buf)
+        .collect()
+}
+
+/// `puma-supervisor resim`: the recording re-simulated as it is read, the re-run's recording
+/// written as it goes; everything printed and written as when the recording was read first.
 pub fn resim(a: &crate::cli::ResimArgs) -> Result<ExitCode> {
     let default_dir = if a.ignore_timing {
         "resim-ignore-timing"
     } else {
         "resim"
     };
-    let (src, dir) = replay_source(&a.file, a.controller, &a.set, a.out.as_deref(), default_dir)?;
-    let r = crate::replay::resim(&src, a.ignore_timing, &a.set).map_err(replay_error)?;
+    let overrides = parse_sets(&a.set)?;
+    let (dir, origin) = output_dir(&a.file, a.out.as_deref(), default_dir);
+    let missing = missing_folders(&dir);
+    let mcap = dir.join("run.mcap");
+    let prepare = |setup: &crate::replay::Setup| -> Result<()> {
+        puma_controller::stability::check(&setup.scenario)?;
+        ensure_writable(&dir, origin)?;
+        Ok(())
+    };
+    let options = crate::replay::ResimOptions {
+        controller: a.controller.map(Into::into),
+        overrides: &overrides,
+        sets: &a.set,
+        ignore_timing: a.ignore_timing,
+        plots: !a.no_plots,
+        mcap: &mcap,
+        prepare: &prepare,
+    };
+    let (src, r) = match crate::replay::stream_resim(&a.file, &options) {
+        Ok(done) => done,
+        Err(e) => {
+            // The recording cannot be re-run: nothing made for it stays.
+            for d in &missing {
+                let _ = std::fs::remove_dir(d);
+            }
+            return Err(replay_error(e));
+        }
+    };
+    print_notes(&src)?;
+    let r = match r {
+        // The output folder could not be made: said before what the recording holds.
+        Err(crate::replay::ReplayError::Prepare(e)) => return Err(e),
+        r => r,
+    };
+    print_header(&src, &a.file);
+    let r = r.map_err(replay_error)?;
     let mut f = r.file.clone();
     print_resim(&src, &f, a.ignore_timing);
     // The re-run's own recording: replayable and re-simulatable in its turn.
-    let mcap = dir.join("run.mcap");
-    if write_resim_mcap(&src, &r, a.ignore_timing, &mcap)? {
+    if finish_resim_mcap(r.writer, &mcap)? {
         f.resim_mcap = Some(mcap.display().to_string());
     }
     let json = dir.join("resim.json");
     write_atomic(&json, &serde_json::to_vec_pretty(&f)?)
         .with_context(|| format!("writing {}", json.display()))?;
     let mut wrote = vec![json.display().to_string(), mcap.display().to_string()];
-    if !a.no_plots && r.record.ticks.len() > 1 {
-        match resim_figure(&src, &r, a.ignore_timing, &dir) {
+    if let Some(fig) = r.figure.filter(|_| !a.no_plots && r.ticks_run > 1) {
+        let drawn = fig
+            .map_err(|e| format!("the series of the figure: {e}"))
+            .and_then(|fig| {
+                resim_figure(&src, &fig, a.ignore_timing, &dir).map_err(|e| e.to_string())
+            });
+        match drawn {
             Ok(p) => wrote.push(p.display().to_string()),
             Err(e) => eprintln!("warning: {e}; the re-simulation goes on without it"),
         }
@@ -236,25 +281,15 @@ fn print_resim(src: &crate::replay::Source, f: &crate::replay::ResimFile, ignore
     );
 }
 
-/// Write the re-run's recording `mcap`; `false` (with a warning) if it is incomplete.
-fn write_resim_mcap(
-    src: &crate::replay::Source,
-    r: &crate::replay::Resimulated,
-    ignore_timing: bool,
-    mcap: &Path,
-) -> Result<bool> {
-    let info = LogInfo {
-        metadata: crate::replay::resim_metadata(src, ignore_timing),
-        dt_s: src.scenario.dt_s,
-        controller: src.controller.kind(),
-        wall_offset_ns: mcap_log::wall_offset_ns(),
-    };
-    let lines = r.log_lines(&src.schedule);
-    let mut writer = mcap_log::RecordWriter::create(mcap, &info, &r.record.meta, &lines)
-        .with_context(|| format!("creating {}", mcap.display()))?;
-    for t in &r.record.ticks {
-        writer.push(t);
+/// Finish the re-run's recording `mcap` (every tick written); `false` (with a warning) if it
+/// is incomplete.
+fn finish_resim_mcap(writer: Result<RecordWriter<'static>, LogError>, mcap: &Path) -> Result<bool> {
+    let mut writer = writer.with_context(|| format!("creating {}", mcap.display()))?;
+    // A write that failed as the re-run went is said here, as when the file was written after.
+    if let Some(w) = writer.failure_warning() {
+        eprintln!("{w}");
     }
+    writer.announce_failures(true);
     let stats = writer.finish("run stop: re-simulated", std::collections::BTreeMap::new());
     if let Some(line) = recording_line(&stats.status(), &mcap.display().to_string()) {
         eprintln!("warning: {line}");
@@ -264,29 +299,13 @@ fn write_resim_mcap(
 }
 
 /// `resim_errors.png`: the tracking error of the recorded run and of its re-run, over the
-/// recorded ticks.
+/// recorded ticks (spilled to disk as the re-run went).
 fn resim_figure(
     src: &crate::replay::Source,
-    r: &crate::replay::Resimulated,
+    fig: &crate::replay::Figure,
     ignore_timing: bool,
     dir: &Path,
-) -> Result<std::path::PathBuf, plots::PlotError> {
-    let keep: std::collections::BTreeSet<u64> = src.ticks().map(|t| t.tick.seq).collect();
-    // The tracking error e = q_d - q, mrad: what the timing cost.
-    let e = |t: &puma_record::record::TickRecord| -> [f64; 6] {
-        core::array::from_fn(|j| (t.tick.q_d[j] - t.state.q[j]) * 1e3)
-    };
-    let rec: Vec<(f64, [f64; 6])> = src
-        .ticks()
-        .map(|t| (src.run.record.time_of(t), e(t)))
-        .collect();
-    let sim: Vec<(f64, [f64; 6])> = r
-        .record
-        .ticks
-        .iter()
-        .filter(|t| keep.contains(&t.tick.seq))
-        .map(|t| (t.tick.seq as f64 * src.scenario.dt_s, e(t)))
-        .collect();
+) -> Result<PathBuf, plots::PlotError> {
     let title = format!(
         "resim · {} · tracking error e = q_d − q, recorded vs re-run{}",
         src.run.record.meta.scenario,
@@ -296,17 +315,12 @@ fn resim_figure(
             ""
         }
     );
-    plots::plot_comparison(
+    plots::plot_comparison_streams(
         &title,
         "e (mrad)",
-        plots::JointSeries {
-            label: "recorded",
-            points: &rec,
-        },
-        plots::JointSeries {
-            label: "re-run",
-            points: &sim,
-        },
+        ("recorded", "re-run"),
+        || fig.recorded.read(),
+        || fig.resim.read(),
         true,
         dir,
         "resim_errors.png",

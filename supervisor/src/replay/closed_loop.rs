@@ -1,13 +1,12 @@
-//! The closed-loop re-simulation ([`resim`]): what it compares (`resim.json`), what it
-//! imposed of the recorded timing, and the recording of the re-run.
+//! The closed-loop re-simulation ([`super::stream_resim`]): what it compares (`resim.json`),
+//! what it imposed of the recorded timing, and the `run` metadata of the re-run's recording.
 
-use super::lockstep::Lockstep;
-use super::{ReplayError, RerunOf, Source};
+use super::{RerunOf, Source};
 use puma_model::{Puma560, N_JOINTS};
-use puma_record::record::{RunRecord, TickRecord};
-use puma_record::schedule::Schedule;
+use puma_scenario::{ControllerChoice, Scenario};
 use serde::Serialize;
 use std::collections::BTreeMap;
+use std::path::Path;
 
 /// The recorded timing pattern a re-simulation imposes.
 #[derive(Debug, Clone, Copy, Default, Serialize)]
@@ -59,75 +58,18 @@ pub struct ResimFile {
     pub source: RerunOf,
 }
 
-/// What [`resim`] found: the comparison and the re-run's record.
-pub struct Resimulated {
-    /// The comparison (`resim_mcap` still empty).
-    pub file: ResimFile,
-    /// The re-run, tick by tick (the same ticks as the recording with the pattern imposed,
-    /// every tick without).
-    pub record: RunRecord,
-    /// The ticks the recorded plant never answered, imposed: (first tick, count).
-    pub not_answered: Vec<(u64, u64)>,
-}
-
-impl Resimulated {
-    /// The `/log` lines of the re-run's recording: the fault lines of `schedule`, and one per
-    /// run of ticks the recorded plant never answered (so that reading the file back tells
-    /// them from a loss).
-    pub fn log_lines(&self, schedule: &Schedule) -> Vec<(u64, puma_record::log::LogRecord)> {
-        use puma_record::log::{Level, LogRecord};
-        let mut lines = schedule.log.clone();
-        for &(first, count) in &self.not_answered {
-            lines.push((
-                first,
-                LogRecord::Message {
-                    tick: first,
-                    level: Level::Info,
-                    text: format!(
-                        "{}{count} tick(s) from tick {first}",
-                        puma_recording::mcap_read::NOT_ANSWERED_LINE
-                    ),
-                    flush: false,
-                },
-            ));
-        }
-        lines.sort_by_key(|(t, _)| *t);
-        lines
-    }
-}
-
-/// Re-simulate plant and controller from the recorded configuration, in lock-step, with the
-/// recorded timing pattern imposed (or not), and compare the joint states.
-pub fn resim(
-    src: &Source,
+/// The `run` metadata of a re-run's recording: the recorded run's (`recorded`, of the file
+/// `path`), with what changed: the configuration `scenario`, the law `controller`, the ticks
+/// 0 to `last_tick`.
+pub(super) fn rerun_metadata(
+    recorded: &BTreeMap<String, String>,
+    path: &Path,
+    scenario: &Scenario,
+    controller: ControllerChoice,
+    last_tick: u64,
     ignore_timing: bool,
-    overrides: &[String],
-) -> Result<Resimulated, ReplayError> {
-    let mut run = Lockstep::start(src, ignore_timing)?;
-    for k in run.ticks_to_run() {
-        if !run.step(k)? {
-            break;
-        }
-    }
-    Ok(run.finish(overrides))
-}
-
-/// The ticks of `r` that the recording has (tracking compared over the same ticks).
-pub(super) fn only(r: &RunRecord, keep: &BTreeMap<u64, &TickRecord>) -> RunRecord {
-    RunRecord {
-        meta: r.meta.clone(),
-        ticks: r
-            .ticks
-            .iter()
-            .filter(|t| keep.contains_key(&t.tick.seq))
-            .copied()
-            .collect(),
-    }
-}
-
-/// The `run` metadata of a re-run's recording: the recorded run's, with what changed.
-pub fn resim_metadata(src: &Source, ignore_timing: bool) -> BTreeMap<String, String> {
-    let mut m = src.run.metadata.clone();
+) -> BTreeMap<String, String> {
+    let mut m = recorded.clone();
     let mut put = |k: &str, v: String| {
         m.insert(k.to_string(), v);
     };
@@ -135,11 +77,11 @@ pub fn resim_metadata(src: &Source, ignore_timing: bool) -> BTreeMap<String, Str
         "mode",
         if ignore_timing { "resim-free" } else { "resim" }.into(),
     );
-    put("resim_of", src.path.display().to_string());
-    put("effective_config", src.scenario.effective_toml());
-    put("scenario_toml", src.scenario.source.clone());
-    put("controller", src.controller.kind().name().to_string());
-    put("seed", src.scenario.seed.to_string());
+    put("resim_of", path.display().to_string());
+    put("effective_config", scenario.effective_toml());
+    put("scenario_toml", scenario.source.clone());
+    put("controller", controller.kind().name().to_string());
+    put("seed", scenario.seed.to_string());
     put(
         "build_id",
         puma_runtime::system::build_id().unwrap_or_else(|| "unknown".into()),
@@ -150,7 +92,7 @@ pub fn resim_metadata(src: &Source, ignore_timing: bool) -> BTreeMap<String, Str
         puma_recording::mcap_log::REPLAY_FORMAT.to_string(),
     );
     put("started_utc", crate::output::utc_stamp());
-    put("ticks_scheduled", (src.last_tick + 1).to_string());
+    put("ticks_scheduled", (last_tick + 1).to_string());
     m.remove("run_id");
     m.remove("rt_requested");
     m

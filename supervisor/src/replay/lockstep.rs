@@ -1,23 +1,23 @@
 //! The re-simulation tick by tick ([`Lockstep`]): a fresh plant and controller in this
 //! process, the recorded timing pattern imposed on each tick (or not), and the joint states
-//! compared with the recorded ones.
+//! compared with the recorded ones, as the recorded ticks come.
 
-use super::closed_loop::only;
-use super::{Imposed, ReplayError, ResimFile, Resimulated, Source, TrackingPair};
+use super::{Imposed, ResimFile, Setup, Source, TrackingPair};
+use puma_analysis::online::OnlineTracking;
 use puma_controller::{ControllerNode, Decision};
 use puma_messages::{State, Tick, TickMode, Voltage, NO_SEQ};
 use puma_model::trajectory::Reference;
 use puma_model::{Puma560, N_JOINTS};
 use puma_plant::Plant;
-use puma_record::record::{RunMeta, RunRecord, TickRecord};
+use puma_record::record::{RunMeta, TickRecord};
+use puma_scenario::Scenario;
 use puma_stack::inprocess::{self, InprocessError};
 use puma_stack::tick::make_tick;
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 
 /// A re-simulation under way: the re-run's plant and controller, what it must follow of the
 /// recording, and what it found so far.
-pub(super) struct Lockstep<'a> {
-    src: &'a Source,
+pub(super) struct Lockstep {
     /// The recorded timing pattern is dropped: every tick, every voltage on time.
     ignore_timing: bool,
     plant: Plant,
@@ -25,19 +25,17 @@ pub(super) struct Lockstep<'a> {
     /// The nominal model and the reference the ticks are made of.
     model: Puma560,
     reference: Reference,
-    /// The ticks whose state the recorded law ran on.
-    law: BTreeSet<u64>,
-    /// The recorded ticks that can be reproduced, by tick.
-    recorded: BTreeMap<u64, &'a TickRecord>,
-    /// The re-run, tick by tick.
-    out: RunRecord,
-    /// The recorded ticks compared, for their tracking.
-    rec_cmp: RunRecord,
+    /// The re-run's identification.
+    pub(super) meta: RunMeta,
+    /// The tracking of the recorded ticks compared, and of the re-run over the same ticks.
+    recorded_tracking: OnlineTracking,
+    resim_tracking: OnlineTracking,
     notes: Vec<String>,
     imposed: Imposed,
     /// The commands computed and not yet applied, by tick.
     outputs: BTreeMap<u64, Voltage>,
-    /// The ticks the recorded plant never answered: (first tick, count).
+    /// The ticks the recorded plant never answered not yet taken ([`Lockstep::take_not_answered`]):
+    /// (first tick, count).
     not_answered: Vec<(u64, u64)>,
     /// The previous tick run.
     prev: Option<u64>,
@@ -49,35 +47,29 @@ pub(super) struct Lockstep<'a> {
     dqd: [f64; N_JOINTS],
 }
 
-/// The re-run of `src` could not go on.
-fn run_error(src: &Source, source: InprocessError) -> ReplayError {
-    ReplayError::Run {
-        path: src.path.clone(),
-        source,
-    }
-}
-
-impl<'a> Lockstep<'a> {
-    /// A fresh plant and controller for `src`'s configuration and faults.
-    pub(super) fn start(src: &'a Source, ignore_timing: bool) -> Result<Self, ReplayError> {
-        let sc = &src.scenario;
-        let (plant, node) =
-            inprocess::start(sc, src.controller, &src.schedule).map_err(|e| run_error(src, e))?;
-        let recorded: BTreeMap<u64, &TickRecord> = src.ticks().map(|t| (t.tick.seq, t)).collect();
+impl Lockstep {
+    /// A fresh plant and controller for the configuration and faults of `setup`; `recorded`:
+    /// the recorded run's identification.
+    pub(super) fn start(
+        setup: &Setup,
+        recorded: &RunMeta,
+        ignore_timing: bool,
+    ) -> Result<Self, InprocessError> {
+        let sc = &setup.scenario;
+        let (plant, node) = inprocess::start(sc, setup.controller, &setup.schedule)?;
         let mode = if ignore_timing { "resim-free" } else { "resim" };
-        let meta = RunMeta::of(sc, src.controller.kind(), mode);
+        let meta = RunMeta::of(sc, setup.controller.kind(), mode);
+        let plant_model = sc.plant_dynamics().model;
         Ok(Lockstep {
-            src,
             ignore_timing,
             plant,
             node,
             model: sc.nominal_model(),
             reference: sc.reference(),
-            law: src.law_runs().into_keys().collect(),
-            out: RunRecord::with_capacity(meta, recorded.len()),
-            rec_cmp: RunRecord::with_capacity(src.run.record.meta.clone(), recorded.len()),
-            recorded,
-            notes: src.notes.clone(),
+            recorded_tracking: OnlineTracking::new(recorded.cartesian, plant_model),
+            resim_tracking: OnlineTracking::new(meta.cartesian, plant_model),
+            meta,
+            notes: Vec::new(),
             imposed: Imposed::default(),
             outputs: BTreeMap::new(),
             not_answered: Vec::new(),
@@ -89,23 +81,18 @@ impl<'a> Lockstep<'a> {
         })
     }
 
-    /// The ticks to run: the recorded ones, or with the pattern dropped every tick of the
-    /// reproducible span.
-    pub(super) fn ticks_to_run(&self) -> Vec<u64> {
-        if self.ignore_timing {
-            (0..=self.src.last_tick).collect()
-        } else {
-            self.recorded.keys().copied().collect()
-        }
-    }
-
-    /// Run tick `k`: the plant's step, the law on its state, the comparison with the recorded
-    /// state; `false` once the re-run's plant has stopped (a note says why).
-    pub(super) fn step(&mut self, k: u64) -> Result<bool, ReplayError> {
-        let src = self.src;
-        let mut tick = make_tick(&src.scenario, &self.model, &self.reference, k)
-            .map_err(|e| run_error(src, e.into()))?;
-        let rec = self.recorded.get(&k).copied();
+    /// Run tick `k` of configuration `sc` (recorded as `rec`, if it is in the recording;
+    /// `law`: the recorded law ran on its state): the plant's step, the law on its state, the
+    /// comparison with the recorded state. The re-run's tick, or `None` once the re-run's plant
+    /// has stopped (a note says why).
+    pub(super) fn step(
+        &mut self,
+        sc: &Scenario,
+        k: u64,
+        rec: Option<&TickRecord>,
+        law: bool,
+    ) -> Result<Option<TickRecord>, InprocessError> {
+        let mut tick = make_tick(sc, &self.model, &self.reference, k)?;
         if !self.ignore_timing {
             let rec = rec.expect("a recorded tick");
             self.impose(k, rec, &mut tick);
@@ -114,20 +101,26 @@ impl<'a> Lockstep<'a> {
         if let Some(e) = self.plant.fault() {
             self.notes
                 .push(format!("the re-run's plant stopped at tick {k}: {e}"));
-            return Ok(false);
+            return Ok(None);
         }
-        let (voltage, withheld) = self.run_law(k, &tick, &state, rec.is_some());
-        self.out.ticks.push(TickRecord {
+        let (voltage, withheld) = self.run_law(k, &tick, &state, rec.is_some(), law);
+        let out = TickRecord {
             tick,
             state,
             voltage,
             withheld,
-        });
+        };
         if let Some(r) = rec {
-            self.compare(k, &state, r);
+            self.compare(k, &out, r);
         }
         self.prev = Some(k);
-        Ok(true)
+        Ok(Some(out))
+    }
+
+    /// The runs of ticks the recorded plant never answered imposed since the last call:
+    /// (first tick, count).
+    pub(super) fn take_not_answered(&mut self) -> Vec<(u64, u64)> {
+        std::mem::take(&mut self.not_answered)
     }
 
     /// Impose the recorded timing on tick `k` (recorded as `rec`): its mode, the ticks before
@@ -159,18 +152,19 @@ impl<'a> Lockstep<'a> {
         self.outputs.retain(|&s, _| s >= k);
     }
 
-    /// The law on the state of tick `k` where the recorded law ran on it (every tick with the
-    /// pattern dropped); its command goes to the plant on time with the pattern dropped, or
-    /// waits for the tick the recorded plant applied it. The command, and whether a fault
-    /// withheld it.
+    /// The law on the state of tick `k` where the recorded law ran on it (`law`; every tick
+    /// with the pattern dropped); its command goes to the plant on time with the pattern
+    /// dropped, or waits for the tick the recorded plant applied it. The command, and whether
+    /// a fault withheld it.
     fn run_law(
         &mut self,
         k: u64,
         tick: &Tick,
         state: &State,
         recorded: bool,
+        law: bool,
     ) -> (Option<Voltage>, bool) {
-        let run_law = self.ignore_timing || self.law.contains(&k);
+        let run_law = self.ignore_timing || law;
         let decision = if run_law && matches!(tick.mode(), Some(TickMode::Run | TickMode::Hello)) {
             self.node.on_state(tick, state, 0, || 0)
         } else {
@@ -193,10 +187,13 @@ impl<'a> Lockstep<'a> {
         (voltage, withheld)
     }
 
-    /// Compare the re-run's `state` of tick `k` with the recorded one `r`, bit for bit.
-    fn compare(&mut self, k: u64, state: &State, r: &TickRecord) {
+    /// Compare the re-run's tick `k` (`out`) with the recorded one `r`, bit for bit, and add
+    /// both to their tracking.
+    fn compare(&mut self, k: u64, out: &TickRecord, r: &TickRecord) {
         self.ticks += 1;
-        self.rec_cmp.ticks.push(*r);
+        self.recorded_tracking.push(r);
+        self.resim_tracking.push(out);
+        let state = &out.state;
         let mut same = true;
         for j in 0..N_JOINTS {
             let (a, b) = (state.q[j], r.state.q[j]);
@@ -210,33 +207,29 @@ impl<'a> Lockstep<'a> {
         }
     }
 
-    /// What the re-run found, with `overrides` (the `--set` texts): the comparison, the
-    /// tracking of both over the compared ticks, the re-run's record.
-    pub(super) fn finish(self, overrides: &[String]) -> Resimulated {
-        let plant_model = self.src.scenario.plant_dynamics().model;
-        let tracking = TrackingPair {
-            recorded: puma_analysis::online::tracking(&self.rec_cmp, &plant_model),
-            resim: puma_analysis::online::tracking(&only(&self.out, &self.recorded), &plant_model),
-        };
-        Resimulated {
-            file: ResimFile {
-                identical: self.first.is_none() && self.ticks > 0,
-                ticks: self.ticks,
-                first_divergent_tick: self.first,
-                max_abs_dq_rad: self.dq,
-                max_abs_dqd_rad_s: self.dqd,
-                ignore_timing: self.ignore_timing,
-                imposed: if self.ignore_timing {
-                    Imposed::default()
-                } else {
-                    self.imposed
-                },
-                tracking,
-                resim_mcap: None,
-                source: self.src.rerun_of(overrides, self.notes),
+    /// What the re-run of `src` found, with `overrides` (the `--set` texts): the comparison and
+    /// the tracking of both over the compared ticks.
+    pub(super) fn finish(self, src: &Source, overrides: &[String]) -> ResimFile {
+        let mut notes = src.notes.clone();
+        notes.extend(self.notes);
+        ResimFile {
+            identical: self.first.is_none() && self.ticks > 0,
+            ticks: self.ticks,
+            first_divergent_tick: self.first,
+            max_abs_dq_rad: self.dq,
+            max_abs_dqd_rad_s: self.dqd,
+            ignore_timing: self.ignore_timing,
+            imposed: if self.ignore_timing {
+                Imposed::default()
+            } else {
+                self.imposed
             },
-            record: self.out,
-            not_answered: self.not_answered,
+            tracking: TrackingPair {
+                recorded: self.recorded_tracking.tracking(),
+                resim: self.resim_tracking.tracking(),
+            },
+            resim_mcap: None,
+            source: src.rerun_of(overrides, notes),
         }
     }
 }

@@ -5,7 +5,7 @@
 //!   [`ControllerNode`] (the `on_state` the controller process runs), on exactly the states the
 //!   recorded controller ran its law on (`/voltage`), and its commands compared with the
 //!   recorded ones, bit for bit.
-//! - [`resim`] (closed loop): a fresh [`puma_plant::Plant`] and controller, in lock-step in this process
+//! - [`stream_resim`] (closed loop): a fresh [`puma_plant::Plant`] and controller, in lock-step in this process
 //!   (the code the processes run), with the recorded timing pattern imposed: the plant answers
 //!   the ticks the recorded plant answered (skipped and merged ones are integrated over, as it
 //!   did), applies a voltage exactly where the recorded plant applied one and holds the last
@@ -13,31 +13,37 @@
 //!   are compared with the recorded ones, bit for bit. `ignore_timing` drops the pattern: every
 //!   tick, every voltage on time (an in-process run over the same ticks).
 //!
+//! Both read the file once, front to back, and re-run it as it is read: memory is that of the
+//! reader's window and of the physics, whatever the length of the recording (the series of the
+//! figures are spilled to disk, the re-run's recording is written as it goes).
+//!
 //! Everything comes from the file: the effective configuration, the `--inject` faults, the
 //! controller, the build that recorded it (`run` metadata), per tick the mode, the state and
 //! the plant's decision (`/control`: `tick_mode`, `applied_voltage_seq`), and every sample
 //! the controller published (`/voltage`). Only the ticks before the first gap of the recording
 //! (records lost on the way) can be reproduced; a truncated file up to its last complete tick.
 //!
-//! Its files: `source` (reading a recording for a re-run: [`load`], [`Source`]),
+//! Its files: `source` (what a re-run checks and needs of a recording: [`setup`], [`Source`]),
 //! `open_loop` ([`stream_replay`], `replay.json`, in one pass over the file), `spill` (the
-//! series of a figure kept on disk, [`Spill`]), `closed_loop` ([`resim`], `resim.json`, the
-//! recording of the re-run) and `lockstep` (the re-simulation, tick by tick).
+//! series of a figure kept on disk, [`Spill`], [`Series`]), `closed_loop` (`resim.json`, the
+//! `run` metadata of the re-run's recording), `rerun` ([`stream_resim`]: the pass, the
+//! re-run's recording written as it goes) and `lockstep` (the re-simulation, tick by tick).
 //!
 //! [`ControllerNode`]: puma_controller::ControllerNode
 
 mod closed_loop;
 mod lockstep;
 mod open_loop;
+mod rerun;
 mod source;
 mod spill;
 
-pub use closed_loop::{
-    plant_model, resim, resim_metadata, Imposed, ResimFile, Resimulated, TrackingPair,
-};
+use closed_loop::rerun_metadata;
+pub use closed_loop::{plant_model, Imposed, ResimFile, TrackingPair};
 pub use open_loop::{stream_replay, ReplayFile, Replayed};
-pub use source::{load, setup, Extent, RerunOf, Setup, Source};
-pub use spill::Spill;
+pub use rerun::{stream_resim, Figure, ResimOptions, Resimulated};
+pub use source::{setup, Extent, RerunOf, Setup, Source};
+pub use spill::{Series, Spill};
 
 use puma_recording::mcap_read::ReadError;
 use puma_scenario::ScenarioError;
@@ -69,4 +75,7 @@ pub enum ReplayError {
         /// Why.
         source: InprocessError,
     },
+    /// What must hold before a re-run starts does not (`ResimOptions::prepare`).
+    #[error(transparent)]
+    Prepare(anyhow::Error),
 }

@@ -387,7 +387,7 @@ impl Runs {
 }
 
 /// What a pass found of a run, without its ticks (the replay used them as they came).
-fn without_ticks(run: &StreamedRun) -> LoadedRun {
+pub(super) fn without_ticks(run: &StreamedRun) -> LoadedRun {
     LoadedRun {
         record: RunRecord::with_capacity(run.start.meta.clone(), 0),
         metadata: run.start.metadata.clone(),

@@ -1,10 +1,8 @@
-//! A recording read for a re-run ([`load`]): every check of what a re-run needs, the
-//! configuration it ran with, the span of ticks that can be reproduced, and the keys every
-//! re-run's file shares ([`RerunOf`]).
+//! A recording read for a re-run ([`setup`], [`Setup::source`]): every check of what a re-run
+//! needs, the configuration it ran with, the span of ticks that can be reproduced, and the
+//! keys every re-run's file shares ([`RerunOf`]).
 
 use super::ReplayError;
-use puma_messages::Voltage;
-use puma_record::record::TickRecord;
 use puma_record::schedule::Schedule;
 use puma_recording::mcap_read::LoadedRun;
 use puma_scenario::{ControllerChoice, Scenario};
@@ -16,7 +14,8 @@ use std::path::{Path, PathBuf};
 pub struct Source {
     /// The file.
     pub path: PathBuf,
-    /// The run as recorded.
+    /// The run as recorded (its metadata, log and coverage; its ticks were used as they were
+    /// read, and are not kept).
     pub run: LoadedRun,
     /// The recorded effective configuration, with the overrides.
     pub scenario: Scenario,
@@ -44,28 +43,6 @@ impl Source {
     /// Whether the recording was made by this very build (the same machine code).
     pub fn same_build(&self) -> bool {
         self.recorded_build == self.this_build && self.this_build != "unknown"
-    }
-
-    /// The recorded ticks that can be reproduced.
-    pub fn ticks(&self) -> impl Iterator<Item = &TickRecord> {
-        let last = self.last_tick;
-        self.run
-            .record
-            .ticks
-            .iter()
-            .take_while(move |t| t.tick.seq <= last)
-    }
-
-    /// The states the recorded law ran on, with what it published for each (the first sample
-    /// per tick: a repeated start-up answer is the same command), in tick order.
-    pub fn law_runs(&self) -> BTreeMap<u64, Voltage> {
-        let mut m = BTreeMap::new();
-        for v in &self.run.voltages {
-            if v.seq <= self.last_tick {
-                m.entry(v.seq).or_insert(*v);
-            }
-        }
-        m
     }
 }
 
@@ -132,8 +109,8 @@ pub struct Extent<'a> {
 }
 
 impl Setup {
-    /// The [`Source`] of `run` (its ticks, if in memory) once its extent is known: the span of
-    /// ticks that can be reproduced, and what a re-run starts from checked.
+    /// The [`Source`] of `run` once its extent is known: the span of ticks that can be
+    /// reproduced, and what a re-run starts from checked.
     pub fn source(
         self,
         path: &Path,
@@ -165,29 +142,7 @@ impl Setup {
     }
 }
 
-/// Read a recording for a re-run, all of it in memory: the configuration it ran with (plus
-/// `overrides`, the `--set` of the user) and the span of ticks that can be reproduced.
-pub fn load(
-    path: &Path,
-    controller: Option<ControllerChoice>,
-    overrides: &[(String, toml::Value)],
-) -> Result<Source, ReplayError> {
-    let run = puma_recording::mcap_read::load_run(path)?;
-    let setup = setup(path, &run.metadata, controller, overrides)?;
-    let ticks = &run.record.ticks;
-    let coverage = run.coverage.clone();
-    let extent = Extent {
-        first_tick: ticks.first().map(|t| t.tick.seq),
-        last_recorded: ticks.last().map(|t| t.tick.seq),
-        voltages: run.voltages.len() as u64,
-        coverage: &coverage,
-        truncated: run.truncated,
-    };
-    let n = ticks.len() as u64;
-    setup.source(path, run, &extent, n)
-}
-
-/// A recording being read for a re-run, by [`load`]: what it lacks refuses it
+/// A recording being read for a re-run, by [`setup`]: what it lacks refuses it
 /// ([`ReplayError::NotReplayable`]).
 struct Recording<'a> {
     /// The file.

@@ -124,6 +124,94 @@ where
     draw_comparison(title, y_desc, labels, [rec, rep], diff, t_range, path)
 }
 
+/// A sample of one series of [`plot_comparison_streams`]: the time (s) and six values.
+type Sample = (f64, [f64; N_JOINTS]);
+
+/// [`plot_comparison`] of two series each read twice from `recorded` and `replayed` (once for
+/// the time axis, once for the figure) instead of held in memory: per sample the time
+/// (increasing) and the values per joint. The series need not share their times (the
+/// difference is taken between samples of equal time, as [`plot_comparison`] does). The
+/// figure is the one [`plot_comparison`] draws of the same samples.
+#[allow(clippy::too_many_arguments)] // plot_comparison_paired's, with two series
+pub fn plot_comparison_streams<I, J>(
+    title: &str,
+    y_desc: &str,
+    labels: (&str, &str),
+    recorded: impl Fn() -> std::io::Result<I>,
+    replayed: impl Fn() -> std::io::Result<J>,
+    show_difference: bool,
+    dir: &Path,
+    file: &str,
+) -> Result<PathBuf, PlotError>
+where
+    I: Iterator<Item = std::io::Result<Sample>>,
+    J: Iterator<Item = std::io::Result<Sample>>,
+{
+    check_dir(dir)?;
+    let path = dir.join(file);
+    let io = |e: std::io::Error| PlotError::Io {
+        path: path.clone(),
+        source: e,
+    };
+    let mut bounds: Option<(f64, f64)> = None;
+    let times = recorded()
+        .map_err(io)?
+        .map(|p| p.map(|p| p.0))
+        .chain(replayed().map_err(io)?.map(|p| p.map(|p| p.0)));
+    for t in times {
+        let t = t.map_err(io)?;
+        if t.is_finite() {
+            let t = clamp_value(t);
+            bounds = Some(bounds.map_or((t, t), |(lo, hi)| (lo.min(t), hi.max(t))));
+        }
+    }
+    let t_range = time_range_of(bounds);
+    let mut rec = reduce_joints(std::iter::empty(), t_range);
+    let mut rep = rec.clone();
+    let mut diff = show_difference.then(|| rec.clone());
+    let (mut a, mut b) = (recorded().map_err(io)?, replayed().map_err(io)?);
+    let (mut pa, mut pb) = (
+        a.next().transpose().map_err(io)?,
+        b.next().transpose().map_err(io)?,
+    );
+    // Both series in time order, the differences at the times found in both (as
+    // `differences` pairs them).
+    loop {
+        let (take_a, take_b) = match (&pa, &pb) {
+            (None, None) => break,
+            (Some(_), None) => (true, false),
+            (None, Some(_)) => (false, true),
+            (Some((ta, _)), Some((tb, _))) => {
+                if !ta.is_finite() || ta < tb {
+                    (true, false)
+                } else if !tb.is_finite() || tb < ta {
+                    (false, true)
+                } else {
+                    (true, true)
+                }
+            }
+        };
+        if let (true, true, Some((t, x)), Some((_, y))) = (take_a, take_b, &pa, &pb) {
+            if let Some(d) = diff.as_mut() {
+                push_joints(d, *t, std::array::from_fn(|j| y[j] - x[j]));
+            }
+        }
+        if take_a {
+            if let Some((t, x)) = pa {
+                push_joints(&mut rec, t, x);
+            }
+            pa = a.next().transpose().map_err(io)?;
+        }
+        if take_b {
+            if let Some((t, y)) = pb {
+                push_joints(&mut rep, t, y);
+            }
+            pb = b.next().transpose().map_err(io)?;
+        }
+    }
+    draw_comparison(title, y_desc, labels, [rec, rep], diff, t_range, path)
+}
+
 /// The figure of [`plot_comparison`] from its reduced series.
 fn draw_comparison(
     title: &str,
@@ -426,6 +514,73 @@ mod tests {
         compare(&dir, "one.png", &one, true);
         let all_nan = replay_rows(0.1, |_| ([f64::NAN; 6], [f64::INFINITY; 6]));
         compare(&dir, "all_nan.png", &all_nan, true);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn streams_draw_the_figure_of_plot_comparison() {
+        let dir = temp_dir("streams");
+        // One series read as a file would give it.
+        let read = |rows: &Rows| -> std::io::Result<std::vec::IntoIter<std::io::Result<Sample>>> {
+            Ok(rows.iter().map(|&r| Ok(r)).collect::<Vec<_>>().into_iter())
+        };
+        // The same times; a replayed series that stops early; one shifted by half a sample (no
+        // time in common), with NaNs; one empty.
+        let (rec, rep) = replay_rows(2.0, |t| {
+            let mut b = command(t);
+            b[2] += 0.1 * t;
+            if ((t * 1e3).round() as u64) % 101 == 0 {
+                b[1] = f64::NAN;
+            }
+            (command(t), b)
+        });
+        let shifted: Rows = rep.iter().map(|&(t, v)| (t + 5e-4, v)).collect();
+        let cases: [(&str, &Rows, &Rows); 4] = [
+            ("same", &rec, &rep),
+            ("prefix", &rec, &rep[..1200].to_vec()),
+            ("shifted", &rec, &shifted),
+            ("empty", &rec, &Vec::new()),
+        ];
+        for (name, a, b) in cases {
+            for diff in [true, false] {
+                let (one, two) = (
+                    format!("{name}-{diff}-a.png"),
+                    format!("{name}-{diff}-b.png"),
+                );
+                let labels = ("recorded", "re-run");
+                let p = plot_comparison(
+                    "t",
+                    "e (mrad)",
+                    JointSeries {
+                        label: labels.0,
+                        points: a,
+                    },
+                    JointSeries {
+                        label: labels.1,
+                        points: b,
+                    },
+                    diff,
+                    &dir,
+                    &one,
+                )
+                .unwrap();
+                let q = plot_comparison_streams(
+                    "t",
+                    "e (mrad)",
+                    labels,
+                    || read(a),
+                    || read(b),
+                    diff,
+                    &dir,
+                    &two,
+                )
+                .unwrap();
+                assert!(
+                    std::fs::read(&p).unwrap() == std::fs::read(&q).unwrap(),
+                    "{name}, difference {diff}: the streamed figure differs"
+                );
+            }
+        }
         std::fs::remove_dir_all(&dir).ok();
     }
 
