@@ -79,11 +79,13 @@ impl TwoHosts {
     }
 
     /// `puma-controller --remote ENDPOINT ARGS` on the controller's host, in a mount namespace
-    /// of its own with an empty tmpfs on `/dev/shm` and on `/tmp`.
+    /// of its own with an empty tmpfs on `/dev/shm` and on `/tmp`. The binary is opened (fd 3)
+    /// before the mounts and run through `/proc/self/fd/3`: the checkout itself may be under
+    /// `/tmp` (CI's clone is), which the empty tmpfs hides.
     fn controller(&self, args: &[&str]) -> Child {
         let exe = controller_exe();
         let mut cmd = format!(
-            "mount -t tmpfs none /dev/shm && mount -t tmpfs none /tmp && exec {} --remote {ENDPOINT} --connect-timeout-ms 30000",
+            "exec 3<'{}' && mount -t tmpfs none /dev/shm && mount -t tmpfs none /tmp && exec /proc/self/fd/3 --remote {ENDPOINT} --connect-timeout-ms 30000",
             exe.display()
         );
         for a in args {
