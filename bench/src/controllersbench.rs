@@ -137,6 +137,7 @@ fn one(
         progress: None,
         external,
         remote: None,
+        remote_external: false,
     };
     // On its own thread, so the supervisor's RT knobs do not stay on the caller's.
     let run = std::thread::scope(|s| {

@@ -144,6 +144,7 @@ fn stack_config(scenario: &Scenario, file: &Path, opts: &LiveBenchOptions) -> St
         progress: None,
         external: None,
         remote: None,
+        remote_external: false,
     }
 }
 

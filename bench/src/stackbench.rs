@@ -139,6 +139,7 @@ fn config(
         progress: None,
         external: None,
         remote: None,
+        remote_external: false,
     })
 }
 

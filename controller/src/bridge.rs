@@ -21,6 +21,10 @@ use puma_runtime::node::{self, has_samples, IpcNode, NodeError, OpenError, React
 use puma_runtime::topology::{drain, Pub, Role, Topology, TopologyError, Wake};
 use std::time::Duration;
 
+/// The controller name of a controller of the user's own (`--controller external`): it has
+/// no build id of this project (its join carries 0), so none is compared.
+const EXTERNAL: &str = "external";
+
 /// Controller faults remembered before a controller joined.
 const MAX_FAULTS: usize = 32;
 
@@ -58,7 +62,31 @@ impl Bridge {
     /// again, or a refusal); the rest is ignored.
     fn on_join(&mut self, j: Join) {
         let ours = puma_messages::build_id();
-        let why = if j.build_id != ours {
+        let (run_external, joins_external) =
+            (self.hello.controller == EXTERNAL, j.controller == EXTERNAL);
+        let why = if run_external != joins_external {
+            Some(if run_external {
+                format!(
+                    "this run expects a controller of your own (puma-supervisor run \
+                     --controller external), not puma-controller's {}: start yours with \
+                     --remote {}, or the supervisor without --controller external",
+                    if j.controller.is_empty() {
+                        "built-in law"
+                    } else {
+                        &j.controller
+                    },
+                    self.link.endpoint()
+                )
+            } else {
+                format!(
+                    "this run's controller is {}, a built-in law: start `puma-controller \
+                     --remote {}` there, or the supervisor with --controller external for a \
+                     controller of your own",
+                    self.hello.controller,
+                    self.link.endpoint()
+                )
+            })
+        } else if !run_external && j.build_id != ours {
             let why = format!(
                 "the controller at {} is of another build (build id {:016x}; this supervisor's is {ours:016x}): run the same build on both hosts",
                 self.link.endpoint(),
@@ -67,7 +95,8 @@ impl Bridge {
             self.refuse(j.session, &why);
             eprintln!("puma-controller: error: {why}");
             std::process::exit(1);
-        } else if !j.controller.is_empty() && j.controller != self.hello.controller {
+        } else if !run_external && !j.controller.is_empty() && j.controller != self.hello.controller
+        {
             Some(format!(
                 "--controller {}: this run's controller is {} (puma-supervisor run --controller)",
                 j.controller, self.hello.controller
@@ -143,8 +172,8 @@ impl Bridge {
         let id = self.link.id;
         while self.forwarded_faults < self.faults.len() {
             let f = self.faults[self.forwarded_faults];
-            let frame = f.encode(id, &mut self.buf).to_vec();
-            self.send(&frame);
+            // A failed send is a lost frame (see `send`); encoded in place, no copy.
+            let _ = self.link.send(f.encode(id, &mut self.buf));
             self.forwarded_faults += 1;
         }
     }
@@ -215,8 +244,7 @@ impl ReactiveNode for Bridge {
         self.forward_faults();
         let id = self.link.id;
         if self.forwarded_tick != Some((t.seq, t.mode)) {
-            let frame = t.encode(id, &mut self.buf).to_vec();
-            self.send(&frame);
+            let _ = self.link.send(t.encode(id, &mut self.buf));
             self.forwarded_tick = Some((t.seq, t.mode));
         }
         match t.mode() {
@@ -235,9 +263,8 @@ impl ReactiveNode for Bridge {
         let Some(s) = self.state.filter(|s| fresh && s.seq == t.seq) else {
             return Reply::ticked();
         };
-        let frame = s.encode(id, &mut self.buf).to_vec();
         let sent_ns = now_ns();
-        self.send(&frame);
+        let _ = self.link.send(s.encode(id, &mut self.buf));
         let until = if t.t_release_ns == 0 {
             sent_ns + self.lost_after_ns
         } else {
@@ -259,6 +286,9 @@ impl ReactiveNode for Bridge {
             return Reply::ticked();
         }
         v.t_state_received_ns = sent_ns;
+        // The build the supervisor checks is this bridge's: the remote's was checked at its
+        // join (and a controller of the user's own has none).
+        v.build_id = puma_messages::build_id();
         v.rt_granted = self.rt_bits;
         v.faults_applied += self.link_faults.held();
         Reply {
@@ -275,8 +305,14 @@ impl ReactiveNode for Bridge {
 
 /// Run the bridge until the run's shutdown tick. Returns the process exit status.
 pub fn run(args: &ChildArgs, endpoint: &str) -> Result<i32, NodeError> {
-    let choice =
-        crate::process::parse_choice(args.controller.as_deref()).map_err(OpenError::from)?;
+    // `external`: a controller of the user's own joins (`puma-supervisor run --controller
+    // external --controller-remote ENDPOINT`).
+    let external = args.controller.as_deref() == Some(EXTERNAL);
+    let choice = if external {
+        None
+    } else {
+        crate::process::parse_choice(args.controller.as_deref()).map_err(OpenError::from)?
+    };
     let text = std::fs::read_to_string(&args.scenario)
         .map_err(|e| OpenError::Config(format!("reading {}: {e}", args.scenario.display())))?;
     let timeout = Duration::from_millis(args.connect_timeout_ms);
@@ -286,12 +322,19 @@ pub fn run(args: &ChildArgs, endpoint: &str) -> Result<i32, NodeError> {
         // inherit its SCHED_FIFO priority and its core.
         let link = Link::open(Side::Plant, endpoint, timeout)
             .map_err(|e| OpenError::Config(e.to_string()))?;
-        let controller = choice.unwrap_or(scenario.controller.kind);
+        let controller = match external {
+            true => EXTERNAL.to_string(),
+            false => choice
+                .unwrap_or(scenario.controller.kind)
+                .kind()
+                .name()
+                .to_string(),
+        };
         let hello = Hello {
             session: 0,
             build_id: puma_messages::build_id(),
             run_id: args2.run_id.clone(),
-            controller: controller.kind().name().to_string(),
+            controller,
             handoff: args2.handoff.name().to_string(),
             watchdog_ms: args2.watchdog_ms,
             fingerprint: puma_link::hello::fingerprint(&text),

@@ -141,7 +141,22 @@ class Controller:
     def run(self, argv: Optional[Sequence[str]] = None) -> int:
         """Join the run and control it until its shutdown tick; returns 0 then. Exits with
         status 3 when the supervisor is gone or stops ticking (the watchdog), with status 1
-        and a message when the run cannot be joined; an exception of the law propagates."""
+        and a message when the run cannot be joined; an exception of the law propagates.
+
+        With ``--remote ENDPOINT`` in ``argv`` (default ``sys.argv[1:]``) the run is on
+        another host: the controller connects over Zenoh to ``puma-supervisor run
+        --controller external --controller-remote ENDPOINT`` there (:mod:`puma_rt.remote`;
+        needs ``eclipse-zenoh``), and exits with status 1 and a message naming the link when
+        it is refused, gets no hello within ``--connect-timeout-ms``, or the link goes
+        silent for the run's watchdog time."""
+        from . import remote as _remote
+
+        remote = _remote.remote_argv(argv)
+        if remote is not None:
+            try:
+                return _remote.RemoteRunner(self, remote).run()
+            except _remote.LinkError as e:
+                raise SystemExit(str(e)) from None
         try:
             cfg = _env.from_environment(argv)
         except _env.ConfigError as e:
@@ -429,17 +444,8 @@ class _Runner:
 
     def _loop(self, iox, ticks, states, faults, publisher, listener, wake_plant, wake_sup) -> int:
         # Everything the tick path touches is a local: this runs every millisecond.
-        on_state = self.law.on_state
-        # The stamp hook costs a call only when a law overrides it.
-        stamp = (
-            self.law.sent_stamp
-            if type(self.law).sent_stamp is not Controller.sent_stamp
-            else None
-        )
         watchdog = self.watchdog
         memmove = ctypes.memmove
-        addressof = ctypes.addressof
-        isfinite = math.isfinite
         now_ns = _now_ns
         mono = _MONO
         ReceiveError = iox.ReceiveError
@@ -451,8 +457,6 @@ class _Runner:
         state_rx_ns = 0
         last_fault_seq = 0
         faults_applied = 0
-        handled = -1  # the newest tick whose law ran (-1: none)
-        extras = False  # the last command carried sigma/u_eq/corrective
         failed_waits = 0
         tick_view = Tick.from_address
         tick_copy = Tick.from_buffer_copy
@@ -460,13 +464,10 @@ class _Runner:
         state_copy = State.from_buffer_copy
         fault_view = ControllerFault.from_address
 
-        out = Voltage()
-        out.controller = CONTROLLER_EXTERNAL
-        out.rt_granted = self.rt_bits
-        out_addr = addressof(out)
-        out_size = ctypes.sizeof(out)
-        out_v = out.v
-        out_sigma, out_u_eq, out_corrective = out.sigma, out.u_eq, out.corrective
+        responder = _Responder(self.law, self.rt_bits)
+        respond = responder.respond
+        out_addr = ctypes.addressof(responder.out)
+        out_size = ctypes.sizeof(responder.out)
         # The bindings' loan_uninit() and assume_init() wrap these with type checks of their
         # own (get_origin on every call); the payload type is fixed here, so the raw methods
         # are called when this iceoryx2 has them (saves ~0.5 us a tick).
@@ -544,60 +545,8 @@ class _Runner:
             mode = tick.mode
             if mode == TICK_SHUTDOWN:
                 return 0
-            if mode != TICK_RUN and mode != TICK_HELLO:
-                # Safe stop (or an unknown mode): send nothing.
+            if state is None or not respond(tick, state, state_rx_ns, faults_applied):
                 continue
-            if state is None:
-                continue
-            seq = tick.seq
-            if seq < handled:
-                continue
-            if seq != handled:
-                if state.seq != seq:
-                    continue  # stale state
-                q = state.q[:]
-                qd = state.qd[:]
-                if not (all(map(isfinite, q)) and all(map(isfinite, qd))):
-                    continue
-                flags = tick.flags
-                sv = StateView(seq, q, qd, state_rx_ns, state)
-                ref = Reference(
-                    seq,
-                    tick.sim_time_ns * 1e-9,
-                    tick.q_d[:],
-                    tick.qd_d[:],
-                    tick.qdd_d[:],
-                    tick.x_d[:] if flags & TICK_FLAG_CARTESIAN else None,
-                    tick,
-                )
-                t0 = now_ns(mono)
-                cmd = on_state(sv, ref)
-                t1 = now_ns(mono)
-                out.seq = seq
-                out.t_state_received_ns = state_rx_ns
-                out.compute_ns = t1 - t0
-                if type(cmd) is Command:
-                    _set6(out_v, cmd.v, "v")
-                    _set6(out_sigma, cmd.sigma, "sigma")
-                    _set6(out_u_eq, cmd.u_eq, "u_eq")
-                    _set6(out_corrective, cmd.corrective, "corrective")
-                    out.weight_norm = float(cmd.weight_norm or 0.0)
-                    extras = True
-                else:
-                    try:
-                        out_v[:] = cmd
-                    except (TypeError, ValueError):
-                        _set6(out_v, cmd, "v")
-                    if extras:
-                        out_sigma[:] = _ZEROS
-                        out_u_eq[:] = _ZEROS
-                        out_corrective[:] = _ZEROS
-                        out.weight_norm = 0.0
-                        extras = False
-                handled = seq
-            # A new command, or the same one again for a repeated tick (start-up).
-            out.faults_applied = faults_applied
-            out.t_sent_ns = now_ns(mono) if stamp is None else stamp(handled, now_ns(mono))
             # A failed send or wake-up (the plant died) is the supervisor's to handle.
             try:
                 u = loan()
@@ -614,6 +563,86 @@ class _Runner:
                     wake_sup.notify()
                 except Exception:
                     pass
+
+
+class _Responder:
+    """The law around one tick, the same on iceoryx2 and over a link: the voltage of tick
+    ``k`` (in :attr:`out`) from state ``k`` and the reference of tick ``k``, the same command
+    again for a repeated tick (start-up), nothing in a safe stop, for a stale or non-finite
+    state, or for a tick older than the last one answered."""
+
+    __slots__ = ("out", "handled", "extras", "on_state", "stamp")
+
+    def __init__(self, law: Controller, rt_bits: int):
+        self.out = Voltage()
+        self.out.controller = CONTROLLER_EXTERNAL
+        self.out.rt_granted = rt_bits
+        self.handled = -1  # the newest tick whose law ran (-1: none)
+        self.extras = False  # the last command carried sigma/u_eq/corrective
+        self.on_state = law.on_state
+        # The stamp hook costs a call only when a law overrides it.
+        self.stamp = law.sent_stamp if type(law).sent_stamp is not Controller.sent_stamp else None
+
+    def respond(self, tick: Tick, state: State, state_rx_ns: int, faults_applied: int) -> bool:
+        """Fill :attr:`out` for ``tick``; whether there is a voltage to send."""
+        mode = tick.mode
+        if mode != TICK_RUN and mode != TICK_HELLO:
+            # Safe stop (or an unknown mode): send nothing.
+            return False
+        out = self.out
+        seq = tick.seq
+        handled = self.handled
+        if seq < handled:
+            return False
+        if seq != handled:
+            if state.seq != seq:
+                return False  # stale state
+            q = state.q[:]
+            qd = state.qd[:]
+            isfinite = math.isfinite
+            if not (all(map(isfinite, q)) and all(map(isfinite, qd))):
+                return False
+            flags = tick.flags
+            sv = StateView(seq, q, qd, state_rx_ns, state)
+            ref = Reference(
+                seq,
+                tick.sim_time_ns * 1e-9,
+                tick.q_d[:],
+                tick.qd_d[:],
+                tick.qdd_d[:],
+                tick.x_d[:] if flags & TICK_FLAG_CARTESIAN else None,
+                tick,
+            )
+            t0 = _now_ns(_MONO)
+            cmd = self.on_state(sv, ref)
+            t1 = _now_ns(_MONO)
+            out.seq = seq
+            out.t_state_received_ns = state_rx_ns
+            out.compute_ns = t1 - t0
+            if type(cmd) is Command:
+                _set6(out.v, cmd.v, "v")
+                _set6(out.sigma, cmd.sigma, "sigma")
+                _set6(out.u_eq, cmd.u_eq, "u_eq")
+                _set6(out.corrective, cmd.corrective, "corrective")
+                out.weight_norm = float(cmd.weight_norm or 0.0)
+                self.extras = True
+            else:
+                try:
+                    out.v[:] = cmd
+                except (TypeError, ValueError):
+                    _set6(out.v, cmd, "v")
+                if self.extras:
+                    out.sigma[:] = _ZEROS
+                    out.u_eq[:] = _ZEROS
+                    out.corrective[:] = _ZEROS
+                    out.weight_norm = 0.0
+                    self.extras = False
+            self.handled = seq
+        # A new command, or the same one again for a repeated tick (start-up).
+        out.faults_applied = faults_applied
+        now = _now_ns(_MONO)
+        out.t_sent_ns = now if self.stamp is None else self.stamp(self.handled, now)
+        return True
 
 
 def _set6(dst, values, name: str) -> None:

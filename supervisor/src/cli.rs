@@ -193,6 +193,35 @@ impl From<ControllerArg> for ControllerChoice {
     }
 }
 
+/// The control law of `run`: a built-in one, or `external` with `--controller-remote` (a
+/// controller of the user's own on the other host).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RunControllerArg {
+    /// Adaptive neuro-sliding-mode control (the paper's).
+    Ansmc,
+    /// Classical sliding-mode control (eq. 30).
+    Smc,
+    /// A PD law on the joint errors, `[controller.pd] kp, kd` (the built-in twin of
+    /// `python/examples/pd.py`).
+    Pd,
+    /// With `--controller-remote`: a controller of your own joins over the link (a Python
+    /// controller's `run()` started with `--remote ENDPOINT`); the summary and the recording
+    /// say `controller: external`. On this host, `--controller-cmd` starts one instead.
+    External,
+}
+
+impl RunControllerArg {
+    /// The built-in law it names (`None`: `external`).
+    pub fn built_in(self) -> Option<ControllerChoice> {
+        match self {
+            RunControllerArg::Ansmc => Some(ControllerChoice::Ansmc),
+            RunControllerArg::Smc => Some(ControllerChoice::Smc),
+            RunControllerArg::Pd => Some(ControllerChoice::Pd),
+            RunControllerArg::External => None,
+        }
+    }
+}
+
 /// `--duration`: a positive number of seconds or `forever` (infinity).
 pub fn parse_duration(s: &str) -> Result<f64, String> {
     if s == "forever" {
@@ -255,9 +284,10 @@ pub struct RunArgs {
     /// Scenario file, or a built-in name (joint-nominal, joint-uncertain, butterfly-nominal,
     /// butterfly-uncertain).
     pub scenario: Option<String>,
-    /// Control law (default: the scenario's `controller.kind`).
+    /// Control law (default: the scenario's `controller.kind`); `external` with
+    /// `--controller-remote`, for a controller of your own on the other host.
     #[arg(long, value_enum)]
-    pub controller: Option<ControllerArg>,
+    pub controller: Option<RunControllerArg>,
     /// Run this command as the controller process instead of a built-in law, e.g.
     /// "python3 python/examples/pd.py" (a controller written with the Python package
     /// `puma_rt`; it finds the run through PUMA_* environment variables). Run by

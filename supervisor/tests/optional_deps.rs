@@ -13,7 +13,7 @@ use std::path::Path;
 mod common;
 use common::optional::{
     probe_all, ALL, DASK, MATPLOTLIB, NETNS, NODE, NUMPY, PYTHON_CONTROLLER, PYTHON_MCAP,
-    PYTHON_RECORDING, SCIPY, SECOND_USER, TMPFS,
+    PYTHON_RECORDING, PYTHON_REMOTE, SCIPY, SECOND_USER, TMPFS,
 };
 
 /// `(file, cfg, reason)` of every cfg-gated ignore in `tests/*.rs`, and the files with an ignore
@@ -181,6 +181,15 @@ fn second_user_for_the_isolation_test() {
 )]
 fn netns_for_the_remote_tests() {
     NETNS.require();
+}
+
+#[test]
+#[cfg_attr(
+    no_python_remote,
+    ignore = "SKIPPED: needs root able to create network namespaces and python3 with puma_rt and zenoh: run the tests as root, with iproute2 and util-linux installed, and python3 -m pip install ./python -r tools/requirements.txt; PUMA_REQUIRE_NETNS=1 makes it fail instead"
+)]
+fn python_remote_for_the_remote_python_controller_test() {
+    PYTHON_REMOTE.require();
 }
 
 #[test]

@@ -51,6 +51,7 @@ fn config(s: &Scenario, mode: ProcessMode, controller: ControllerChoice) -> Stac
         progress: None,
         external: None,
         remote: None,
+        remote_external: false,
     }
 }
 

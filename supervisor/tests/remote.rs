@@ -11,7 +11,7 @@
 
 mod common;
 
-use common::optional::NETNS;
+use common::optional::{NETNS, PYTHON_REMOTE};
 use common::{assert_accounted_by_the_recording, summary, EXE};
 use puma_scenario::ControllerChoice;
 use std::path::{Path, PathBuf};
@@ -92,6 +92,35 @@ impl TwoHosts {
             cmd.push(' ');
             cmd.push_str(a);
         }
+        Command::new("ip")
+            .args([
+                "netns",
+                "exec",
+                &self.controller,
+                "unshare",
+                "-m",
+                "sh",
+                "-c",
+            ])
+            .arg(cmd)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    }
+}
+
+impl TwoHosts {
+    /// `python3 python/examples/EXAMPLE --remote ENDPOINT` on the controller's host, in the
+    /// same isolation as [`TwoHosts::controller`]. The package and the example are carried
+    /// over the mounts in a shell variable (the checkout may be under `/tmp`) and unpacked into
+    /// the empty `/tmp`, so this checkout's `puma_rt` runs, with the installed `zenoh`.
+    fn python_controller(&self, example: &str) -> Child {
+        let py = Path::new(env!("CARGO_MANIFEST_DIR")).join("../python");
+        let cmd = format!(
+            "PKG=$(tar -C '{}' --exclude=__pycache__ -cf - puma_rt examples/{example} | base64 -w0) && mount -t tmpfs none /dev/shm && mount -t tmpfs none /tmp && echo \"$PKG\" | base64 -d | tar -C /tmp -xf - && PYTHONPATH=/tmp exec python3 /tmp/examples/{example} --remote {ENDPOINT} --connect-timeout-ms 30000",
+            py.display()
+        );
         Command::new("ip")
             .args([
                 "netns",
@@ -278,4 +307,68 @@ fn a_link_drop_of_1_percent_completes_with_its_misses_counted() {
     assert!(misses >= 10, "{}", s["timing"]);
     assert_eq!(miss_lines(&dir), misses, "each miss has its /log line");
     assert_accounted_by_the_recording(&dir);
+}
+
+#[test]
+#[cfg_attr(
+    no_python_remote,
+    ignore = "SKIPPED: needs root able to create network namespaces and python3 with puma_rt and zenoh: run the tests as root, with iproute2 and util-linux installed, and python3 -m pip install ./python -r tools/requirements.txt; PUMA_REQUIRE_NETNS=1 makes it fail instead"
+)]
+fn a_python_controller_over_the_link_equals_the_built_in_pd_and_a_built_in_one_is_refused() {
+    PYTHON_REMOTE.require();
+    let dir = out_dir("python");
+    let hosts = TwoHosts::new("py");
+    // Both wait for the supervisor; the run lets in only the controller of the user's own.
+    let builtin = hosts.controller(&[]);
+    let python = hosts.python_controller("pd.py");
+    let (code, out, err) = hosts.supervisor(&[
+        "run",
+        "joint-uncertain",
+        "--mode",
+        "lockstep",
+        "--duration",
+        "1.5",
+        "--controller",
+        "external",
+        "--controller-remote",
+        ENDPOINT,
+        "--no-plots",
+        "--connect-timeout",
+        "30",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let (pcode, perr) = finish(python);
+    let (bcode, berr) = finish(builtin);
+    assert_eq!(code, 0, "{out}\n{err}\npython: {perr}\nbuilt-in: {berr}");
+    assert_eq!(pcode, 0, "python: {perr}");
+    assert_eq!(bcode, 1, "the built-in controller must be refused: {berr}");
+    assert!(
+        berr.contains("refused by the supervisor") && berr.contains("a controller of your own"),
+        "{berr}"
+    );
+    let got = summary(&dir);
+    assert_eq!(got["status"], "completed", "{got}");
+    assert_eq!(got["controller"], "external");
+    assert_eq!(
+        got["controller_command"],
+        format!("--remote {ENDPOINT}").as_str()
+    );
+    assert_eq!(got["link"]["kind"], "zenoh");
+    let mut s = puma_stack::scenarios::resolve(Some("joint-uncertain")).unwrap();
+    s.duration_s = 1.5;
+    let expected = puma_analysis::metrics::RunSummary::of(
+        &puma_stack::inprocess::run(&s, ControllerChoice::Pd).unwrap(),
+        &s.nominal_model(),
+    );
+    // The Python PD over the link is the built-in PD, bit for bit.
+    assert_eq!(
+        got["tracking"],
+        serde_json::to_value(expected.tracking).unwrap()
+    );
+    assert_eq!(
+        got["control"],
+        serde_json::to_value(expected.control).unwrap()
+    );
+    assert_eq!(got["timing"]["deadline_misses"], 0, "{}", got["timing"]);
 }

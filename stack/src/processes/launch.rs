@@ -24,8 +24,9 @@ fn child_args(
     ChildArgs {
         run_id: run_id.to_string(),
         scenario: cfg.scenario_file.clone(),
+        // `external` for the bridge of a remote controller of the user's own.
         controller: (role == Role::Controller && cfg.external.is_none())
-            .then(|| cfg.controller.kind().name().to_string()),
+            .then(|| cfg.controller_kind().name().to_string()),
         fifo_priority: req.fifo_priority,
         core: req.core,
         mlockall: req.mlockall,

@@ -104,15 +104,20 @@ pub struct StackConfig {
     /// the controller child started here is the bridge that listens on it
     /// (`puma-controller --remote ENDPOINT` with the run), and the controller there connects.
     pub remote: Option<String>,
+    /// With `remote`: the controller there is one of the user's own (`puma-supervisor run
+    /// --controller external`, e.g. a Python controller's `run()` with `--remote ENDPOINT`),
+    /// not a built-in law; the bridge lets only such a controller join.
+    pub remote_external: bool,
 }
 
 impl StackConfig {
-    /// The controller that runs: [`ControllerKind::External`] with an external command.
+    /// The controller that runs: [`ControllerKind::External`] with an external command, or an
+    /// external controller on another host.
     pub fn controller_kind(&self) -> ControllerKind {
-        match self.external {
-            Some(_) => ControllerKind::External,
-            None => self.controller.kind(),
+        if self.external.is_some() || (self.remote.is_some() && self.remote_external) {
+            return ControllerKind::External;
         }
+        self.controller.kind()
     }
 }
 

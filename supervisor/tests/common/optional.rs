@@ -32,6 +32,8 @@ pub enum Probe {
     /// Two hosts on one machine: root with `CAP_SYS_ADMIN`, `ip` (iproute2) and `unshare`
     /// (util-linux) on `PATH`, and a network namespace can be created (and is removed again).
     Netns,
+    /// Every one of these.
+    All(&'static [&'static Optional]),
 }
 
 /// One optional dependency of some tests.
@@ -136,8 +138,25 @@ pub const NETNS: Optional = Optional {
     probe: Probe::Netns,
 };
 
+pub const PYTHON_REMOTE: Optional = Optional {
+    cfg: "no_python_remote",
+    require: "PUMA_REQUIRE_NETNS",
+    needs: "root able to create network namespaces and python3 with puma_rt and zenoh",
+    install: "run the tests as root, with iproute2 and util-linux installed, and python3 -m pip install ./python -r tools/requirements.txt",
+    probe: Probe::All(&[&NETNS, &PYTHON_ZENOH]),
+};
+
+/// Part of [`PYTHON_REMOTE`] (no test of its own).
+const PYTHON_ZENOH: Optional = Optional {
+    cfg: "no_python_zenoh",
+    require: "PUMA_REQUIRE_NETNS",
+    needs: "python3 with puma_rt and zenoh",
+    install: "python3 -m pip install ./python -r tools/requirements.txt",
+    probe: Probe::Python(&["puma_rt", "zenoh"]),
+};
+
 /// Every optional dependency.
-pub const ALL: [&Optional; 11] = [
+pub const ALL: [&Optional; 12] = [
     &PYTHON_CONTROLLER,
     &NUMPY,
     &DASK,
@@ -149,6 +168,7 @@ pub const ALL: [&Optional; 11] = [
     &TMPFS,
     &SECOND_USER,
     &NETNS,
+    &PYTHON_REMOTE,
 ];
 
 impl Optional {
@@ -177,6 +197,7 @@ impl Optional {
                     .then(|| "no setpriv on PATH".to_string())
             }),
             Probe::Netns => root_missing(true).or_else(netns_missing),
+            Probe::All(all) => all.iter().find_map(|o| o.missing()),
         }
     }
 

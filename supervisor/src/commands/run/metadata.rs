@@ -81,9 +81,11 @@ pub(crate) fn log_info(
 /// The RT knobs of a process run: the scenario's in realtime; in lock-step (no deadline) no
 /// SCHED_FIFO and off the control core unless the command line asks ([`RtPlan::without_deadline`]).
 /// With an external controller the hand-off is `event`, the one its iceoryx2 bindings speak.
+/// A remote controller of the user's own is reached through the bridge, a built-in process:
+/// the run's own hand-off.
 pub(crate) fn rt_plan(scenario: &Scenario, common: &CommonArgs, external: bool) -> RtPlan {
     let mut o = common.rt.overrides();
-    if external {
+    if external && common.controller_remote.is_none() {
         o.handoff = Some(puma_scenario::Handoff::Event);
     }
     if common.mode == Mode::Lockstep {

@@ -14,7 +14,7 @@ pub(crate) use prepare::{external_controller, prepare};
 pub(crate) use summary::recording_line;
 pub use summary::{RunOutput, SummaryFile, EXIT_RECORDING_INCOMPLETE, SUMMARY_EVERY};
 
-use crate::cli::{CommonArgs, Mode, RunArgs};
+use crate::cli::{CommonArgs, Mode, RunArgs, RunControllerArg};
 use crate::output::{run_dir, write_atomic, ReleaseOnDrop, ReservedJson};
 use anyhow::{Context, Result};
 use puma_analysis::tally::RunTally;
@@ -183,10 +183,13 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let scenario = &prepared.scenario;
     let controller = args
         .controller
-        .map(ControllerChoice::from)
+        .and_then(RunControllerArg::built_in)
         .unwrap_or(scenario.controller.kind);
-    let external = external_controller(args, &prepared)?;
     prepare::remote_controller(args, &prepared)?;
+    let external = match prepare::remote_external(args, &prepared)? {
+        Some(remote) => Some(remote),
+        None => external_controller(args, &prepared)?,
+    };
     // --live: checked and listening before anything is written (a port in use is bad input).
     let live = puma_recording::live::options(
         args.live.as_deref(),

@@ -1,7 +1,7 @@
 //! A run's scenario with the command line's overrides and faults, checked before anything is
 //! started or written; and `--controller-cmd`, checked.
 
-use crate::cli::{CommonArgs, Mode, RunArgs};
+use crate::cli::{CommonArgs, Mode, RunArgs, RunControllerArg};
 use crate::output::BadInput;
 use anyhow::Result;
 use puma_record::schedule::Schedule;
@@ -103,24 +103,7 @@ pub(crate) fn external_controller(args: &RunArgs, prepared: &Prepared) -> Result
         )
         .into());
     }
-    if let Some(f) = prepared.schedule.faults.iter().find(|f| {
-        matches!(
-            f.spec,
-            FaultSpec::ControllerStall { .. }
-                | FaultSpec::VoltageDelay { .. }
-                | FaultSpec::VoltageDrop { .. }
-                | FaultSpec::VoltageCorrupt { .. }
-        )
-    }) {
-        return Err(BadInput(format!(
-            "{}: {} acts inside the built-in controller, which --controller-cmd replaces; \
-             accepted with an external controller: the plant's faults, disturbances and \
-             controller-kill",
-            f.origin,
-            f.spec.kind()
-        ))
-        .into());
-    }
+    no_built_in_faults(prepared, "--controller-cmd")?;
     let s = &prepared.scenario;
     let configured = args.common.rt.handoff.unwrap_or(s.realtime.handoff);
     if args.common.mode == Mode::Realtime && configured != puma_scenario::Handoff::Event {
@@ -131,6 +114,50 @@ pub(crate) fn external_controller(args: &RunArgs, prepared: &Prepared) -> Result
         );
     }
     Ok(Some(cmd.to_string()))
+}
+
+/// No fault of `prepared` acts inside the built-in controller, which `flag` replaces.
+fn no_built_in_faults(prepared: &Prepared, flag: &str) -> Result<()> {
+    let inside = prepared.schedule.faults.iter().find(|f| {
+        matches!(
+            f.spec,
+            FaultSpec::ControllerStall { .. }
+                | FaultSpec::VoltageDelay { .. }
+                | FaultSpec::VoltageDrop { .. }
+                | FaultSpec::VoltageCorrupt { .. }
+        )
+    });
+    match inside {
+        Some(f) => Err(BadInput(format!(
+            "{}: {} acts inside the built-in controller, which {flag} replaces; \
+             accepted with an external controller: the plant's faults, disturbances, \
+             controller-kill and the link faults",
+            f.origin,
+            f.spec.kind()
+        ))
+        .into()),
+        None => Ok(()),
+    }
+}
+
+/// `--controller external`, checked (it needs `--controller-remote`, and no fault inside the
+/// built-in controller); returns what names that controller in the summary and the recording
+/// (`controller_command`): `--remote ENDPOINT`, the option it was started with.
+pub(crate) fn remote_external(args: &RunArgs, prepared: &Prepared) -> Result<Option<String>> {
+    if args.controller != Some(RunControllerArg::External) {
+        return Ok(None);
+    }
+    let Some(ep) = &args.controller_remote else {
+        return Err(BadInput(
+            "--controller external: accepted with --controller-remote ENDPOINT (a controller \
+             of your own on another host, e.g. a Python controller's run() with --remote \
+             ENDPOINT); on this host, --controller-cmd COMMAND starts one"
+                .into(),
+        )
+        .into());
+    };
+    no_built_in_faults(prepared, "--controller external")?;
+    Ok(Some(format!("--remote {ep}")))
 }
 
 /// `--controller-remote`, checked: a process mode, and no `--controller-cmd` beside it; the

@@ -56,8 +56,13 @@ fn stack_config(
         bin_dir: None,
         run_id: Some(files.run_id.clone()),
         progress: None,
-        external: external.map(str::to_string),
+        // A remote controller of the user's own is no command to start here: the bridge
+        // starts in its place (and `external` only names it in the summary and recording).
+        external: external
+            .filter(|_| common.controller_remote.is_none())
+            .map(str::to_string),
         remote: common.controller_remote.clone(),
+        remote_external: common.controller_remote.is_some() && external.is_some(),
     }
 }
 
