@@ -216,6 +216,10 @@ pub(crate) enum Cmd {
         /// Scenario of the loops (file or built-in name).
         #[arg(long, default_value = "joint-uncertain")]
         scenario: String,
+        /// Loop rates, Hz, comma-separated: each is measured in full (round trips and loops
+        /// at its period; the loops with `--set dt_s=1/RATE`).
+        #[arg(long, value_delimiter = ',', default_value = "1000,500", value_parser = clap::value_parser!(u32).range(1..=10_000))]
+        rates: Vec<u32>,
     },
     /// (internal, `remote`) The echo side of a bare round trip.
     #[command(hide = true)]
@@ -236,9 +240,12 @@ pub(crate) enum Cmd {
         /// Listen on the Zenoh endpoint for the echo.
         #[arg(long)]
         zenoh: Option<String>,
-        /// Length, s (one round trip per ms).
+        /// Length, s.
         #[arg(long, default_value_t = 10.0)]
         seconds: f64,
+        /// One round trip per this many µs.
+        #[arg(long, default_value_t = 1000)]
+        cadence_us: u64,
     },
     /// Everything above in one invocation (dynamics, sim, record, ipc, loop with its timer), as
     /// one table: the README's Performance table.

@@ -88,13 +88,18 @@ fn run(cli: &Cli) -> Result<()> {
             scenario,
             python_cmd,
         } => commands::controllers::run(cli, *seconds, *rounds, scenario, python_cmd),
-        Cmd::Remote { seconds, scenario } => commands::remote::run(cli, *seconds, scenario),
+        Cmd::Remote {
+            seconds,
+            scenario,
+            rates,
+        } => commands::remote::run(cli, *seconds, scenario, rates),
         Cmd::RemoteEcho { udp, zenoh } => commands::remote::echo(udp.as_deref(), zenoh.as_deref()),
         Cmd::RemoteProbe {
             udp,
             zenoh,
             seconds,
-        } => commands::remote::probe(udp.as_deref(), zenoh.as_deref(), *seconds),
+            cadence_us,
+        } => commands::remote::probe(udp.as_deref(), zenoh.as_deref(), *seconds, *cadence_us),
     }
 }
 

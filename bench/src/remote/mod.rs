@@ -23,6 +23,9 @@ pub const CONTROLLER_ADDR: &str = "10.77.0.2";
 pub struct RoundTrip {
     /// `udp` or `zenoh`.
     pub link: String,
+    /// One round trip per this many µs.
+    #[serde(default)]
+    pub cadence_us: u64,
     /// Bytes down and back.
     pub bytes: (usize, usize),
     /// Round trips that got no answer within a period.
@@ -36,6 +39,8 @@ pub struct RoundTrip {
 pub struct LoopRow {
     /// `same host` or `over the link`.
     pub loop_: String,
+    /// The loop's period, µs (`dt_s`).
+    pub cadence_us: u64,
     /// Release -> voltage at the plant, µs.
     pub loop_latency_us: Percentiles,
     /// The link's round trip inside the loop (state sent -> voltage back), µs (over the link).
@@ -55,12 +60,60 @@ pub struct LoopRow {
 pub struct RemoteReport {
     /// Seconds per part.
     pub seconds: f64,
-    /// The cadence, µs.
+    /// The cadence of the first rate, µs (each row names its own).
     pub cadence_us: u64,
     /// The bare round trips.
     pub round_trips: Vec<RoundTrip>,
     /// The loops.
     pub loops: Vec<LoopRow>,
+    /// The goals, per rate.
+    pub goals: Vec<Goal>,
+}
+
+/// The goals of one rate: 0 misses, loop p50 ≤ the link's bare round-trip p50 + the same-host
+/// loop's p50, loop p99 ≤ 500 µs.
+#[derive(Debug, Clone, Serialize)]
+pub struct Goal {
+    /// The period, µs.
+    pub cadence_us: u64,
+    /// The loop over the link's deadline misses.
+    pub misses: u64,
+    /// Its p50, µs.
+    pub loop_p50_us: f64,
+    /// The bound on it: Zenoh round-trip p50 + same-host loop p50, µs.
+    pub p50_bound_us: f64,
+    /// Its p99, µs.
+    pub loop_p99_us: f64,
+    /// The bound on it, µs.
+    pub p99_bound_us: f64,
+    /// All three hold.
+    pub met: bool,
+}
+
+impl Goal {
+    /// The goals of `cadence_us` from its rows (`None` if one is missing).
+    pub fn of(cadence_us: u64, trips: &[RoundTrip], loops: &[LoopRow]) -> Option<Goal> {
+        let zenoh = trips
+            .iter()
+            .find(|t| t.cadence_us == cadence_us && t.link == "zenoh")?;
+        let at = |remote: bool| {
+            loops
+                .iter()
+                .find(|l| l.cadence_us == cadence_us && l.link_rtt_us.is_some() == remote)
+        };
+        let (local, remote) = (at(false)?, at(true)?);
+        let p50_bound_us = zenoh.rtt_us.p50 + local.loop_latency_us.p50;
+        let (loop_p50_us, loop_p99_us) = (remote.loop_latency_us.p50, remote.loop_latency_us.p99);
+        Some(Goal {
+            cadence_us,
+            misses: remote.deadline_misses,
+            loop_p50_us,
+            p50_bound_us,
+            loop_p99_us,
+            p99_bound_us: 500.0,
+            met: remote.deadline_misses == 0 && loop_p50_us <= p50_bound_us && loop_p99_us <= 500.0,
+        })
+    }
 }
 
 /// The percentiles of `samples_ns`, µs.

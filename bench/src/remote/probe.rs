@@ -102,6 +102,7 @@ pub fn udp_probe(target: &str, n: usize, cadence: Duration) -> Result<RoundTrip,
     Ok(RoundTrip {
         link: "udp".into(),
         bytes: (DOWN_BYTES, UP_BYTES),
+        cadence_us: cadence.as_micros() as u64,
         lost,
         rtt_us: super::percentiles(&samples),
     })
@@ -182,6 +183,7 @@ pub fn zenoh_probe(endpoint: &str, n: usize, cadence: Duration) -> Result<RoundT
     Ok(RoundTrip {
         link: "zenoh".into(),
         bytes: (DOWN_BYTES, UP_BYTES),
+        cadence_us: cadence.as_micros() as u64,
         lost,
         rtt_us: super::percentiles(&samples),
     })

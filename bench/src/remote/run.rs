@@ -1,7 +1,7 @@
 //! `puma-bench remote` end to end: the namespaces, the two bare round trips, the two loops.
 
 use super::netns::{NetnsError, TwoHosts};
-use super::{LoopRow, RemoteReport, RoundTrip, CONTROLLER_ADDR, PLANT_ADDR};
+use super::{Goal, LoopRow, RemoteReport, RoundTrip, CONTROLLER_ADDR, PLANT_ADDR};
 use puma_record::stats::Percentiles;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
@@ -37,6 +37,8 @@ pub struct RemoteOptions {
     pub seconds: f64,
     /// The scenario of the loops.
     pub scenario: String,
+    /// The rates, Hz (each measured in full: round trips and loops at its period).
+    pub rates_hz: Vec<u32>,
 }
 
 fn spawn(mut c: std::process::Command, what: &str) -> Result<Child, RemoteBenchError> {
@@ -62,7 +64,12 @@ fn wait(c: Child, what: &str) -> Result<String, RemoteBenchError> {
 }
 
 /// One bare round trip: the echo in the controller's namespace, the probe in the plant's.
-fn round_trip(h: &TwoHosts, o: &RemoteOptions, kind: &str) -> Result<RoundTrip, RemoteBenchError> {
+fn round_trip(
+    h: &TwoHosts,
+    o: &RemoteOptions,
+    kind: &str,
+    cadence_us: u64,
+) -> Result<RoundTrip, RemoteBenchError> {
     let (echo_at, probe_at) = match kind {
         "udp" => (
             format!("{CONTROLLER_ADDR}:7500"),
@@ -78,7 +85,8 @@ fn round_trip(h: &TwoHosts, o: &RemoteOptions, kind: &str) -> Result<RoundTrip, 
     let echo = spawn(e, "remote-echo")?;
     let mut p = TwoHosts::exec(&h.plant, &o.bench);
     p.args(["remote-probe", &format!("--{kind}"), &probe_at])
-        .args(["--seconds", &o.seconds.to_string()]);
+        .args(["--seconds", &o.seconds.to_string()])
+        .args(["--cadence-us", &cadence_us.to_string()]);
     let probe = wait(spawn(p, "remote-probe")?, "remote-probe");
     let echoed = wait(echo, "remote-echo");
     let text = probe?;
@@ -104,7 +112,12 @@ fn pct(v: &serde_json::Value) -> Percentiles {
 
 /// One loop: `puma-supervisor run` in the plant's namespace, with the controller beside it or
 /// (`remote`) on the other side, isolated.
-fn stack_loop(h: &TwoHosts, o: &RemoteOptions, remote: bool) -> Result<LoopRow, RemoteBenchError> {
+fn stack_loop(
+    h: &TwoHosts,
+    o: &RemoteOptions,
+    remote: bool,
+    cadence_us: u64,
+) -> Result<LoopRow, RemoteBenchError> {
     let supervisor = o.bench.with_file_name("puma-supervisor");
     let out = std::env::temp_dir().join(format!(
         "puma-bench-remote-{}-{}",
@@ -129,6 +142,7 @@ fn stack_loop(h: &TwoHosts, o: &RemoteOptions, remote: bool) -> Result<LoopRow, 
     let mut s = TwoHosts::exec(&h.plant, &supervisor);
     s.args(["run", &o.scenario, "--no-plots", "--connect-timeout", "30"])
         .args(["--duration", &o.seconds.to_string()])
+        .args(["--set", &format!("dt_s={}", cadence_us as f64 * 1e-6)])
         .arg("--out")
         .arg(&out);
     if remote {
@@ -139,10 +153,10 @@ fn stack_loop(h: &TwoHosts, o: &RemoteOptions, remote: bool) -> Result<LoopRow, 
         wait(c, "puma-controller --remote")?;
     }
     ran?;
-    row(&out.join("summary.json"), remote)
+    row(&out.join("summary.json"), remote, cadence_us)
 }
 
-fn row(path: &Path, remote: bool) -> Result<LoopRow, RemoteBenchError> {
+fn row(path: &Path, remote: bool, cadence_us: u64) -> Result<LoopRow, RemoteBenchError> {
     let text = std::fs::read_to_string(path).map_err(|e| part("summary.json", e))?;
     let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| part("summary.json", e))?;
     let t = &v["timing"];
@@ -150,6 +164,7 @@ fn row(path: &Path, remote: bool) -> Result<LoopRow, RemoteBenchError> {
     let link_rtt_us = remote.then(|| pct(&t["hops_us"]["controller_step"]));
     Ok(LoopRow {
         loop_: if remote { "over the link" } else { "same host" }.into(),
+        cadence_us,
         link_share_p50: link_rtt_us
             .map(|l| l.p50 / loop_latency_us.p50)
             .filter(|x| x.is_finite()),
@@ -164,20 +179,31 @@ fn row(path: &Path, remote: bool) -> Result<LoopRow, RemoteBenchError> {
 /// Measure everything, `progress(done_share)` after each part.
 pub fn run(o: &RemoteOptions, progress: &dyn Fn(f64)) -> Result<RemoteReport, RemoteBenchError> {
     let h = TwoHosts::new("remote")?;
-    let mut round_trips = Vec::new();
-    for (i, kind) in ["udp", "zenoh"].into_iter().enumerate() {
-        round_trips.push(round_trip(&h, o, kind)?);
-        progress((i + 1) as f64 / 4.0);
-    }
-    let mut loops = Vec::new();
-    for (i, remote) in [false, true].into_iter().enumerate() {
-        loops.push(stack_loop(&h, o, remote)?);
-        progress((i + 3) as f64 / 4.0);
+    let (mut round_trips, mut loops, mut goals) = (Vec::new(), Vec::new(), Vec::new());
+    let parts = 4.0 * o.rates_hz.len() as f64;
+    let mut done = 0.0;
+    for &hz in &o.rates_hz {
+        let cadence_us = 1_000_000 / u64::from(hz.max(1));
+        for kind in ["udp", "zenoh"] {
+            round_trips.push(round_trip(&h, o, kind, cadence_us)?);
+            done += 1.0;
+            progress(done / parts);
+        }
+        for remote in [false, true] {
+            loops.push(stack_loop(&h, o, remote, cadence_us)?);
+            done += 1.0;
+            progress(done / parts);
+        }
+        goals.extend(Goal::of(cadence_us, &round_trips, &loops));
     }
     Ok(RemoteReport {
         seconds: o.seconds,
-        cadence_us: 1000,
+        cadence_us: o
+            .rates_hz
+            .first()
+            .map_or(1000, |&hz| 1_000_000 / u64::from(hz.max(1))),
         round_trips,
         loops,
+        goals,
     })
 }
