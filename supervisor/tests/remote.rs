@@ -244,6 +244,11 @@ fn lockstep_over_the_link_equals_the_in_process_run_bit_for_bit() {
         serde_json::to_value(expected.control).unwrap()
     );
     assert_eq!(got["link"]["kind"], "zenoh");
+    assert!(
+        got["link"]["rtt_us"].is_null(),
+        "lock-step has no clock: {}",
+        got["link"]
+    );
 }
 
 /// The `/log` lines of a recording that name a deadline miss.
@@ -307,6 +312,15 @@ fn a_link_drop_of_1_percent_completes_with_its_misses_counted() {
     assert!(misses >= 10, "{}", s["timing"]);
     assert_eq!(miss_lines(&dir), misses, "each miss has its /log line");
     assert_accounted_by_the_recording(&dir);
+    // The link's round trip is the controller hop of the timing, on a run with misses.
+    let hop = &s["timing"]["hops_us"]["controller_step"];
+    for k in ["p50", "p99", "max", "count"] {
+        assert_eq!(
+            s["link"]["rtt_us"][k], hop[k],
+            "{k}: {} vs {hop}",
+            s["link"]
+        );
+    }
 }
 
 #[test]

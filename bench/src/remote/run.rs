@@ -110,6 +110,40 @@ fn pct(v: &serde_json::Value) -> Percentiles {
     }
 }
 
+/// The scenario of the loops at `cadence_us`, written to `dir`: `dt_s` set to the period and,
+/// at a period longer than the scenario's, the ANSMC's learning rate `eta` scaled by the
+/// ratio of the periods (`Ts * eta` kept, the quantity of its discrete-time stability limit
+/// `Ts * eta * h^2 < 2`: the scenario's own `eta` is beyond it at 500 Hz).
+fn scenario_at(
+    o: &RemoteOptions,
+    cadence_us: u64,
+    dir: &Path,
+) -> Result<PathBuf, RemoteBenchError> {
+    let what = "the scenario of the loops";
+    let s = puma_stack::scenarios::resolve(Some(&o.scenario)).map_err(|e| part(what, e))?;
+    let dt = cadence_us as f64 * 1e-6;
+    let mut sets = vec![("dt_s".to_string(), toml::Value::Float(dt))];
+    if dt > s.dt_s {
+        let eta = s
+            .controller
+            .ansmc
+            .eta
+            .0
+            .map(|e| toml::Value::Float(e * s.dt_s / dt));
+        sets.push((
+            "controller.ansmc.eta".to_string(),
+            toml::Value::Array(eta.to_vec()),
+        ));
+    }
+    let s = s
+        .with_overrides(&sets, "puma-bench remote")
+        .map_err(|e| part(what, e))?;
+    std::fs::create_dir_all(dir).map_err(|e| part(what, e))?;
+    let file = dir.join(format!("scenario-{cadence_us}us.toml"));
+    std::fs::write(&file, &s.source).map_err(|e| part(what, e))?;
+    Ok(file)
+}
+
 /// One loop: `puma-supervisor run` in the plant's namespace, with the controller beside it or
 /// (`remote`) on the other side, isolated.
 fn stack_loop(
@@ -125,6 +159,11 @@ fn stack_loop(
         remote
     ));
     let _ = std::fs::remove_dir_all(&out);
+    let scenario = scenario_at(
+        o,
+        cadence_us,
+        &std::env::temp_dir().join(format!("puma-bench-remote-{}", std::process::id())),
+    )?;
     let endpoint = format!("tcp/{PLANT_ADDR}:7447");
     let controller = if remote {
         let exe = o.bench.with_file_name("puma-controller");
@@ -140,9 +179,10 @@ fn stack_loop(
         None
     };
     let mut s = TwoHosts::exec(&h.plant, &supervisor);
-    s.args(["run", &o.scenario, "--no-plots", "--connect-timeout", "30"])
+    s.arg("run")
+        .arg(&scenario)
+        .args(["--no-plots", "--connect-timeout", "30"])
         .args(["--duration", &o.seconds.to_string()])
-        .args(["--set", &format!("dt_s={}", cadence_us as f64 * 1e-6)])
         .arg("--out")
         .arg(&out);
     if remote {

@@ -87,8 +87,9 @@ pub struct LinkSummary {
     pub kind: String,
     /// The endpoint the supervisor's side listened on.
     pub endpoint: String,
-    /// The round trip, µs.
-    pub rtt_us: RttUs,
+    /// The round trip, µs; `null` in lock-step, which has no clock (as the timing's counts of
+    /// 0 say there).
+    pub rtt_us: Option<RttUs>,
 }
 
 /// [`LinkSummary::rtt_us`].
@@ -100,6 +101,8 @@ pub struct RttUs {
     pub p99: f64,
     /// Largest.
     pub max: f64,
+    /// Round trips measured (every tick that got its voltage back over the link).
+    pub count: u64,
 }
 
 impl LinkSummary {
@@ -111,11 +114,12 @@ impl LinkSummary {
         LinkSummary {
             kind: "zenoh".into(),
             endpoint: endpoint.to_string(),
-            rtt_us: RttUs {
+            rtt_us: (p.count > 0).then_some(RttUs {
                 p50: p.p50,
                 p99: p.p99,
                 max: p.max,
-            },
+                count: p.count,
+            }),
         }
     }
 }
