@@ -185,23 +185,31 @@ def _config(zenoh, endpoint: str, timeout_ms: int):
     return c
 
 
-def _rt_all_threads(cfg: RemoteConfig, apply_rt) -> int:
-    """The knobs on every thread of the process (Zenoh's included: the law runs on one of
-    them), as ``rt::raise_all_threads`` does; the ``rt_granted`` bits."""
+def run_config(cfg: RemoteConfig, run_id: str = "", watchdog_ms: int = 1000):
+    """The :class:`~puma_rt.env.RunConfig` a law sees on a remote run: the run id, the knobs
+    and the user's arguments; no scenario file and no iceoryx2 names (there are none here)."""
     from .env import RunConfig
 
-    rc = RunConfig(
-        run_id="",
+    return RunConfig(
+        run_id=run_id,
         scenario_path="",
         ipc_root="",
         ipc_prefix="",
         service_prefix="",
         node_name="",
+        connect_timeout_ms=cfg.connect_timeout_ms,
+        watchdog_ms=watchdog_ms,
         core=cfg.core,
         fifo_priority=cfg.fifo_priority,
         mlockall=cfg.mlockall,
+        rest=list(cfg.rest or []),
     )
-    bits = apply_rt(rc)
+
+
+def _rt_all_threads(cfg: RemoteConfig, apply_rt) -> int:
+    """The knobs on every thread of the process (Zenoh's included: the law runs on one of
+    them), as ``rt::raise_all_threads`` does; the ``rt_granted`` bits."""
+    bits = apply_rt(run_config(cfg))
     granted_fifo = bool(bits & (1 << 8))
     granted_core = bool(bits & (1 << 9))
     refused = 0
@@ -300,7 +308,6 @@ class RemoteRunner:
 
     def run(self) -> int:
         from .controller import _Responder, apply_rt
-        from .env import RunConfig
 
         cfg = self.cfg
         endpoint = check_endpoint(cfg.endpoint)
@@ -331,20 +338,7 @@ class RemoteRunner:
             law = self.law
             law.scenario = tomllib.loads(hello.scenario)
             law.argv = list(cfg.rest or [])
-            law.config = RunConfig(
-                run_id=hello.run_id,
-                scenario_path="",
-                ipc_root="",
-                ipc_prefix="",
-                service_prefix="",
-                node_name="",
-                connect_timeout_ms=cfg.connect_timeout_ms,
-                watchdog_ms=hello.watchdog_ms,
-                core=cfg.core,
-                fifo_priority=cfg.fifo_priority,
-                mlockall=cfg.mlockall,
-                rest=list(cfg.rest or []),
-            )
+            law.config = run_config(cfg, hello.run_id, hello.watchdog_ms)
             law.setup(law.scenario)
             sys.stderr.write(f"{WHO}: joined run {hello.run_id} over {endpoint} (external)\n")
             if cfg.fifo_priority is None and get(law.scenario, "realtime.sched_fifo", False):

@@ -78,6 +78,26 @@ impl TwoHosts {
         )
     }
 
+    /// `sh -c CMD` on the controller's host, in a mount namespace of its own (`CMD` mounts its
+    /// tmpfs there).
+    fn isolated(&self, cmd: &str) -> Child {
+        Command::new("ip")
+            .args([
+                "netns",
+                "exec",
+                &self.controller,
+                "unshare",
+                "-m",
+                "sh",
+                "-c",
+                cmd,
+            ])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    }
+
     /// `puma-controller --remote ENDPOINT ARGS` on the controller's host, in a mount namespace
     /// of its own with an empty tmpfs on `/dev/shm` and on `/tmp`. The binary is opened (fd 3)
     /// before the mounts and run through `/proc/self/fd/3`: the checkout itself may be under
@@ -92,21 +112,7 @@ impl TwoHosts {
             cmd.push(' ');
             cmd.push_str(a);
         }
-        Command::new("ip")
-            .args([
-                "netns",
-                "exec",
-                &self.controller,
-                "unshare",
-                "-m",
-                "sh",
-                "-c",
-            ])
-            .arg(cmd)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
+        self.isolated(&cmd)
     }
 }
 
@@ -114,28 +120,16 @@ impl TwoHosts {
     /// `python3 python/examples/EXAMPLE --remote ENDPOINT` on the controller's host, in the
     /// same isolation as [`TwoHosts::controller`]. The package and the example are carried
     /// over the mounts in a shell variable (the checkout may be under `/tmp`) and unpacked into
-    /// the empty `/tmp`, so this checkout's `puma_rt` runs, with the installed `zenoh`.
+    /// the empty `/tmp`, so this checkout's `puma_rt` runs, with the installed `zenoh`; the
+    /// interpreter is found before the mounts (a pyenv shim looks at the working directory,
+    /// which the tmpfs may hide), and the process starts in `/`.
     fn python_controller(&self, example: &str) -> Child {
         let py = Path::new(env!("CARGO_MANIFEST_DIR")).join("../python");
         let cmd = format!(
-            "PKG=$(tar -C '{}' --exclude=__pycache__ -cf - puma_rt examples/{example} | base64 -w0) && mount -t tmpfs none /dev/shm && mount -t tmpfs none /tmp && echo \"$PKG\" | base64 -d | tar -C /tmp -xf - && PYTHONPATH=/tmp exec python3 /tmp/examples/{example} --remote {ENDPOINT} --connect-timeout-ms 30000",
+            "PKG=$(tar -C '{}' --exclude=__pycache__ -cf - puma_rt examples/{example} | base64 -w0) && PY=$(python3 -c 'import sys; print(sys.executable)') && mount -t tmpfs none /dev/shm && mount -t tmpfs none /tmp && cd / && echo \"$PKG\" | base64 -d | tar -C /tmp -xf - && PYTHONPATH=/tmp exec \"$PY\" /tmp/examples/{example} --remote {ENDPOINT} --connect-timeout-ms 30000",
             py.display()
         );
-        Command::new("ip")
-            .args([
-                "netns",
-                "exec",
-                &self.controller,
-                "unshare",
-                "-m",
-                "sh",
-                "-c",
-            ])
-            .arg(cmd)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
+        self.isolated(&cmd)
     }
 }
 
