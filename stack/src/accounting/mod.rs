@@ -182,9 +182,13 @@ pub struct Accountant<S> {
     pub controller_poll_ns: u64,
     /// [`Accountant::finish`] ran.
     finished: bool,
+    /// The misses decided and not yet taken ([`Accountant::take_misses`]), in order of `seq`;
+    /// room for a whole ring, allocated up front.
+    misses: Vec<Missed>,
 }
 
-/// Deadline misses the plant decided with one state (for the `/log` lines).
+/// A run of deadline misses, consecutive in `seq` (for the `/log` lines): what
+/// [`Accountant::take_misses`] hands out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Missed {
     /// The first tick whose voltage was not applied.
@@ -242,6 +246,7 @@ impl<S: TickSink> Accountant<S> {
             plant_poll_ns: 0,
             controller_poll_ns: 0,
             finished: false,
+            misses: Vec::with_capacity(RING),
         }
     }
 
@@ -299,10 +304,9 @@ impl<S: TickSink> Accountant<S> {
             self.end_state(self.state_cursor, End::Lost(now_ns));
             self.state_cursor += 1;
         }
-        let mut missed = None;
         for t in self.timing_cursor..seq {
             if self.undecided(t) {
-                self.decided(t, false, &mut missed);
+                self.decided(t, false);
             }
         }
         self.emit_timings();
@@ -564,7 +568,7 @@ impl<S: TickSink> Accountant<S> {
     /// A deadline decision of the plant for released tick `seq`. In order of `seq`: the
     /// releases skipped right before it were held periods, then its own is held or not.
     #[inline]
-    fn decided(&mut self, seq: u64, applied: bool, missed: &mut Option<Missed>) {
+    fn decided(&mut self, seq: u64, applied: bool) {
         let mut skipped = 0;
         if let Some(s) = self.slot_mut(seq) {
             s.applied = Some(applied);
@@ -585,18 +589,16 @@ impl<S: TickSink> Accountant<S> {
         self.max_consecutive_misses = self.max_consecutive_misses.max(self.consecutive_misses);
         let run = self.consecutive_misses;
         self.event(Event::DeadlineMiss { seq, run });
-        match missed {
+        match self.misses.last_mut() {
             Some(m) if m.first + m.count == seq => {
                 m.count += 1;
                 m.run = run;
             }
-            _ => {
-                *missed = Some(Missed {
-                    first: seq,
-                    count: 1,
-                    run,
-                })
-            }
+            _ => self.misses.push(Missed {
+                first: seq,
+                count: 1,
+                run,
+            }),
         }
     }
 
@@ -619,35 +621,38 @@ impl<S: TickSink> Accountant<S> {
 
     /// A state sample arrived. It carries the plant's deadline decision for the previous
     /// released tick (`applied_voltage_seq`): the one rule every count, the run of consecutive
-    /// misses, the safe stop and the `/log` lines follow. Returns the misses it decided.
+    /// misses, the safe stop and the `/log` lines follow; the misses it decided wait in
+    /// [`Accountant::take_misses`].
     #[inline]
-    pub fn state(&mut self, s: &State) -> Option<Missed> {
+    pub fn state(&mut self, s: &State) {
         self.plant_poll_ns = self.plant_poll_ns.max(s.poll_ns);
         if let Some(last) = self.last_state_seq {
             if s.seq < last {
                 self.reordered_states += 1;
-                return None;
+                return;
             }
             if s.seq == last {
                 // A repeated start-up answer: keep the newest (it has seen every command).
                 if let Some(slot) = self.slot_mut(s.seq) {
                     slot.state = Some(*s);
                 }
-                return None;
+                return;
             }
         }
         // Every tick before this state is complete now.
         self.emit_before(s.seq);
-        self.claim(s.seq, s.t_sent_ns)?.state = Some(*s);
+        let Some(slot) = self.claim(s.seq, s.t_sent_ns) else {
+            return;
+        };
+        slot.state = Some(*s);
         self.state_published(s.seq, s.t_sent_ns);
         self.voltages_at_plant(s);
-        let mut missed = None;
         let mut unanswered = 0;
         if let Some(prev) = self.last_state_seq {
             // In order of seq. The voltage of the previous answered tick was due for this step.
             if self.undecided(prev) {
                 let on_time = s.applied_voltage_seq == prev && s.applied_voltage_seq != NO_SEQ;
-                self.decided(prev, on_time, &mut missed);
+                self.decided(prev, on_time);
             }
             // Released ticks the plant never answered (it found a newer tick waiting and merged
             // them into this step): their voltages were never applied.
@@ -656,7 +661,7 @@ impl<S: TickSink> Accountant<S> {
                     unanswered += 1;
                 }
                 if self.undecided(t) {
-                    self.decided(t, false, &mut missed);
+                    self.decided(t, false);
                 }
             }
         }
@@ -668,7 +673,13 @@ impl<S: TickSink> Accountant<S> {
             self.answered_ordinal = x.ordinal;
         }
         self.emit_timings();
-        missed
+    }
+
+    /// The misses decided since the last call (by states, [`Accountant::finish`], or ticks
+    /// leaving the ring undecided), as runs consecutive in `seq`, in order: one `/log` line
+    /// each miss. Every miss is in exactly one run handed out (`deadline_misses` is their sum).
+    pub fn take_misses(&mut self) -> std::vec::Drain<'_, Missed> {
+        self.misses.drain(..)
     }
 
     /// Skipped releases after the newest tick the plant decided (held periods, not yet in
@@ -713,15 +724,17 @@ impl<S: TickSink> Accountant<S> {
     /// (its voltage or state never came), and every released tick the plant never decided (no
     /// state came after it: the plant died or never woke again) is a deadline miss, its voltage
     /// never applied — so `voltages_applied + deadline_misses = released` holds for every run,
-    /// and every released tick has its verdict. Returns the misses it decided.
-    pub fn finish(&mut self, end_ns: u64) -> Option<Missed> {
-        let last = self.last_released.max(self.last_state_seq)?;
-        let mut missed = None;
+    /// and every released tick has its verdict. The misses it decided wait in
+    /// [`Accountant::take_misses`].
+    pub fn finish(&mut self, end_ns: u64) {
+        let Some(last) = self.last_released.max(self.last_state_seq) else {
+            return;
+        };
         if !std::mem::replace(&mut self.finished, true) {
             // The newest state decides nothing about its own tick: the next state would.
             for t in self.last_state_seq.unwrap_or(0)..=last {
                 if self.undecided(t) {
-                    self.decided(t, false, &mut missed);
+                    self.decided(t, false);
                 }
             }
         }
@@ -730,7 +743,6 @@ impl<S: TickSink> Accountant<S> {
         let tail = self.skips_undecided();
         self.skips_consumed += tail;
         self.held(tail);
-        missed
     }
 
     /// The seq of the newest tick released.

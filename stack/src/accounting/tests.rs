@@ -155,6 +155,27 @@ fn every_released_tick_is_accounted_and_nothing_allocates() {
 }
 
 #[test]
+fn every_miss_of_one_state_is_handed_out_for_its_log_line_even_with_a_gap() {
+    // Ticks 0, 1, 3, 4 count; 2 does not (a safe-stop tick, say). State 4 decides 1 (its
+    // voltage was not applied) and 3 (never answered): two runs of misses with 2 between.
+    let mut a = Accountant::new(10, tally());
+    for k in 0..5u64 {
+        a.released(&tick(k), 0, k != 2, None);
+    }
+    a.state(&state(0, NO_SEQ));
+    a.state(&state(1, 0));
+    assert_eq!(a.take_misses().count(), 0);
+    a.state(&state(4, NO_SEQ));
+    let runs: Vec<(u64, u64)> = a.take_misses().map(|m| (m.first, m.count)).collect();
+    assert_eq!(runs, vec![(1, 1), (3, 1)]);
+    assert_eq!(a.deadline_misses, 2);
+    // Taken once: the next state hands out only its own.
+    a.finish(0);
+    let rest: u64 = a.take_misses().map(|m| m.count).sum();
+    assert_eq!(2 + rest, a.deadline_misses);
+}
+
+#[test]
 fn the_loop_is_measured_hop_by_hop_whichever_sample_comes_first() {
     let us = 1_000u64;
     let mut a = Accountant::with_period(20, 1_000 * us, tally());

@@ -45,7 +45,8 @@ impl Ports {
             log.send(LogRecord::Voltage(v));
         });
         drain(&self.states, |s| {
-            if let Some(m) = acc.state(&s) {
+            acc.state(&s);
+            for m in acc.take_misses() {
                 log_misses(log, &m);
             }
             if latest.is_none_or(|l| s.seq >= l.seq) {

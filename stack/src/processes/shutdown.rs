@@ -74,7 +74,8 @@ impl<S: TickSink> Loop<'_, S> {
         self.ports
             .drain(&mut self.acc, &mut self.latest, self.log)?;
         // The ticks no state ever decided (a dead or stalled plant), said in `/log` as any miss.
-        if let Some(m) = self.acc.finish(monotonic_ns()) {
+        self.acc.finish(monotonic_ns());
+        for m in self.acc.take_misses() {
             log_misses(self.log, &m);
         }
         Ok(())
