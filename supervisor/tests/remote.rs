@@ -98,6 +98,24 @@ impl TwoHosts {
             .unwrap()
     }
 
+    /// `puma-supervisor run joint-uncertain --controller-remote ENDPOINT … --out DIR ARGS` on
+    /// the plant's host.
+    fn run(&self, dir: &Path, args: &[&str]) -> (i32, String, String) {
+        let mut full = vec![
+            "run",
+            "joint-uncertain",
+            "--controller-remote",
+            ENDPOINT,
+            "--no-plots",
+            "--connect-timeout",
+            "30",
+            "--out",
+            dir.to_str().unwrap(),
+        ];
+        full.extend_from_slice(args);
+        self.supervisor(&full)
+    }
+
     /// `puma-controller --remote ENDPOINT ARGS` on the controller's host, in a mount namespace
     /// of its own with an empty tmpfs on `/dev/shm` and on `/tmp`. The binary is opened (fd 3)
     /// before the mounts and run through `/proc/self/fd/3`: the checkout itself may be under
@@ -167,19 +185,7 @@ fn remote_run(tag: &str, dir: &Path, args: &[&str]) -> ((i32, String, String), (
     let hosts = TwoHosts::new(tag);
     // The controller first: it waits for the supervisor (up to its connect timeout).
     let c = hosts.controller(&[]);
-    let mut full = vec![
-        "run",
-        "joint-uncertain",
-        "--controller-remote",
-        ENDPOINT,
-        "--no-plots",
-        "--connect-timeout",
-        "30",
-        "--out",
-        dir.to_str().unwrap(),
-    ];
-    full.extend_from_slice(args);
-    let sup = hosts.supervisor(&full);
+    let sup = hosts.run(dir, args);
     (sup, finish(c))
 }
 
@@ -329,23 +335,17 @@ fn a_python_controller_over_the_link_equals_the_built_in_pd_and_a_built_in_one_i
     // Both wait for the supervisor; the run lets in only the controller of the user's own.
     let builtin = hosts.controller(&[]);
     let python = hosts.python_controller("pd.py");
-    let (code, out, err) = hosts.supervisor(&[
-        "run",
-        "joint-uncertain",
-        "--mode",
-        "lockstep",
-        "--duration",
-        "1.5",
-        "--controller",
-        "external",
-        "--controller-remote",
-        ENDPOINT,
-        "--no-plots",
-        "--connect-timeout",
-        "30",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let (code, out, err) = hosts.run(
+        &dir,
+        &[
+            "--mode",
+            "lockstep",
+            "--duration",
+            "1.5",
+            "--controller",
+            "external",
+        ],
+    );
     let (pcode, perr) = finish(python);
     let (bcode, berr) = finish(builtin);
     assert_eq!(code, 0, "{out}\n{err}\npython: {perr}\nbuilt-in: {berr}");
